@@ -1,0 +1,23 @@
+"""jaxpen: penetration depth of (spinning) spheres into granular beds.
+
+Model: Carvalho, Bertho, Franklin, Seguin, "Penetration of a spinning sphere
+impacting a granular medium" (arXiv 2405.05394), Eqs. 1-3 and 8. SI units
+throughout; float64 is switched on at import.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+from ._api import MESSAGES, Penetration, penetration, penetration_depth  # noqa: E402
+from ._exact import exact_depth_tilde, lambertw0  # noqa: E402
+from ._scaling import Scaled, impact_speed, length_scale, scale  # noqa: E402
+from ._solve import Tolerances, ode_depth_tilde, ode_trajectory_tilde  # noqa: E402
+from ._spin import SPIN_LAWS, SpinLaw, get_spin_law, kz_of_nu  # noqa: E402
+
+__all__ = [
+    "MESSAGES", "Penetration", "penetration", "penetration_depth",
+    "exact_depth_tilde", "lambertw0", "Scaled", "impact_speed", "length_scale", "scale",
+    "Tolerances", "ode_depth_tilde", "ode_trajectory_tilde",
+    "SPIN_LAWS", "SpinLaw", "get_spin_law", "kz_of_nu",
+]

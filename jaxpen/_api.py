@@ -1,0 +1,193 @@
+"""Public SI-unit predictions: broadcasting, batching over devices, input checks."""
+
+import math
+from functools import partial
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+from ._exact import exact_depth_tilde
+from ._scaling import scale
+from ._solve import Tolerances, ode_depth_tilde
+from ._spin import get_spin_law, kz_of_nu
+
+CHUNK = 16384  # drops solved together by one vmapped while loop; bounds peak memory
+
+# (message, benign value used in place of a bad input so no NaN reaches a gradient)
+_CHECKS = (
+    ("d (sphere diameter, m) must be finite and > 0", "d"),
+    ("rho (sphere density, kg/m^3) must be finite and > 0", "rho"),
+    ("rho_g (grain density, kg/m^3) must be finite and > 0", "rho_g"),
+    ("phi (packing fraction) must be in (0, 1)", "phi"),
+    ("h (drop height, m) must be finite and >= 0", "h"),
+    ("omega (spin, rad/s) must be finite, and 0 when h = 0 (nu = omega d / v_i is undefined)", "omega"),
+    ("g (gravity, m/s^2) must be finite and > 0", "g"),
+    ("Kv must be finite and > 0", "Kv"),
+    ("Kz0 must be finite and > 0", "Kz0"),
+    ("the spin law needs |chi(nu)| < 1 (linear law: C |nu| < 1), else Kz(nu) <= 0 and the sphere never stops", None),
+    ("no stop (v = 0) found within the solver's step budget max_steps; raise max_steps or loosen rtol/atol", None),
+)
+MESSAGES = tuple(m for m, _ in _CHECKS)
+_BENIGN = dict(d=0.02, rho=8000.0, rho_g=2500.0, phi=0.6, h=0.1, omega=0.0, g=9.81, Kv=0.4, Kz0=7.0)
+
+
+class Penetration(NamedTuple):
+    """Result of `penetration` (arrays of the broadcast input shape).
+
+    depth: final depth delta [m]; depth_tilde: delta / L [1]; t_stop: time from
+    impact to rest [s]; nu: omega d / v_i [1]; Kz: Kz(nu) [1]; L: length scale [m];
+    status: 0 where valid, else 1 + the index of the failed check in
+    `jaxpen.MESSAGES` (only returned by `penetration(..., check=False)`).
+    """
+
+    depth: jnp.ndarray
+    depth_tilde: jnp.ndarray
+    t_stop: jnp.ndarray
+    nu: jnp.ndarray
+    Kz: jnp.ndarray
+    L: jnp.ndarray
+    status: jnp.ndarray
+
+
+def _one_drop(x, law, method, tol):
+    p = {k: x[k] for k in law.params}
+    raw = scale(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], x["g"])
+    fails = [
+        ~(x["d"] > 0) | ~jnp.isfinite(x["d"]),
+        ~(x["rho"] > 0) | ~jnp.isfinite(x["rho"]),
+        ~(x["rho_g"] > 0) | ~jnp.isfinite(x["rho_g"]),
+        ~((x["phi"] > 0) & (x["phi"] < 1)),
+        ~(x["h"] >= 0) | ~jnp.isfinite(x["h"]),
+        ~jnp.isfinite(x["omega"]) | ((x["h"] == 0) & (x["omega"] != 0)),
+        ~(x["g"] > 0) | ~jnp.isfinite(x["g"]),
+        ~(x["Kv"] > 0) | ~jnp.isfinite(x["Kv"]),
+        ~(x["Kz0"] > 0) | ~jnp.isfinite(x["Kz0"]),
+    ]
+    status = jnp.zeros((), jnp.int32)
+    for i, f in reversed(list(enumerate(fails))):
+        status = jnp.where(f, i + 1, status)
+    bad_inputs = status > 0
+    # Substitute a harmless drop where inputs are bad (double-where: no NaN in grads).
+    xs = {k: jnp.where(bad_inputs, _BENIGN[k], x[k]) for k in _BENIGN}
+    s = scale(xs["d"], xs["rho"], xs["rho_g"], xs["phi"], xs["h"], xs["omega"], xs["g"])
+    Kz = kz_of_nu(xs["Kz0"], s.nu, law, p)
+    no_stop = ~(Kz > 0) & ~bad_inputs
+    status = jnp.where(no_stop, 10, status)
+    Kz_s = jnp.where(status > 0, 1.0, Kz)
+    u0 = 2.0 * s.h_tilde
+    if method == "ode":
+        dt, ts, ok = ode_depth_tilde(u0, xs["Kv"], Kz_s, tol=tol)
+        status = jnp.where((status == 0) & ~ok, 11, status)
+    elif method == "exact":
+        dt = exact_depth_tilde(u0, xs["Kv"], Kz_s)
+        ts = jnp.full_like(dt, jnp.nan)  # the closed form gives no stop time
+    else:
+        raise ValueError(f"method must be 'ode' or 'exact', got {method!r}")
+    nan = lambda a: jnp.where(status > 0, jnp.nan, a)
+    return Penetration(nan(s.L * dt), nan(dt), nan(ts * s.T), raw.nu, Kz, s.L, status)
+
+
+@partial(jax.jit, static_argnames=("law", "method", "tol"))
+def _evaluate(x, law, method, tol):
+    """All drops of a flat batch (dict of 1-D arrays of one length)."""
+    fn = partial(_one_drop, law=law, method=method, tol=tol)
+
+    def local(xl):
+        n = next(iter(xl.values())).shape[0]
+        return jax.lax.map(fn, xl, batch_size=min(n, CHUNK))
+
+    devices = jax.devices()
+    if len(devices) == 1:
+        return local(x)
+    # Pad to a multiple of the device count with copies of the first drop, then
+    # give each device an equal contiguous slice.
+    n = next(iter(x.values())).shape[0]
+    pad = -n % len(devices)
+    x = {k: jnp.concatenate([v, jnp.broadcast_to(v[:1], (pad,))]) for k, v in x.items()}
+    mesh = Mesh(np.array(devices), ("drops",))
+    out = jax.shard_map(local, mesh=mesh, in_specs=PartitionSpec("drops"), out_specs=PartitionSpec("drops"))(x)
+    return jax.tree.map(lambda a: a[:n], out)
+
+
+def _is_traced(a):
+    return isinstance(a, jax.core.Tracer)
+
+
+def _raise_or_flag(out, where):
+    """Raise ValueError for concrete bad inputs; under a transformation, make the
+    values raise at run time through equinox.error_if (never a silent NaN)."""
+    status = out.status
+    if _is_traced(status):
+        bad = status > 0
+        first = jnp.ravel(status)[jnp.argmax(jnp.ravel(bad))]
+        guard = lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), MESSAGES)
+        return out._replace(depth=guard(out.depth), depth_tilde=guard(out.depth_tilde), t_stop=guard(out.t_stop))
+    s = np.asarray(status)
+    if s.any():
+        idx = np.argwhere(s > 0)[0]
+        code = int(s[tuple(idx)])
+        loc = f" at index {tuple(int(i) for i in idx)}" if s.ndim else ""
+        vals = ", ".join(f"{k}={float(np.asarray(v)[tuple(idx)] if np.ndim(v) else v):.6g}" for k, v in where.items())
+        raise ValueError(
+            f"{MESSAGES[code - 1]}{loc}: {vals}"
+            + (f" ({int((s > 0).sum())} of {s.size} drops are invalid)" if s.size > 1 else "")
+        )
+    return out
+
+
+def penetration(
+    d, rho, rho_g, phi, h, omega, *, Kv, Kz0, g=9.81, spin_law="linear", method="ode",
+    rtol=1e-10, atol=1e-10, max_steps=4096, check=True, **spin_params,
+):
+    """Final depth and related quantities of spheres dropped into a granular bed.
+
+    Every array argument broadcasts numpy-style; one call handles a batch, jitted
+    and compiled once per shape, split across all JAX devices when there are several.
+
+    Args:
+        d: sphere diameter [m], > 0.
+        rho: sphere density [kg/m^3], > 0.
+        rho_g: grain (material) density [kg/m^3], > 0.
+        phi: packing fraction [1], in (0, 1).
+        h: drop height above the free surface [m], >= 0 (impact speed sqrt(2 g h)).
+        omega: spin relative to the bed [rad/s]; must be 0 where h = 0.
+        Kv, Kz0: dimensionless drag coefficients of Eq. 3 / Eq. 8, > 0.
+        g: gravity [m/s^2].
+        spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`); its parameters
+            are keyword arguments (linear: ``C``, chi = C nu).
+        method: "ode" (diffrax solve with a stopping event) or "exact" (Lambert-W
+            closed form, valid because Kz(nu) is constant along a trajectory).
+        rtol, atol, max_steps: ODE step-controller tolerances and step budget.
+        check: if True (default) bad input raises ValueError (concrete inputs) or an
+            equinox runtime error (under jit/vmap/grad); if False nothing raises and
+            `status` flags bad drops, whose values are NaN.
+    Returns:
+        `Penetration` with fields of the broadcast shape.
+    """
+    law = get_spin_law(spin_law)
+    missing = [k for k in law.params if k not in spin_params]
+    extra = [k for k in spin_params if k not in law.params]
+    if missing or extra:
+        raise TypeError(f"spin law {law.name!r} takes parameters {law.params}; missing {missing}, unexpected {extra}")
+    named = dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g, Kv=Kv, Kz0=Kz0, **spin_params)
+    arrays = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in named.values()))
+    shape = arrays[0].shape
+    flat = {k: a.reshape(-1) for k, a in zip(named, arrays)}
+    if flat["d"].shape[0] == 0:
+        raise ValueError("penetration: empty batch")
+    out = _evaluate(flat, law, method, Tolerances(float(rtol), float(atol), int(max_steps)))
+    out = jax.tree.map(lambda a: a.reshape(shape), out)
+    return _raise_or_flag(out, named) if check else out
+
+
+def penetration_depth(d, rho, rho_g, phi, h, omega, *, Kv, Kz0, g=9.81, method="ode", **kwargs):
+    """Final penetration depth delta [m]; see `penetration` for the arguments.
+
+    The linear law's ``C`` (chi = C nu) is a keyword argument, like every spin-law
+    parameter. Differentiable with jax.grad / jax.jacfwd in every argument.
+    """
+    return penetration(d, rho, rho_g, phi, h, omega, Kv=Kv, Kz0=Kz0, g=g, method=method, **kwargs).depth

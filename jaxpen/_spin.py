@@ -1,0 +1,43 @@
+"""Spin laws chi(nu; params): Kz(nu) = Kz(0) (1 - |chi(nu)|).
+
+A law is a name, the names of its parameters, and a pure function. The ODE only
+sees Kz(nu), so adding a law touches nothing else. A law is valid where
+|chi(nu)| < 1 (Kz > 0): outside that the projectile has no stopping point.
+"""
+
+from typing import Callable, NamedTuple
+
+import jax.numpy as jnp
+
+
+class SpinLaw(NamedTuple):
+    """name: as used by `spin_law=`; params: parameter names, in fit order;
+    chi: function (nu, params: dict) -> chi, elementwise and differentiable."""
+
+    name: str
+    params: tuple[str, ...]
+    chi: Callable
+
+
+def _linear(nu, p):
+    return p["C"] * nu
+
+
+LINEAR = SpinLaw("linear", ("C",), _linear)
+
+SPIN_LAWS = {law.name: law for law in (LINEAR,)}
+
+
+def get_spin_law(law):
+    """The `SpinLaw` for a name (or the law itself)."""
+    if isinstance(law, SpinLaw):
+        return law
+    try:
+        return SPIN_LAWS[law]
+    except KeyError:
+        raise ValueError(f"unknown spin_law {law!r}; choose one of {sorted(SPIN_LAWS)}") from None
+
+
+def kz_of_nu(Kz0, nu, law, params):
+    """Kz(nu) = Kz0 (1 - |chi(nu)|) for a `SpinLaw` and its parameter dict."""
+    return Kz0 * (1.0 - jnp.abs(law.chi(nu, params)))

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._exact import exact_depth_tilde
 from ._scaling import scale
@@ -103,14 +103,19 @@ def _evaluate(x, law, method, tol):
     devices = jax.devices()
     if len(devices) == 1:
         return local(x)
-    # Pad to a multiple of the device count with copies of the first drop, then
-    # give each device an equal contiguous slice.
+    # Pad to a multiple of the device count with copies of the first drop and lay
+    # the batch out as (device, drop): GSPMD gives each device its own row.
     n = next(iter(x.values())).shape[0]
-    pad = -n % len(devices)
-    x = {k: jnp.concatenate([v, jnp.broadcast_to(v[:1], (pad,))]) for k, v in x.items()}
-    mesh = Mesh(np.array(devices), ("drops",))
-    out = jax.shard_map(local, mesh=mesh, in_specs=PartitionSpec("drops"), out_specs=PartitionSpec("drops"))(x)
-    return jax.tree.map(lambda a: a[:n], out)
+    k = -(-n // len(devices))
+    sharding = NamedSharding(Mesh(np.array(devices), ("drops",)), PartitionSpec("drops"))
+    x = {
+        key: jax.lax.with_sharding_constraint(
+            jnp.concatenate([v, jnp.broadcast_to(v[:1], (k * len(devices) - n,))]).reshape(len(devices), k), sharding
+        )
+        for key, v in x.items()
+    }
+    out = jax.vmap(local)(x)
+    return jax.tree.map(lambda a: a.reshape(-1)[:n], out)
 
 
 def _is_traced(a):

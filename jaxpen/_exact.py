@@ -58,12 +58,19 @@ def _one_plus_w0_jvp(primals, tangents):
     return p, dq * jnp.exp(-p) / p
 
 
+_INV_E_HI = 0.36787944117144233  # float64 nearest to 1/e
+_INV_E_LO = -1.2428753672788363e-17  # 1/e - _INV_E_HI
+
+
 def lambertw0(x):
     """Principal branch W0(x) for real x >= -1/e."""
     x = jnp.asarray(x, dtype=float)
     # Near 0, p - 1 would lose relative precision: use the Taylor series there.
     series = x * (1.0 + x * (-1.0 + x * (1.5 + x * (-8.0 / 3.0 + x * 125.0 / 24.0))))
-    return jnp.where(jnp.abs(x) < 1e-3, series, one_plus_w0(1.0 + jnp.e * x) - 1.0)
+    # q = e (x + 1/e) with 1/e split in two doubles: x + hi is exact near the branch
+    # point (Sterbenz), so q keeps its relative precision there.
+    q = jnp.e * ((x + _INV_E_HI) + _INV_E_LO)
+    return jnp.where(jnp.abs(x) < 1e-3, series, one_plus_w0(q) - 1.0)
 
 
 def _expm1_minus_x(r):

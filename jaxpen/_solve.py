@@ -35,10 +35,12 @@ def _stop_velocity(t, y, args, **kwargs):
     return y[1]
 
 
-def _t_end(Kz):
-    # Without drag the stop comes after at most half a period pi/sqrt(Kz); drag
-    # only brings it earlier. A margin keeps the event inside the interval.
-    return 2.0 * jnp.pi / jnp.sqrt(Kz) + 1.0
+def _t_end(Kv, Kz):
+    # Integration window, not a guess of the stop: weak drag stops within half a
+    # period pi/sqrt(Kz); strong drag creeps at terminal speed to the stop, taking
+    # ~ int dz sqrt(Kv / (1 - Kz z)) = 2 sqrt(Kv)/Kz. Twice both keeps the event
+    # inside; a stop beyond it is reported as not found, never silently.
+    return 2.0 * jnp.pi / jnp.sqrt(Kz) + 4.0 * jnp.sqrt(Kv) / Kz + 1.0
 
 
 def _diffeqsolve(v0, Kv, Kz, tol, saveat):
@@ -52,7 +54,7 @@ def _diffeqsolve(v0, Kv, Kz, tol, saveat):
         diffrax.ODETerm(_rhs),
         diffrax.Tsit5(),
         t0=0.0,
-        t1=_t_end(Kz),
+        t1=_t_end(Kv, Kz),
         dt0=None,
         y0=jnp.stack([jnp.zeros_like(v0), v0]),
         args=(Kv, Kz),

@@ -1,0 +1,115 @@
+"""Input checks, errors under transformations, devices, the command line."""
+
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+import jaxpen
+
+GOOD = dict(d=0.02, rho=14920.0, rho_g=2500.0, phi=0.6, h=0.1, omega=5.0)
+KW = dict(Kv=0.39, Kz0=7.2, C=0.08)
+
+BAD = [
+    (dict(d=0.0), {}, r"d \(sphere diameter, m\) must be finite and > 0"),
+    (dict(rho=-1.0), {}, r"rho \(sphere density"),
+    (dict(rho_g=0.0), {}, r"rho_g \(grain density"),
+    (dict(phi=1.0), {}, r"phi \(packing fraction\) must be in \(0, 1\)"),
+    (dict(phi=0.0), {}, r"phi \(packing fraction\)"),
+    (dict(h=-0.01), {}, r"h \(drop height, m\) must be finite and >= 0"),
+    (dict(h=0.0, omega=1.0), {}, r"0 when h = 0"),
+    ({}, dict(Kv=0.0), r"Kv must be finite and > 0"),
+    ({}, dict(Kz0=-1.0), r"Kz0 must be finite and > 0"),
+    (dict(omega=1000.0), {}, r"C \|nu\| < 1"),
+    (dict(h=2.0), dict(max_steps=8), r"no stop \(v = 0\) found within the solver's step budget"),
+]
+
+
+@pytest.mark.parametrize("drop,extra,msg", BAD)
+def test_bad_input_raises_value_error(drop, extra, msg):
+    args = {**GOOD, **drop}
+    with pytest.raises(ValueError, match=msg):
+        jaxpen.penetration_depth(**args, **{**KW, **extra})
+
+
+def test_bad_member_of_a_batch_is_located():
+    h = np.array([0.1, 0.2, -1.0, 0.3])
+    with pytest.raises(ValueError, match=r"index \(2,\).*1 of 4 drops"):
+        jaxpen.penetration_depth(0.02, 14920.0, 2500.0, 0.6, h, 0.0, **KW)
+
+
+def test_laid_sphere_is_valid():
+    depth = jaxpen.penetration_depth(0.02, 14920.0, 2500.0, 0.6, 0.0, 0.0, **KW)
+    assert float(depth) > 0
+
+
+@pytest.mark.parametrize("method", ["ode", "exact"])
+def test_bad_input_under_jit_and_vmap_raises(method):
+    f = jax.jit(lambda phi: jaxpen.penetration_depth(0.02, 14920.0, 2500.0, phi, 0.1, 5.0, method=method, **KW))
+    with pytest.raises(Exception, match=r"phi \(packing fraction\)"):
+        jax.block_until_ready(f(1.5))
+    g = jax.vmap(lambda w: jaxpen.penetration_depth(0.02, 14920.0, 2500.0, 0.6, 0.1, w, method=method, **KW))
+    with pytest.raises(Exception, match=r"C \|nu\| < 1"):
+        jax.block_until_ready(g(np.array([1.0, 1000.0])))
+
+
+def test_unchecked_status_masks_bad_drops():
+    out = jaxpen.penetration(0.02, 14920.0, 2500.0, 0.6, np.array([0.1, -1.0]), 0.0, check=False, **KW)
+    assert list(np.asarray(out.status)) == [0, 5] and np.isnan(out.depth[1]) and np.isfinite(out.depth[0])
+    assert jaxpen.MESSAGES[4].startswith("h (drop height")
+
+
+def test_spin_law_parameters_are_checked():
+    with pytest.raises(TypeError, match="takes parameters"):
+        jaxpen.penetration_depth(**GOOD, Kv=0.39, Kz0=7.2)
+    with pytest.raises(ValueError, match="unknown spin_law"):
+        jaxpen.penetration_depth(**GOOD, **KW, spin_law="cubic")
+    with pytest.raises(ValueError, match="method must be"):
+        jaxpen.penetration_depth(**GOOD, **KW, method="euler")
+
+
+_SHARDED = r"""
+import jax, numpy as np, jaxpen
+assert jax.device_count() == 4
+h = np.geomspace(0.002, 2.0, 10)            # 10 drops: not a multiple of 4 devices
+w = np.linspace(0.0, 10.0, 10)
+ode = jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2, C=0.08)
+exact = jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2, C=0.08, method="exact")
+g = jax.grad(lambda C: jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2, C=C).sum())(0.08)
+np.testing.assert_allclose(ode, exact, rtol=1e-8)
+from jaxpen import _api
+from jaxpen._solve import Tolerances
+flat = {k: np.full(10, 0.5) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "C")}
+compiled = _api._evaluate.lower(flat, jaxpen.get_spin_law("linear"), "ode", Tolerances()).compile()
+assert all(len(s.device_set) == 4 for s in compiled.input_shardings[0][0].values())
+print(repr(np.asarray(ode).tolist()), float(g))
+"""
+
+
+def test_batches_split_across_four_host_devices():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    res = subprocess.run([sys.executable, "-c", _SHARDED], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    values, grad = res.stdout.strip().rsplit(" ", 1)
+    h = np.geomspace(0.002, 2.0, 10)
+    w = np.linspace(0.0, 10.0, 10)
+    local = jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, **KW)
+    np.testing.assert_allclose(eval(values), local, rtol=1e-12)
+    g1 = jax.grad(lambda C: jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2, C=C).sum())(0.08)
+    assert abs(float(grad) / float(g1) - 1) < 1e-10
+
+
+def test_cli_predict(capsys):
+    from jaxpen._cli import main
+
+    rc = main(["predict", "--d", "0.02", "--rho", "14920", "--rho-g", "2500", "--phi", "0.6", "--h", "0.1",
+               "--omega", "5", "--Kv", "0.39", "--Kz0", "7.2", "--C", "0.08"])
+    out = capsys.readouterr().out
+    expect = 1e3 * float(jaxpen.penetration_depth(**GOOD, **KW))
+    assert rc == 0 and f"{expect:.4f} mm" in out and "nu" in out and "delta~" in out
+    rc = main(["predict", "--d", "0.02", "--rho", "14920", "--rho-g", "2500", "--phi", "1.6", "--h", "0.1",
+               "--Kv", "0.39", "--Kz0", "7.2"])
+    assert rc == 2 and "phi (packing fraction)" in capsys.readouterr().err

@@ -1,0 +1,235 @@
+"""CSV loader: validation messages, unit warnings, round trip, configuration ids.
+
+No solver runs here: the loader is numpy only.
+"""
+
+import csv
+import os
+import warnings
+
+import numpy as np
+import pytest
+
+from jaxpen._data import (
+    DataError, Dataset, UnitWarning, configuration_keys, load_csv, write_predictions,
+)
+
+SHIPPED = os.path.join(os.path.dirname(__file__), "..", "data", "spinning_sphere_reconstructed.csv")
+HEADER = "d,rho,rho_g,phi,h,omega,delta"
+ROW = "0.02,14920,2500,0.6,0.1,0,0.05"
+
+
+def write(tmp_path, text, name="data.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def good(tmp_path, rows=(ROW, ROW), header=HEADER):
+    return write(tmp_path, "\n".join([header, *rows]) + "\n")
+
+
+def error(path):
+    with pytest.raises(DataError) as e:
+        load_csv(path)
+    msg = str(e.value)
+    assert str(path) in msg
+    return msg
+
+
+def test_minimal_file_defaults(tmp_path):
+    ds = load_csv(good(tmp_path))
+    assert ds.n == 2 and list(ds.lines) == [2, 3]
+    assert ds.columns["sigma"] is None
+    np.testing.assert_array_equal(ds.columns["g"], [9.81, 9.81])
+    assert list(ds.group) == ["all", "all"] and ds.extra == {}
+    for k in ("d", "rho", "rho_g", "phi", "h", "omega", "delta", "g"):
+        assert ds.columns[k].dtype == np.float64 and ds.columns[k].shape == (2,)
+
+
+def test_header_whitespace_optional_and_extra_columns(tmp_path):
+    p = write(tmp_path, " note , d ,rho,rho_g,phi,h,omega,delta, sigma ,g,group\n"
+                        "a,0.02,14920,2500,0.6,0.1,0,0.05,0.001,9.8,x\n"
+                        "\n"  # blank lines are skipped, line numbers still count them
+                        "b,0.03,7710,2500,0.6,0.2,5,0.06,0.002,9.8,y\n")
+    ds = load_csv(p)
+    assert ds.header[:2] == ["note", "d"] and list(ds.lines) == [2, 4]
+    np.testing.assert_array_equal(ds.columns["sigma"], [0.001, 0.002])
+    np.testing.assert_array_equal(ds.columns["g"], [9.8, 9.8])
+    assert list(ds.group) == ["x", "y"] and ds.extra == {"note": ["a", "b"]}
+    sub = ds.subset(ds.group == "y")
+    assert sub.n == 1 and list(sub.lines) == [4] and sub.extra == {"note": ["b"]}
+    assert sub.columns["omega"][0] == 5.0 and sub.columns["sigma"][0] == 0.002
+
+
+def test_missing_file(tmp_path):
+    msg = error(tmp_path / "nope.csv")
+    assert "cannot read" in msg
+
+
+def test_empty_file(tmp_path):
+    assert "empty file" in error(write(tmp_path, ""))
+
+
+def test_header_without_rows(tmp_path):
+    assert "no data rows" in error(write(tmp_path, HEADER + "\n"))
+
+
+def test_missing_columns_all_listed(tmp_path):
+    msg = error(good(tmp_path, header="d,rho,rho_g,phi,h", rows=["0.02,14920,2500,0.6,0.1"]))
+    assert "line 1" in msg and "'omega'" in msg and "'delta'" in msg
+
+
+def test_duplicate_column(tmp_path):
+    msg = error(good(tmp_path, header=HEADER + ", h", rows=[ROW + ",0.1"]))
+    assert "line 1, column 'h'" in msg and "duplicate" in msg
+
+
+def test_wrong_field_count(tmp_path):
+    msg = error(good(tmp_path, rows=[ROW, ROW + ",7"]))
+    assert "line 3" in msg and "8 fields" in msg
+
+
+def row_with(col, value, header=HEADER, row=ROW):
+    names = header.split(",")
+    vals = row.split(",")
+    vals[names.index(col)] = value
+    return ",".join(vals)
+
+
+@pytest.mark.parametrize(
+    "col, value, expect",
+    [
+        ("phi", "1.3", "1.3 is not in (0, 1)"),
+        ("phi", "0", "0 is not in (0, 1)"),
+        ("d", "0", "0 is not > 0"),
+        ("rho", "-5", "-5 is not > 0"),
+        ("rho_g", "0", "0 is not > 0"),
+        ("h", "-0.1", "-0.1 is not >= 0"),
+        ("delta", "0", "0 is not > 0"),
+        ("d", "abc", "'abc' is not a number"),
+        ("delta", "", "empty value"),
+        ("rho", "nan", "nan is not a finite number"),
+        ("omega", "inf", "inf is not a finite number"),
+    ],
+)
+def test_bad_value_names_line_and_column(tmp_path, col, value, expect):
+    msg = error(good(tmp_path, rows=[ROW, ROW, row_with(col, value)]))
+    assert f"data.csv, line 4, column '{col}': {expect}" in msg
+
+
+@pytest.mark.parametrize(
+    "col, value, expect",
+    [("sigma", "0", "0 is not > 0"), ("sigma", "", "empty value"), ("g", "-9.81", "-9.81 is not > 0"),
+     ("g", "NaN", "NaN is not a finite number")],
+)
+def test_bad_optional_value(tmp_path, col, value, expect):
+    header, row = HEADER + ",sigma,g", ROW + ",0.001,9.81"
+    msg = error(good(tmp_path, header=header, rows=[row_with(col, value, header, row)]))
+    assert f"line 2, column '{col}': {expect}" in msg
+
+
+def test_spin_without_drop_height(tmp_path):
+    ok = row_with("h", "0")  # h = 0, omega = 0 is a sphere laid on the bed: fine
+    assert load_csv(good(tmp_path, rows=[ok])).n == 1
+    msg = error(good(tmp_path, rows=[ok, row_with("omega", "3", row=ok)]))
+    assert "line 3, column 'omega'" in msg and "undefined" in msg
+
+
+def test_empty_group_label(tmp_path):
+    msg = error(good(tmp_path, header=HEADER + ",group", rows=[ROW + ",a", ROW + ", "]))
+    assert "line 3, column 'group'" in msg
+
+
+def test_unknown_spin_law(tmp_path):
+    with pytest.raises(ValueError, match="unknown spin_law"):
+        load_csv(good(tmp_path), spin_law="nope")
+
+
+@pytest.mark.parametrize(
+    "col, value, word",
+    [("d", "20", "millimetres"), ("h", "100", "millimetres"), ("delta", "50", "millimetres"),
+     ("rho", "7.8", "g/cm^3"), ("rho_g", "2.5", "g/cm^3")],
+)
+def test_unit_warning(tmp_path, col, value, word):
+    bad = row_with(col, value)
+    p = good(tmp_path, rows=[ROW, bad, bad])
+    with pytest.warns(UnitWarning) as rec:
+        load_csv(p)
+    msgs = [str(w.message) for w in rec if issubclass(w.category, UnitWarning)]
+    assert len(msgs) == 1  # one per column, at its first offending line
+    assert f"{p}, line 3, column '{col}'" in msgs[0] and word in msgs[0]
+
+
+def test_one_unit_warning_per_column(tmp_path):
+    with pytest.warns(UnitWarning) as rec:
+        load_csv(good(tmp_path, rows=["20,7.8,2500,0.6,100,0,50"]))
+    cols = sorted(str(w.message).split("column ")[1].split(":")[0] for w in rec)
+    assert cols == ["'d'", "'delta'", "'h'", "'rho'"]
+
+
+def test_write_predictions_round_trip(tmp_path):
+    text = ("group,d,rho,rho_g,phi,h,omega,delta,source,comment\n"
+            "a,0.020,14920,2500,0.6,0.1,0,5.0e-2,fig2,\"x, quoted\"\n"
+            "a,0.020,14920,2500,0.6,0.1,2,0.051,fig4,\n"
+            "b,0.03,7710,2500,0.6,0.2,0,0.06,dem,z\n")
+    ds = load_csv(write(tmp_path, text))
+    assert ds.extra == {"source": ["fig2", "fig4", "dem"], "comment": ["x, quoted", "", "z"]}
+    pred = np.array([0.049, 0.05, 0.061])
+    out = tmp_path / "pred.csv"
+    write_predictions(out, ds, pred, ds.columns["delta"] - pred, {"delta_stderr": np.full(3, 1e-4)})
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ds.header + ["delta_pred", "residual", "delta_stderr"]
+    assert len(rows) - 1 == ds.n
+    original = list(csv.reader(text.splitlines()))
+    for got, want in zip(rows[1:], original[1:]):
+        assert got[:len(want)] == want  # values exactly as read, e.g. "0.020", "5.0e-2"
+    np.testing.assert_array_equal([float(r[-3]) for r in rows[1:]], pred)
+    # the written file is itself a valid data set with its extras kept
+    again = load_csv(out)
+    assert again.n == ds.n and list(again.extra) == ["source", "comment", "delta_pred", "residual", "delta_stderr"]
+
+
+def test_write_predictions_checks(tmp_path):
+    ds = load_csv(good(tmp_path))
+    with pytest.raises(ValueError, match="shape"):
+        write_predictions(tmp_path / "o.csv", ds, np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match="already"):
+        write_predictions(tmp_path / "o.csv", ds, np.zeros(2), np.zeros(2), {"delta": np.zeros(2)})
+
+
+def test_write_predictions_hand_built(tmp_path):
+    ds = load_csv(good(tmp_path))
+    bare = Dataset(ds.path, ds.columns, ds.group, ds.extra, ds.header, ds.lines)
+    out = tmp_path / "o.csv"
+    write_predictions(out, bare, np.ones(2), np.zeros(2))
+    back = load_csv(out)
+    np.testing.assert_array_equal(back.columns["d"], ds.columns["d"])
+
+
+def test_configuration_keys(tmp_path):
+    rows = [
+        "a,0.02,14920,2500,0.6,0.1,0,0.05",
+        "a,0.02,14920,2500,0.6,0.1,5,0.051",          # same configuration, other omega
+        "b,0.02,14920,2500,0.6,0.1,0,0.05",           # other group
+        "a,0.02,14920,2500,0.6,0.2,0,0.06",           # other h
+        "a,0.020000000000001,14920,2500,0.6,0.1,0,0.05",  # float noise below 12 digits
+        "a,0.0200001,14920,2500,0.6,0.1,0,0.05",      # a real difference
+    ]
+    ds = load_csv(good(tmp_path, header="group," + HEADER, rows=rows))
+    assert list(configuration_keys(ds)) == [0, 0, 1, 2, 0, 3]
+
+
+def test_shipped_data_loads():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no unit warnings either
+        ds = load_csv(SHIPPED)
+    assert set(ds.group) == {"experiment", "dem"}
+    src = np.array(ds.extra["source"])
+    assert {s: int((src == s).sum()) for s in ("fig2", "fig4", "dem")} == {"fig2": 40, "fig4": 42, "dem": 10}
+    assert ds.columns["sigma"] is not None
+    # every spinning row pairs with an omega = 0 row of its configuration
+    keys = configuration_keys(ds)
+    ref = set(keys[ds.columns["omega"] == 0])
+    assert set(keys) == ref

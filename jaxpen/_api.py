@@ -15,7 +15,7 @@ from ._scaling import scale
 from ._solve import Tolerances, ode_depth_tilde
 from ._spin import get_spin_law, kz_of_nu
 
-CHUNK = 16384  # drops solved together by one vmapped while loop; bounds peak memory
+CHUNK = 1024  # drops per vmapped while loop: bounds memory; larger chunks measured slower (cache)
 
 # (message, benign value used in place of a bad input so no NaN reaches a gradient)
 _CHECKS = (

@@ -14,7 +14,7 @@ q = 1 + e xi, which are computed without cancellation.
 import jax
 import jax.numpy as jnp
 
-_HALLEY_STEPS = 12  # cubic convergence from a <10 % initial guess: 4 suffice, 12 are cheap
+_HALLEY_STEPS = 5  # cubic convergence from the initial guesses: 4 reach full precision (tested), one spare
 
 
 def _f_of_p(p):

@@ -12,18 +12,22 @@ import jax.numpy as jnp
 
 class SpinLaw(NamedTuple):
     """name: as used by `spin_law=`; params: parameter names, in fit order;
-    chi: function (nu, params: dict) -> chi, elementwise and differentiable."""
+    chi: function (nu, params: dict) -> chi, elementwise and differentiable;
+    bounds: function nu_max -> {param: (lo, hi)}, the open interval a fit keeps
+    each parameter in so that |chi| < 1 holds up to nu_max (hi may be inf)."""
 
     name: str
     params: tuple[str, ...]
     chi: Callable
+    bounds: Callable
 
 
 def _linear(nu, p):
     return p["C"] * nu
 
 
-LINEAR = SpinLaw("linear", ("C",), _linear)
+# C > 0 (spin deepens, as measured) and C nu_max < 1 (every drop stops).
+LINEAR = SpinLaw("linear", ("C",), _linear, lambda nu_max: {"C": (0.0, 1.0 / nu_max)})
 
 SPIN_LAWS = {law.name: law for law in (LINEAR,)}
 

@@ -1,0 +1,516 @@
+"""Fitting Kv, Kz(0) (per group) and the spin law's parameters (shared) to data.
+
+Objective (documented in the README): one residual per measured drop,
+
+    omega = 0, or no omega = 0 reference:  r = [log d_pred - log d_meas] / s
+    omega != 0 with a reference:           r = [log(d_pred / d0_pred) - log(d_meas / d0_meas)] / s
+
+where d0 is the omega = 0 depth of the same configuration (d, rho, rho_g, phi, h,
+group): the model's for d0_pred, the geometric mean of the measured omega = 0 rows
+for d0_meas. s is the relative uncertainty (sigma / delta, combined in quadrature
+with the reference's for a ratio), or 1 without a sigma column. loss = sum r^2.
+
+Parameters are fitted as unconstrained theta: log Kv, log Kz0 per group, and each
+spin parameter mapped onto the interval its law allows (a logistic map, or exp for
+a half line), so every iterate is a valid model: no clipping, no NaN.
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import optimistix as optx
+
+from ._api import penetration
+from ._data import Dataset, configuration_keys
+from ._spin import get_spin_law
+
+
+class FitData(NamedTuple):
+    """Arrays of one data set, shaped for the residuals (N drops).
+
+    x: drop inputs of shape (2N,): the N drops, then the same drops at omega = 0.
+    group: (2N,) group index. log_meas, log_ref: (N,) log measured depth and log
+    measured reference depth (0 where none). is_ratio: (N,) bool. weight: (N,) 1/s.
+    lo, hi: bounds of the spin parameters.
+    """
+
+    x: dict
+    group: jnp.ndarray
+    log_meas: jnp.ndarray
+    log_ref: jnp.ndarray
+    is_ratio: jnp.ndarray
+    weight: jnp.ndarray
+    lo: jnp.ndarray
+    hi: jnp.ndarray
+
+
+@dataclass
+class Problem:
+    """A data set prepared for a spin law: the arrays, the labels, the layout of theta."""
+
+    ds: Dataset
+    law: object
+    groups: list
+    data: FitData
+    nu: np.ndarray
+    names: list  # parameter names in theta order, e.g. "Kv[dem]", "C"
+    spin_free: bool  # False when no drop spins: the spin parameters are then not fitted
+
+
+def prepare(ds, spin_law="linear"):
+    """Build the `Problem` for a `Dataset` and a spin law."""
+    law = get_spin_law(spin_law)
+    c = ds.columns
+    groups = sorted(set(ds.group.tolist()))
+    gidx = np.array([groups.index(g) for g in ds.group])
+    spins = c["omega"] != 0
+    nu = np.where(c["h"] > 0, np.abs(c["omega"]) * c["d"] / np.sqrt(2 * c["g"] * np.where(c["h"] > 0, c["h"], 1.0)), 0.0)
+    nu_max = float(nu.max()) if spins.any() else 1.0
+    bounds = law.bounds(nu_max)
+    lo = np.array([bounds[p][0] for p in law.params], float)
+    hi = np.array([bounds[p][1] for p in law.params], float)
+
+    rel = np.ones(ds.n) if c["sigma"] is None else c["sigma"] / c["delta"]
+    log_meas = np.log(c["delta"])
+    keys = configuration_keys(ds)
+    log_ref = np.zeros(ds.n)
+    var_ref = np.zeros(ds.n)
+    is_ratio = np.zeros(ds.n, bool)
+    for k in np.unique(keys[spins]):
+        ref = (keys == k) & ~spins
+        if ref.any():
+            rows = (keys == k) & spins
+            log_ref[rows] = log_meas[ref].mean()
+            var_ref[rows] = (rel[ref] ** 2).mean() / ref.sum()
+            is_ratio[rows] = True
+    s = np.sqrt(rel**2 + np.where(is_ratio, var_ref, 0.0)) if c["sigma"] is not None else np.ones(ds.n)
+
+    x = {k: jnp.asarray(np.concatenate([c[k], c[k]])) for k in ("d", "rho", "rho_g", "phi", "h", "g")}
+    x["omega"] = jnp.asarray(np.concatenate([c["omega"], np.zeros(ds.n)]))
+    data = FitData(x, jnp.asarray(np.concatenate([gidx, gidx])), jnp.asarray(log_meas), jnp.asarray(log_ref),
+                   jnp.asarray(is_ratio), jnp.asarray(1.0 / s), jnp.asarray(lo), jnp.asarray(hi))
+    names = [f"Kv[{g}]" for g in groups] + [f"Kz0[{g}]" for g in groups] + list(law.params)
+    return Problem(ds, law, groups, data, nu, names, bool(spins.any()))
+
+
+# ---- parameter maps -------------------------------------------------------------
+
+def _to_natural(theta, n_groups, lo, hi):
+    """theta -> (Kv[G], Kz0[G], spin[P]) with Kv, Kz0 > 0 and lo < spin < hi."""
+    Kv = jnp.exp(theta[:n_groups])
+    Kz0 = jnp.exp(theta[n_groups:2 * n_groups])
+    t = theta[2 * n_groups:]
+    finite = jnp.isfinite(hi)
+    spin = jnp.where(finite, lo + jnp.where(finite, hi - lo, 1.0) * jax.nn.sigmoid(t), lo + jnp.exp(t))
+    return Kv, Kz0, spin
+
+
+def _to_theta(Kv, Kz0, spin, lo, hi):
+    lo, hi, spin = (np.asarray(a, float) for a in (lo, hi, spin))
+    finite = np.isfinite(hi)
+    frac = (spin - lo) / np.where(finite, hi - lo, 1.0)
+    t = np.where(finite, np.log(frac) - np.log1p(-frac), np.log(np.maximum(spin - lo, 1e-300)))
+    return np.concatenate([np.log(Kv), np.log(Kz0), t])
+
+
+def natural_values(problem, theta):
+    """Flat natural parameter values in `problem.names` order."""
+    Kv, Kz0, spin = _to_natural(jnp.asarray(theta), len(problem.groups), problem.data.lo, problem.data.hi)
+    return np.concatenate([np.asarray(Kv), np.asarray(Kz0), np.asarray(spin)])
+
+
+# ---- residuals --------------------------------------------------------------------
+
+def _residuals_natural(Kv, Kz0, spin, data, law):
+    """Weighted residuals (N,), solver status (2N,) and model depths [m] (2N,)."""
+    kw = {p: spin[i] for i, p in enumerate(law.params)}
+    x = data.x
+    out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
+                      Kv=Kv[data.group], Kz0=Kz0[data.group], spin_law=law, check=False, **kw)
+    n = data.log_meas.shape[0]
+    lp = jnp.log(out.depth)
+    r = jnp.where(data.is_ratio, lp[:n] - lp[n:] - (data.log_meas - data.log_ref), lp[:n] - data.log_meas)
+    return r * data.weight, out.status, out.depth
+
+
+# ---- optimisation -----------------------------------------------------------------
+
+@dataclass
+class Fit:
+    """Result of `fit_joint` / `fit_stepwise`.
+
+    names, values, stderr: flat parameters (natural units: Kv, Kz0 dimensionless,
+    spin parameters as their law defines them) and standard errors; cov, corr: their
+    covariance and correlation matrices (Gauss-Newton, scaled by the residual
+    variance). loss: sum of squared weighted residuals; residuals: (N,) weighted;
+    predicted: (N,) model depth [m]. iterations: optax L-BFGS steps and
+    Levenberg-Marquardt polish steps. grad_norm: |d loss / d theta| at the end.
+    """
+
+    method: str
+    spin_law: str
+    groups: list
+    names: list
+    values: np.ndarray
+    stderr: np.ndarray
+    cov: np.ndarray
+    corr: np.ndarray
+    loss: float
+    n_points: int
+    n_params: int
+    converged: bool
+    iterations: dict
+    grad_norm: float
+    reduced_chi2: float
+    aic: float
+    bic: float
+    residuals: np.ndarray
+    predicted: np.ndarray
+    weighted: bool
+    warnings: list = field(default_factory=list)
+    excluded: list = field(default_factory=list)  # (file line, reason)
+    extra: dict = field(default_factory=dict)
+
+    def value(self, name):
+        return float(self.values[self.names.index(name)])
+
+    def to_json(self):
+        """The fit.json layout of the README."""
+        def pick(n):
+            se = float(self.stderr[self.names.index(n)])
+            return {"value": self.value(n), "stderr": se if math.isfinite(se) else None}  # None: fixed or undetermined
+
+        out = {
+            "method": self.method,
+            "spin_law": self.spin_law,
+            "groups": {g: {"Kv": pick(f"Kv[{g}]"), "Kz0": pick(f"Kz0[{g}]")} for g in self.groups},
+            "shared": {n: pick(n) for n in self.names[2 * len(self.groups):]},
+            "loss": self.loss if math.isfinite(self.loss) else None,
+            "n_points": self.n_points,
+            "converged": self.converged,
+            "iterations": sum(self.iterations.values()),
+            "iterations_by_stage": self.iterations,
+            "grad_norm": self.grad_norm,
+            "reduced_chi2": self.reduced_chi2,
+            "aic": self.aic,
+            "bic": self.bic,
+            "parameters": self.names,
+            "correlation": np.asarray(self.corr).tolist(),
+            "warnings": self.warnings,
+            "excluded": [{"line": int(l), "reason": r} for l, r in self.excluded],
+        }
+        return out
+
+
+@partial(jax.jit, static_argnames=("law", "G"))
+def _kernel(theta, data, rows, law, G):
+    """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
+    through the ODE solve, the model depths [m] (2N,) and the solver status (2N,).
+    Every stage of a fit calls this one compiled function."""
+
+    def res(t):
+        Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
+        r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law)
+        return r * rows, (status, depth)
+
+    J, (status, depth) = jax.jacfwd(res, has_aux=True)(theta)
+    return res(theta)[0], J, depth, status
+
+
+class _Evaluator:
+    """Host-side view of `_kernel` for one (problem, rows, free) triple: loss,
+    gradient and Jacobian restricted to the free parameters, cached per theta."""
+
+    def __init__(self, problem, rows, free):
+        self.args = (problem.data, jnp.asarray(rows, float))
+        self.static = dict(law=problem.law, G=len(problem.groups))
+        self.free = np.asarray(free)
+        self.calls = 0
+        self._key = None
+
+    def __call__(self, theta):
+        key = np.asarray(theta).tobytes()
+        if key != self._key:
+            r, J, depth, status = self._kernel(theta)
+            self._key, self.r, self.J, self.depth, self.status = key, r, J, depth, status
+        return self
+
+    def _kernel(self, theta):
+        self.calls += 1
+        out = _kernel(jnp.asarray(theta), *self.args, **self.static)
+        r, J, depth, status = (np.asarray(a) for a in out)
+        return r, J[:, self.free], depth, status
+
+    def loss(self, theta):
+        r = self(theta).r
+        return float(r @ r) if np.all(np.isfinite(r)) else math.inf
+
+    def grad(self, theta):
+        e = self(theta)
+        return 2.0 * e.J.T @ e.r
+
+
+def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
+    """optax's L-BFGS direction (scale_by_lbfgs, memory 10) with a backtracking
+    Armijo line search on the host. The line search reuses the one compiled kernel
+    instead of tracing the solver again inside optax's zoom search, which would
+    triple the compile time. Stops when the loss falls by less than ftol
+    (relative) in a step. Returns (theta, iterations)."""
+    free = ev.free
+    theta = np.array(theta0, float)
+    opt = optax.scale_by_lbfgs()
+    x = jnp.asarray(theta[free])
+    state = opt.init(x)
+    update = jax.jit(opt.update)
+    f, last = ev.loss(theta), time.monotonic()
+    it = 0
+    for it in range(1, max_iter + 1):
+        g = ev.grad(theta)
+        direction, state = update(jnp.asarray(g), state, x)
+        direction = -np.asarray(direction)
+        slope = float(g @ direction)
+        if slope >= 0:  # not a descent direction (stale curvature): steepest descent
+            direction, slope = -g, -float(g @ g)
+        step = 1.0
+        while True:
+            trial = theta.copy()
+            trial[free] += step * direction
+            f_new = ev.loss(trial)
+            if f_new <= f + 1e-4 * step * slope or step < 1e-12:
+                break
+            step *= 0.5
+        theta, x = trial, jnp.asarray(trial[free])
+        done = f - f_new <= ftol * max(f, 1e-300)
+        f = f_new
+        if progress and time.monotonic() - last > 1.0:
+            print(f"  L-BFGS iteration {it}: loss {f:.6g}", flush=True)
+            last = time.monotonic()
+        if done:
+            break
+    return theta, it
+
+
+def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12):
+    """Levenberg-Marquardt on the forward-mode Jacobian (Marquardt's diagonal
+    scaling). Returns (theta, iterations, converged)."""
+    free = ev.free
+    theta = np.array(theta0, float)
+    lam = 1e-3
+    for it in range(1, max_iter + 1):
+        e = ev(theta)
+        r, J = e.r, e.J
+        f = float(r @ r)
+        A, g = J.T @ J, J.T @ r
+        D = np.diag(np.maximum(np.diag(A), 1e-300))
+        while True:
+            delta = np.linalg.solve(A + lam * D, -g)
+            trial = theta.copy()
+            trial[free] += delta
+            if ev.loss(trial) < f or lam > 1e16:
+                break
+            lam *= 4.0
+        small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
+        if ev.loss(trial) < f:
+            theta, lam = trial, max(lam / 4.0, 1e-12)
+        if small or lam > 1e16:
+            return theta, it, True
+    return theta, max_iter, False
+
+
+def _minimize(problem, theta0, rows, free, *, progress=False):
+    """Minimise sum r^2 over the free entries of theta: optax L-BFGS from theta0,
+    then a Levenberg-Marquardt polish. Returns (theta, iterations by stage,
+    |grad| at the end, converged, evaluator at the optimum)."""
+    ev = _Evaluator(problem, rows, free)
+    theta, n_lbfgs = _lbfgs(ev, theta0, progress=progress)
+    theta, n_lm, ok = _levenberg_marquardt(ev, theta)
+    gnorm = float(np.linalg.norm(ev.grad(theta)))
+    # Converged: LM's step fell below xtol and the gradient vanishes (relative to
+    # the loss); a flat, undetermined direction fails the second test.
+    ok = ok and gnorm <= 1e-6 * (1.0 + ev.loss(theta))
+    its = {"lbfgs": n_lbfgs, "levenberg_marquardt": n_lm, "kernel_calls": ev.calls}
+    return theta, its, gnorm, ok, ev(theta)
+
+
+def _statistics(problem, ev, theta):
+    """Covariance in natural parameters from the Jacobian at the optimum
+    (Gauss-Newton, scaled by the residual variance) and the fit statistics."""
+    e = ev(theta)
+    free, G = ev.free, len(problem.groups)
+    dnat = np.asarray(jax.jacfwd(lambda t: jnp.concatenate(_to_natural(t, G, problem.data.lo, problem.data.hi)))(
+        jnp.asarray(theta)))
+    dnat = np.diag(dnat)[free]  # the map theta -> natural is elementwise
+    rows = np.asarray(ev.args[1]) > 0
+    n, k = int(rows.sum()), int(free.sum())
+    rss = float(e.r @ e.r)
+    dof = max(n - k, 1)
+    notes = []
+    JTJ = e.J.T @ e.J
+    cond = np.linalg.cond(JTJ) if k else 1.0
+    if not np.isfinite(cond) or cond > 1e12:
+        notes.append(f"the covariance is singular or ill-conditioned (cond(J^T J) = {cond:.2e}): "
+                     "some parameters are not determined by these data and their standard errors are not reliable")
+    cov = np.full((len(theta), len(theta)), np.nan)
+    cov[np.ix_(free, free)] = dnat[:, None] * (np.linalg.pinv(JTJ) * rss / dof) * dnat[None, :]
+    se = np.sqrt(np.diag(cov))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    stats = dict(loss=rss, n_points=n, n_params=k, reduced_chi2=rss / dof, residuals=e.r)
+    stats.update(_information(rss, n, k, problem.ds.columns["sigma"] is not None))
+    return cov, se, corr, stats, notes
+
+
+def _information(loss, n, k, weighted):
+    """AIC and BIC from the Gaussian log-likelihood (up to a constant): with sigma
+    given, -2 log L = chi^2; without, sigma is estimated and -2 log L = n log(RSS/n)."""
+    m2ll = loss if weighted else n * math.log(max(loss, 1e-300) / n)
+    return {"aic": m2ll + 2 * k, "bic": m2ll + k * math.log(n)}
+
+
+def _bound_notes(problem, theta, free):
+    G = len(problem.groups)
+    notes = []
+    for i, name in enumerate(problem.law.params):
+        j = 2 * G + i
+        if free[j] and np.isfinite(float(problem.data.hi[i])) and abs(theta[j]) > 10:
+            lo, hi = float(problem.data.lo[i]), float(problem.data.hi[i])
+            notes.append(f"{name} = {natural_values(problem, theta)[j]:.4g} sits at the edge of its allowed range "
+                         f"({lo:.4g}, {hi:.4g}) (linear law: C nu < 1 for every drop); the law cannot follow "
+                         "the data there and the standard error of a parameter at a bound is not meaningful")
+    return notes
+
+
+def default_start(problem):
+    """Generic starting values, far from typical answers: Kv = 1, Kz0 = 10 in every
+    group, spin parameters in the middle of their range (or 0.1 on a half line)."""
+    G = len(problem.groups)
+    lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)
+    mid = np.where(np.isfinite(hi), 0.5 * (lo + np.where(np.isfinite(hi), hi, 0.0)), lo + 0.1)
+    return np.ones(G), np.full(G, 10.0), mid
+
+
+def _theta_start(problem, start, fixed):
+    Kv0, Kz00, spin0 = (np.array(a, float) for a in (start if start is not None else default_start(problem)))
+    G = len(problem.groups)
+    values = np.concatenate([Kv0, Kz00, spin0])
+    free = np.ones(values.shape, bool)
+    for name, v in (fixed or {}).items():
+        if name not in problem.names:
+            raise ValueError(f"cannot fix {name!r}: the parameters are {problem.names}")
+        j = problem.names.index(name)
+        values[j], free[j] = float(v), False
+    if not problem.spin_free:
+        free[2 * G:] = False
+    theta0 = _to_theta(values[:G], values[G:2 * G], values[2 * G:], problem.data.lo, problem.data.hi)
+    if not np.all(np.isfinite(theta0)):
+        raise ValueError(f"starting or fixed values outside the allowed ranges: {dict(zip(problem.names, values))}")
+    return theta0, free
+
+
+def fit_joint(problem, start=None, *, fixed=None, progress=False):
+    """Fit every free parameter to every residual at once (see module docstring).
+
+    start: optional (Kv[G], Kz0[G], spin[P]) natural starting values (default
+    `default_start`). fixed: {parameter name: value} held constant, e.g.
+    {"Kv[dem]": 0.68}. Returns a `Fit`.
+    """
+    theta0, free = _theta_start(problem, start, fixed)
+    rows = np.ones(problem.ds.n)
+    theta, its, gnorm, ok, ev = _minimize(problem, theta0, rows, free, progress=progress)
+    cov, se, corr, stats, notes = _statistics(problem, ev, theta)
+    if fixed:
+        notes.insert(0, "fixed (not fitted): " + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()))
+    return Fit(method="joint", spin_law=problem.law.name, groups=problem.groups, names=problem.names,
+               values=natural_values(problem, theta), stderr=se, cov=cov, corr=corr, converged=ok,
+               iterations=its, grad_norm=gnorm, predicted=ev.depth[: problem.ds.n],
+               weighted=problem.ds.columns["sigma"] is not None,
+               warnings=notes + _bound_notes(problem, theta, free), **stats)
+
+
+@jax.jit
+def _chi_for_depth(target, Kv, Kz0, x):
+    """chi such that the ODE depth with Kz = Kz0 (1 - chi) equals target [m] (N,),
+    by bisection on log(Kz / Kz0) in [-14, 7] (depth falls monotonically with Kz).
+    Also returns whether the root lies inside the bracket."""
+
+    def depth(logk):
+        return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], 0.0, g=x["g"], Kv=Kv,
+                           Kz0=Kz0 * jnp.exp(logk), C=0.0, check=False).depth
+
+    def body(_, b):
+        lo, hi = b
+        mid = 0.5 * (lo + hi)
+        deeper = depth(mid) > target
+        return jnp.where(deeper, mid, lo), jnp.where(deeper, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, 60, body, (jnp.full_like(target, -14.0), jnp.full_like(target, 7.0)))
+    logk = 0.5 * (lo + hi)
+    return 1.0 - jnp.exp(logk), (logk > -13.9) & (logk < 6.9)
+
+
+def fit_stepwise(problem, *, fixed=None, progress=False):
+    """The paper's procedure, for the linear law: (1) Kv, Kz0 per group on the
+    omega = 0 drops; (2) chi for each spinning drop by a root solve of the ODE
+    depth; (3) C by least squares of chi = C nu through the origin. The result is
+    evaluated on the joint objective, so its loss compares with `fit_joint`'s."""
+    if problem.law.name != "linear":
+        raise ValueError("the stepwise procedure is the paper's, for the linear spin law only")
+    G, n = len(problem.groups), problem.ds.n
+    c = problem.ds.columns
+    still = c["omega"] == 0
+    theta0, free = _theta_start(problem, None, fixed)
+    free[2 * G:] = False
+    theta, its, gnorm, ok, ev1 = _minimize(problem, theta0, still.astype(float), free, progress=progress)
+    _, se1, _, _, _ = _statistics(problem, ev1, theta)
+    values = natural_values(problem, theta)
+    Kv, Kz0 = values[:G], values[G:2 * G]
+
+    # Step 2. Target: the measured ratio times the model's reference depth where a
+    # ratio exists (as in the objective), else the measured depth.
+    spin = ~still
+    gidx = np.asarray(problem.data.group)[:n]
+    depth0 = ev1.depth[n:]
+    ratio = np.asarray(problem.data.is_ratio)
+    target = np.where(ratio, depth0 * np.exp(np.asarray(problem.data.log_meas - problem.data.log_ref)), c["delta"])
+    x = {k: v[:n] for k, v in problem.data.x.items()}
+    chi, inside = (np.asarray(a) for a in _chi_for_depth(jnp.asarray(target), jnp.asarray(Kv[gidx]),
+                                                         jnp.asarray(Kz0[gidx]), x))
+    use = spin & inside
+    excluded = [(int(problem.ds.lines[i]), "stepwise step 2: no chi in range reproduces this depth")
+                for i in np.where(spin & ~inside)[0]]
+    # Step 3.
+    nu = problem.nu
+    C = float(np.sum(chi[use] * nu[use]) / np.sum(nu[use] ** 2)) if use.any() else 0.0
+    dof = max(int(use.sum()) - 1, 1)
+    se_C = math.sqrt(np.sum((chi[use] - C * nu[use]) ** 2) / dof / np.sum(nu[use] ** 2)) if use.any() else math.nan
+    values = np.concatenate([Kv, Kz0, [C]])
+    se = np.concatenate([se1[:2 * G], [se_C]])
+
+    notes = []
+    k = int(free.sum()) + 1
+    hi = float(problem.data.hi[0])
+    if C < hi:
+        ev = _Evaluator(problem, np.ones(n), np.ones(len(values), bool))
+        e = ev(_to_theta(Kv, Kz0, [C], problem.data.lo, problem.data.hi))
+        r, loss, predicted = e.r, float(e.r @ e.r), e.depth[:n]
+    else:
+        r = predicted = np.full(n, np.nan)
+        loss = math.inf
+        notes.append(f"the stepwise C = {C:.4g} gives C nu >= 1 (no stopping point) for the largest nu = "
+                     f"{1 / hi:.4g}: its joint loss is infinite")
+    cov = np.diag(se**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    return Fit(method="stepwise", spin_law="linear", groups=problem.groups, names=problem.names, values=values,
+               stderr=se, cov=cov, corr=corr, loss=loss, n_points=n, n_params=k, converged=ok, iterations=its,
+               grad_norm=gnorm, reduced_chi2=loss / max(n - k, 1), residuals=r, predicted=predicted,
+               weighted=c["sigma"] is not None, warnings=notes, excluded=excluded,
+               extra={"nu": nu[use], "chi": chi[use], "chi_group": gidx[use]},
+               **_information(loss, n, k, c["sigma"] is not None))

@@ -1,8 +1,16 @@
-"""Command line: `jaxpen predict`, `jaxpen fit`."""
+"""Command line: `jaxpen fit`, `jaxpen predict`."""
 
 import argparse
 import os
 import sys
+import time
+from pathlib import Path
+
+SHIPPED = Path(__file__).resolve().parent.parent / "data" / "spinning_sphere_reconstructed.csv"
+# The shipped DEM group has one drop height: its omega = 0 depth fixes one
+# combination of Kv and Kz0 only, so Kv is held at the DEM calibration the paper
+# quotes (Carvalho et al. 2023, Fig. 5 caption) and Kz0 is fitted.
+SHIPPED_FIXED = {"Kv[dem]": 0.68}
 
 
 def _use_compilation_cache():
@@ -30,23 +38,123 @@ def _predict_one(a):
         print(f"stop time         = {1e3 * float(out.t_stop):.4f} ms")
 
 
+def _parse_fixed(items):
+    fixed = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        try:
+            fixed[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--fix expects NAME=VALUE, e.g. 'Kv[dem]=0.68', got {item!r}") from None
+        if not sep:
+            raise ValueError(f"--fix expects NAME=VALUE, got {item!r}")
+    return fixed
+
+
+def _fit(a):
+    from . import _fit, _report
+    from ._data import load_csv, write_predictions
+
+    t0 = time.monotonic()
+    path = a.csv or SHIPPED
+    if a.csv is None and not SHIPPED.exists():
+        raise ValueError(f"the shipped data set {SHIPPED} is not there (install from a clone: pip install -e .)")
+    fixed = _parse_fixed(a.fix) if a.fix is not None else (SHIPPED_FIXED if a.csv is None else {})
+    ds = load_csv(path, spin_law=a.spin_law)
+    problem = _fit.prepare(ds, a.spin_law)
+    print(f"fitting {ds.n} drops from {path} ...", flush=True)
+    joint = _fit.fit_joint(problem, fixed=fixed, progress=True)
+    t_joint = time.monotonic()
+    stepwise = _fit.fit_stepwise(problem, fixed=fixed) if problem.law.name == "linear" and problem.spin_free else None
+    t_fits = time.monotonic()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    _report.write_fit_json(out / "fit.json", joint, stepwise, fixed=fixed)
+    write_predictions(out / "predictions.csv", ds, joint.predicted, ds.columns["delta"] - joint.predicted,
+                      {"weighted_residual": joint.residuals})
+    figures = []
+    if not a.no_figures:
+        from ._plots import make_figures
+
+        figures = make_figures(problem, joint, stepwise, out)
+    timing = {"joint fit": t_joint - t0, "stepwise fit": t_fits - t_joint, "outputs": time.monotonic() - t_fits}
+    text = _report.report(problem, joint, stepwise, fixed=fixed, timing=timing)
+    (out / "report.txt").write_text(text + "\n")
+    print(text)
+    print(f"\nwrote {out / 'fit.json'}, {out / 'predictions.csv'}, {out / 'report.txt'}"
+          + "".join(f", {Path(f).name}" for f in figures))
+
+
+def _predict_csv(a):
+    import numpy as np
+
+    import jaxpen
+
+    from ._data import DataError, load_csv, write_predictions
+    from ._report import read_fit_json
+
+    law, groups, shared = read_fit_json(a.params)
+    ds = load_csv(a.csv, spin_law=law, measured=False)
+    labels = ds.group if "group" in ds.header else np.full(ds.n, next(iter(groups)) if len(groups) == 1 else "all")
+    for i, g in enumerate(labels):
+        if g not in groups:
+            raise DataError(f"{a.csv}, line {ds.lines[i]}, column 'group': {g!r} is not a group of {a.params} "
+                            f"({', '.join(groups)})")
+    c = ds.columns
+    Kv = np.array([groups[g][0] for g in labels])
+    Kz0 = np.array([groups[g][1] for g in labels])
+    out = jaxpen.penetration(c["d"], c["rho"], c["rho_g"], c["phi"], c["h"], c["omega"], g=c["g"], Kv=Kv, Kz0=Kz0,
+                             spin_law=law, check=False, **shared)
+    status = np.asarray(out.status)
+    if status.any():
+        i = int(np.argmax(status > 0))
+        raise DataError(f"{a.csv}, line {ds.lines[i]}: {jaxpen.MESSAGES[status[i] - 1]} "
+                        f"({int((status > 0).sum())} rows cannot be predicted)")
+    pred = np.asarray(out.depth)
+    resid = c["delta"] - pred if c["delta"] is not None else np.full(ds.n, np.nan)
+    target = a.out or str(Path(a.csv).with_suffix("")) + "_predictions.csv"
+    write_predictions(target, ds, pred, resid)
+    print(f"predicted {ds.n} drops with {a.params} ({law} spin law); wrote {target}")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="jaxpen", description="Penetration of (spinning) spheres into granular beds.")
     sub = p.add_subparsers(dest="cmd", required=True)
-    pr = sub.add_parser("predict", help="depth of one drop given by flags (SI units)")
+    fi = sub.add_parser("fit", help="fit Kv, Kz0 (per group) and the spin law to a CSV data set")
+    fi.add_argument("csv", nargs="?", help="data file (default: the shipped reconstructed data set)")
+    fi.add_argument("--out", default="out", help="output folder (default: out)")
+    fi.add_argument("--spin-law", default="linear", help="spin law chi(nu) (default: linear)")
+    fi.add_argument("--fix", action="append", metavar="NAME=VALUE",
+                    help="hold a parameter fixed, e.g. --fix 'Kv[dem]=0.68' (repeatable; for the shipped "
+                         "data the default is Kv[dem]=0.68)")
+    fi.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    pr = sub.add_parser("predict", help="depth of one drop given by flags (SI units), or of every row of a CSV")
+    pr.add_argument("csv", nargs="?", help="CSV of drops to predict (needs --params)")
+    pr.add_argument("--params", help="fit.json from `jaxpen fit`")
+    pr.add_argument("--out", help="output CSV (default: <csv>_predictions.csv)")
     for name, unit in [("d", "sphere diameter, m"), ("rho", "sphere density, kg/m^3"),
                        ("rho-g", "grain density, kg/m^3"), ("phi", "packing fraction"),
                        ("h", "drop height, m"), ("omega", "spin, rad/s")]:
-        pr.add_argument(f"--{name}", type=float, required=name != "omega", default=0.0, help=unit)
-    pr.add_argument("--Kv", type=float, required=True)
-    pr.add_argument("--Kz0", type=float, required=True)
+        pr.add_argument(f"--{name}", type=float, default=0.0 if name == "omega" else None, help=unit)
+    pr.add_argument("--Kv", type=float)
+    pr.add_argument("--Kz0", type=float)
     pr.add_argument("--C", type=float, default=0.0, help="linear spin law chi = C nu (default 0)")
     pr.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
     pr.add_argument("--method", choices=["ode", "exact"], default="ode")
     a = p.parse_args(argv)
+    if a.cmd == "predict":
+        if a.csv is not None and a.params is None:
+            p.error("predict CSV needs --params fit.json")
+        needed = ["d", "rho", "rho_g", "phi", "h", "Kv", "Kz0"]
+        if a.csv is None and any(getattr(a, k) is None for k in needed):
+            p.error("predict needs a CSV with --params, or the flags --d --rho --rho-g --phi --h --Kv --Kz0")
     _use_compilation_cache()
     try:
-        if a.cmd == "predict":
+        if a.cmd == "fit":
+            _fit(a)
+        elif a.csv is not None:
+            _predict_csv(a)
+        else:
             _predict_one(a)
     except ValueError as e:
         print(f"jaxpen {a.cmd}: error: {e}", file=sys.stderr)

@@ -151,7 +151,7 @@ def _read_rows(path):
     return header, rows
 
 
-def _check_header(path, header):
+def _check_header(path, header, required=REQUIRED):
     header = [name.strip() for name in header]
     if not any(header):
         raise DataError(f"{_where(path, 1)}: empty header row")
@@ -160,16 +160,16 @@ def _check_header(path, header):
             raise DataError(f"{_where(path, 1)}: column {i + 1} has no name")
         if name in header[:i]:
             raise DataError(f"{_where(path, 1, name)}: duplicate column name")
-    missing = [c for c in REQUIRED if c not in header]
+    missing = [c for c in required if c not in header]
     if missing:
         raise DataError(
             f"{_where(path, 1)}: missing required column(s) {', '.join(map(repr, missing))}"
-            f" (required: {', '.join(REQUIRED)})"
+            f" (required: {', '.join(required)})"
         )
     return header
 
 
-def load_csv(path, *, spin_law="linear"):
+def load_csv(path, *, spin_law="linear", measured=True):
     """Load and validate a drop data set; returns a `Dataset`.
 
     Raises `DataError` (file, line, column in the message) for a missing or
@@ -180,6 +180,9 @@ def load_csv(path, *, spin_law="linear"):
     sqrt(2 g h) undefined, so no spin law applies). Warns `UnitWarning` once per
     column for values that look like mm (d, delta > 1 m; h > 20 m) or g/cm^3
     (rho, rho_g < 100 kg/m^3).
+
+    measured: if False (for prediction), the ``delta`` column is optional; its
+    entry in ``columns`` is then None when absent.
 
     spin_law: the law the data will be fitted with, a name or `SpinLaw`; only its
     existence is checked here. Whether |chi(nu)| < 1 holds depends on the law's
@@ -193,7 +196,7 @@ def load_csv(path, *, spin_law="linear"):
             raise ValueError(f"unknown spin_law {spin_law!r}; choose one of {sorted(SPIN_LAWS)}")
 
     header, rows = _read_rows(path)
-    header = _check_header(path, header)
+    header = _check_header(path, header, REQUIRED if measured else tuple(c for c in REQUIRED if c != "delta"))
     if not rows:
         raise DataError(f"{_where(path)}: header but no data rows")
 
@@ -225,7 +228,10 @@ def load_csv(path, *, spin_law="linear"):
     columns = {c: np.asarray(values[c], dtype=np.float64) for c in numeric}
     columns.setdefault("g", np.full(len(lines), DEFAULT_G))
     columns.setdefault("sigma", None)
+    columns.setdefault("delta", None)
     for c, (looks_wrong, hint) in _UNIT_HINTS.items():
+        if columns[c] is None:
+            continue
         bad = np.flatnonzero(looks_wrong(columns[c]))
         if bad.size:
             i = bad[0]

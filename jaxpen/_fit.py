@@ -218,10 +218,10 @@ def _kernel(theta, data, rows, law, G):
     def res(t):
         Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
         r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law)
-        return r * rows, (status, depth)
+        return r * rows, (r * rows, status, depth)  # aux: primal values, no second trace
 
-    J, (status, depth) = jax.jacfwd(res, has_aux=True)(theta)
-    return res(theta)[0], J, depth, status
+    J, (r, status, depth) = jax.jacfwd(res, has_aux=True)(theta)
+    return r, J, depth, status
 
 
 class _Evaluator:

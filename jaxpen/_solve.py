@@ -43,9 +43,11 @@ def _t_end(Kv, Kz):
     return 2.0 * jnp.pi / jnp.sqrt(Kz) + 4.0 * jnp.sqrt(Kv) / Kz + 1.0
 
 
-def _diffeqsolve(v0, Kv, Kz, tol, saveat):
+def _diffeqsolve(v0, Kv, Kz, tol, saveat, t1=None):
+    """Solve from impact; with t1=None, up to the stop event (v = 0, down-crossing,
+    Newton root find), else without event up to the given time."""
     ctrl = diffrax.PIDController(rtol=tol.rtol, atol=tol.atol)
-    event = diffrax.Event(
+    event = None if t1 is not None else diffrax.Event(
         _stop_velocity,
         root_finder=optx.Newton(rtol=tol.rtol * 1e-2, atol=tol.atol * 1e-2),
         direction=False,
@@ -54,7 +56,7 @@ def _diffeqsolve(v0, Kv, Kz, tol, saveat):
         diffrax.ODETerm(_rhs),
         diffrax.Tsit5(),
         t0=0.0,
-        t1=_t_end(Kv, Kz),
+        t1=_t_end(Kv, Kz) if t1 is None else t1,
         dt0=None,
         y0=jnp.stack([jnp.zeros_like(v0), v0]),
         args=(Kv, Kz),
@@ -92,19 +94,23 @@ def ode_depth_tilde(u0, Kv, Kz, *, tol=Tolerances()):
 
 @ode_depth_tilde.def_jvp
 def _ode_depth_jvp(primals, tangents, *, tol=Tolerances()):
-    # The Jacobian is built by forward mode through the solve and applied as a
+    # The Jacobian is built by forward mode through a solve and applied as a
     # linear map, so reverse mode (jax.grad) transposes that map instead of the
     # solver's while loop: grad and jacfwd both cost one forward sensitivity solve.
     u0, Kv, Kz = primals
     du0, dKv, dKz = (jnp.zeros_like(p) if t is None else t for p, t in zip(primals, tangents))
     v0 = jnp.sqrt(u0)
 
-    def depth(a, b, c):
-        out = _solve_v0(a, b, c, tol)
-        return out[0], out
+    out = _solve_v0(v0, Kv, Kz, tol)
+    z, t_stop = out[0], jax.lax.stop_gradient(out[1])
 
-    (j_v0, j_Kv, j_Kz), out = jax.jacfwd(depth, argnums=(0, 1, 2), has_aux=True)(v0, Kv, Kz)
-    z = out[0]
+    # Since v = 0 at the stop, d delta/dp = dz(t_stop)/dp at fixed t_stop: the
+    # sensitivities come from a second solve to t_stop without the event, so no
+    # root-finder derivative (with its runtime checks) enters the Jacobian.
+    def depth_at_stop(a, b, c):
+        return _diffeqsolve(a, b, c, tol, diffrax.SaveAt(t1=True), t1=t_stop).ys[0, 0]
+
+    j_v0, j_Kv, j_Kz = jax.jacfwd(depth_at_stop, argnums=(0, 1, 2))(v0, Kv, Kz)
     # d delta/d u0 = (d delta/d v0) / (2 v0) is 0/0 at u0 = 0 (sphere laid on the
     # surface). There the limit follows from u(z) = v^2 obeying the linear ODE
     # du/dz = 2 (1 - Kv u - Kz z): d u(delta)/d u0 = exp(-2 Kv delta), divided by

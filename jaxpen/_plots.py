@@ -1,0 +1,463 @@
+"""Figures of a fit: the paper's Figs. 3-6 redrawn for a data set, plus residuals.
+
+`make_figures(problem, joint, stepwise, outdir)` writes five PNGs (dpi 200):
+
+    fig3_depth_vs_total_distance.png   delta~0 against H~0 = h~ + delta~0 (omega = 0), log-log
+    fig4_ratio_vs_nu.png               delta / delta0 against nu (spinning drops with a reference)
+    fig5_kz_reduction_vs_nu.png        chi = (Kz(0) - Kz(nu)) / Kz(0) against nu
+    fig6_surface.png                   model delta~(H~0, nu) beside A H~0^alpha (1 + B nu)
+    residuals.png                      weighted residuals of the joint fit against nu and H~0
+
+Every model curve of every figure comes from ONE `jaxpen.penetration(..., method="ode")`
+call on a flat batch (padded to a multiple of the solver's chunk size), because JAX
+compiles a solver per array shape. Points the solver flags (status != 0, e.g. a spin
+law with |chi| >= 1 and so no stopping point) are not drawn.
+"""
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm, TwoSlopeNorm  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+
+from ._api import CHUNK, penetration  # noqa: E402
+from ._data import configuration_keys  # noqa: E402
+
+DPI = 200
+# The paper's reported scaling laws (for reference lines and Fig. 6).
+PAPER_A, PAPER_ALPHA, PAPER_B = 0.49, 0.4, 0.08
+
+_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<")
+
+_STYLE = {
+    "font.size": 9,
+    "axes.labelsize": 10,
+    "axes.titlesize": 10,
+    "legend.fontsize": 8,
+    "xtick.labelsize": 8.5,
+    "ytick.labelsize": 8.5,
+    "axes.grid": True,
+    "grid.alpha": 0.25,
+    "grid.linewidth": 0.5,
+    "lines.linewidth": 1.4,
+    "savefig.dpi": DPI,
+}
+
+FILES = (
+    "fig3_depth_vs_total_distance.png",
+    "fig4_ratio_vs_nu.png",
+    "fig5_kz_reduction_vs_nu.png",
+    "fig6_surface.png",
+    "residuals.png",
+)
+
+
+def _color(i):
+    return _COLORS[i % len(_COLORS)]
+
+
+def _marker(i):
+    return _MARKERS[i % len(_MARKERS)]
+
+
+# ---- one batch for every model point ----------------------------------------------
+
+class _Batch:
+    """Collects drops (SI inputs) for one `penetration` call; `add` returns a slice
+    into the result, `solve` runs the call and returns (depth [m], L [m], ok)."""
+
+    KEYS = ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0")
+
+    def __init__(self):
+        self.parts = {k: [] for k in self.KEYS}
+        self.n = 0
+
+    def add(self, **x):
+        m = max(np.size(v) for v in x.values())
+        for k in self.KEYS:
+            self.parts[k].append(np.broadcast_to(np.asarray(x[k], float), (m,)).ravel())
+        s = slice(self.n, self.n + m)
+        self.n += m
+        return s
+
+    def solve(self, law, spin):
+        x = {k: np.concatenate(v) if v else np.zeros(0) for k, v in self.parts.items()}
+        n = self.n
+        if n == 0:
+            return np.zeros(0), np.zeros(0), np.zeros(0, bool)
+        # Pad to a multiple of the solver's chunk: one vmapped body, no remainder
+        # compile, and the same shape (no recompile) for data sets of similar size.
+        m = -(-n // CHUNK) * CHUNK
+        x = {k: np.concatenate([v, np.full(m - n, v[0])]) for k, v in x.items()}
+        out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"], Kv=x["Kv"],
+                          Kz0=x["Kz0"], spin_law=law, method="ode", check=False, **spin)
+        depth, L, status = (np.asarray(a)[:n] for a in (out.depth, out.L, out.status))
+        ok = (status == 0) & np.isfinite(depth)
+        return np.where(ok, depth, np.nan), L, ok
+
+
+def _omega_for(nu, h, d, g):
+    """omega [rad/s] giving nu = omega d / sqrt(2 g h) (h > 0)."""
+    return nu * np.sqrt(2.0 * g * h) / d
+
+
+def _L(d, rho, rho_g, phi):
+    return np.pi * rho * d / (6.0 * rho_g * phi)
+
+
+def _log_range(lo, hi, pad=0.15, min_width=1.0):
+    """(lo, hi) widened by `pad` decades each side, and to at least `min_width` decades."""
+    a, b = math.log10(lo), math.log10(hi)
+    mid, half = 0.5 * (a + b), max(0.5 * (b - a) + pad, 0.5 * min_width)
+    return 10 ** (mid - half), 10 ** (mid + half)
+
+
+def _power_fit(H, dt):
+    """Least squares of log dt = log A + alpha log H: (A, alpha)."""
+    ok = (H > 0) & (dt > 0) & np.isfinite(H) & np.isfinite(dt)
+    if ok.sum() < 2 or np.ptp(np.log(H[ok])) == 0:
+        return math.nan, math.nan
+    alpha, logA = np.polyfit(np.log(H[ok]), np.log(dt[ok]), 1)
+    return float(math.exp(logA)), float(alpha)
+
+
+def _pm(fit, name):
+    se = float(fit.stderr[fit.names.index(name)])
+    return f" ± {se:.2g}" if math.isfinite(se) and se > 0 else ""
+
+
+def _spin_params(problem, fit):
+    return {p: fit.value(p) for p in problem.law.params}
+
+
+def _chi(problem, nu, params):
+    return np.asarray(problem.law.chi(np.asarray(nu, float), params), float)
+
+
+def _valid_nu_max(problem, params, nu_max, limit=1.0):
+    """Largest nu <= nu_max with |chi| < limit on [0, nu] (the law's valid range)."""
+    grid = np.linspace(0.0, nu_max, 2001)
+    bad = np.abs(_chi(problem, grid, params)) >= limit
+    return float(grid[np.argmax(bad) - 1]) if bad.any() else float(nu_max)
+
+
+def _fig6_group(problem):
+    others = [g for g in problem.groups if g != "dem"]
+    return others[0] if others else problem.groups[0]
+
+
+# ---- figures ----------------------------------------------------------------------
+
+def make_figures(problem, joint, stepwise, outdir):
+    """Write the five figures for a fit into `outdir` (created if needed).
+
+    problem: `jaxpen._fit.Problem`; joint: the joint `Fit`; stepwise: the stepwise
+    `Fit` (its ``extra`` holds the per-point chi) or None. Returns the paths written.
+    """
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    ds, groups = problem.ds, problem.groups
+    c = ds.columns
+    gidx = np.array([groups.index(g) for g in ds.group])
+    L = _L(c["d"], c["rho"], c["rho_g"], c["phi"])
+    h_t = c["h"] / L
+    dt_meas = c["delta"] / L
+    still = c["omega"] == 0
+    is_ratio = np.asarray(problem.data.is_ratio)
+    ratio_meas = np.exp(np.asarray(problem.data.log_meas) - np.asarray(problem.data.log_ref))
+    # H~0 of every row: h~ plus the omega = 0 depth (the measured reference where there is one).
+    ref_t = np.where(is_ratio, np.exp(np.asarray(problem.data.log_ref)) / L, dt_meas)
+    H0 = h_t + ref_t
+    Kv = {g: joint.value(f"Kv[{g}]") for g in groups}
+    Kz0 = {g: joint.value(f"Kz0[{g}]") for g in groups}
+    spin = _spin_params(problem, joint)
+
+    batch = _Batch()
+
+    # Fig. 3: omega = 0 curves per group over its H~0 range (extended).
+    f3 = {}
+    for gi, g in enumerate(groups):
+        rows = (gidx == gi) & still
+        rows = rows if rows.any() else gidx == gi
+        i0 = np.flatnonzero(rows)[0]
+        lo, hi = _log_range(H0[rows].min(), H0[rows].max())
+        ht = np.concatenate([[0.0], np.logspace(-3, math.log10(max(hi * 1.05, 2e-3)), 120)])
+        s = batch.add(d=c["d"][i0], rho=c["rho"][i0], rho_g=c["rho_g"][i0], phi=c["phi"][i0], h=ht * L[i0],
+                      omega=0.0, g=c["g"][i0], Kv=Kv[g], Kz0=Kz0[g])
+        f3[g] = (s, ht, L[i0], lo, hi)
+
+    # Fig. 4: ratio curves per spinning configuration (with a reference).
+    keys = configuration_keys(ds)
+    f4 = []
+    for k in np.unique(keys[is_ratio]):
+        rows = (keys == k) & is_ratio
+        i0 = np.flatnonzero(rows)[0]
+        g = ds.group[i0]
+        nu = np.linspace(0.0, problem.nu[rows].max() * 1.04, 80)
+        s = batch.add(d=c["d"][i0], rho=c["rho"][i0], rho_g=c["rho_g"][i0], phi=c["phi"][i0], h=c["h"][i0],
+                      omega=_omega_for(nu, c["h"][i0], c["d"][i0], c["g"][i0]), g=c["g"][i0], Kv=Kv[g], Kz0=Kz0[g])
+        f4.append((s, nu, groups.index(g), i0))
+
+    # Fig. 6: a (h~, nu) grid with the fig6 group's coefficients.
+    g6 = _fig6_group(problem)
+    i6 = np.flatnonzero(ds.group == g6)[0]
+    nu6_max = _valid_nu_max(problem, spin, 10.0, limit=0.95)
+    ht6 = np.logspace(-3, math.log10(70.0), 70)
+    nu6 = np.linspace(0.0, nu6_max, 51)
+    HT, NU = np.meshgrid(ht6, nu6)
+    s6 = batch.add(d=c["d"][i6], rho=c["rho"][i6], rho_g=c["rho_g"][i6], phi=c["phi"][i6], h=HT.ravel() * L[i6],
+                   omega=_omega_for(NU.ravel(), HT.ravel() * L[i6], c["d"][i6], c["g"][i6]), g=c["g"][i6],
+                   Kv=Kv[g6], Kz0=Kz0[g6])
+
+    depth, _, _ = batch.solve(problem.law, spin)
+
+    paths = []
+    with plt.rc_context(_STYLE):
+        paths.append(_fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0))
+        paths.append(_fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, spin))
+        paths.append(_fig5(outdir, problem, joint, stepwise))
+        paths.append(_fig6(outdir, problem, joint, g6, HT, NU, depth[s6].reshape(HT.shape) / L[i6], spin,
+                           H0[(ds.group == g6) & (c["h"] > 0)], problem.nu[(ds.group == g6) & (c["h"] > 0)]))
+        paths.append(_residuals(outdir, problem, joint, gidx, still, H0))
+    return [str(p) for p in paths]
+
+
+def _save(fig, path):
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def _fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0):
+    fig, ax = plt.subplots(figsize=(5.2, 4.2), layout="constrained")
+    handles = []
+    for gi, g in enumerate(problem.groups):
+        rows = (gidx == gi) & still
+        if rows.any():
+            handles.append(ax.scatter(H0[rows], dt_meas[rows], s=22, marker=_marker(gi), facecolor="none",
+                                      edgecolor=_color(gi), linewidth=1.0, label=f"data: {g}", zorder=3))
+        s, ht, Lg, lo, hi = f3[g]
+        dtm = depth[s] / Lg
+        Hm = ht + dtm
+        keep = np.isfinite(dtm) & (Hm >= lo) & (Hm <= hi)
+        (line,) = ax.plot(Hm[keep], dtm[keep], color=_color(gi), lw=1.6, zorder=2,
+                          label=rf"ODE, {g}: $K_v$ = {Kv[g]:.3g}, $K_{{z}}(0)$ = {Kz0[g]:.3g}")
+        handles.append(line)
+    A, alpha = _power_fit(H0[still], dt_meas[still])
+    lo = min(v[3] for v in f3.values())
+    hi = max(v[4] for v in f3.values())
+    Hs = np.logspace(math.log10(lo), math.log10(hi), 200)
+    if math.isfinite(A):
+        handles.append(ax.plot(Hs, A * Hs**alpha, color="k", lw=1.2, ls="-.", zorder=1,
+                               label=rf"fit: {A:.3f} $\tilde H_0^{{{alpha:.3f}}}$ (all $\omega=0$ data)")[0])
+    handles.append(ax.plot(Hs, PAPER_A * Hs**PAPER_ALPHA, color="0.45", lw=0.8, ls="--", zorder=1,
+                           label=rf"paper: {PAPER_A} $\tilde H_0^{{{PAPER_ALPHA}}}$")[0])
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"total distance $\tilde H_0 = h/L + \tilde\delta_0$ (dimensionless)")
+    ax.set_ylabel(r"final depth $\tilde\delta_0 = \delta_0/L$ (dimensionless)")
+    ax.set_title(r"Depth without spin ($\omega = 0$)")
+    ax.grid(True, which="both", alpha=0.2)
+    ax.legend(handles=handles, loc="lower right", frameon=True, framealpha=0.9)
+    return _save(fig, outdir / FILES[0])
+
+
+def _fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, spin):
+    c = problem.ds.columns
+    nu = problem.nu
+    err = ratio_meas / np.asarray(problem.data.weight) if c["sigma"] is not None else None
+    nu_all = nu[is_ratio]
+    # Zoom panel when one group's spins are confined to a small part of the nu range.
+    gmax = [nu[is_ratio & (gidx == gi)].max() for gi in range(len(problem.groups)) if (is_ratio & (gidx == gi)).any()]
+    zoom = len(gmax) > 1 and min(gmax) < 0.4 * max(gmax)
+    ncol = 2 if zoom else 1
+    fig, axes = plt.subplots(1, ncol, figsize=(5.0 * ncol + 0.4, 4.2), layout="constrained", squeeze=False)
+    axes = axes[0]
+    ratios = ratio_meas[is_ratio]
+    B = float(np.sum(nu_all * (ratios - 1.0)) / np.sum(nu_all**2)) if is_ratio.any() else math.nan
+    for ax in axes:
+        handles = []
+        for gi, g in enumerate(problem.groups):
+            rows = is_ratio & (gidx == gi)
+            if not rows.any():
+                continue
+            handles.append(ax.errorbar(nu[rows], ratio_meas[rows], yerr=None if err is None else err[rows],
+                                       fmt=_marker(gi), ms=4.5, mfc="none", mec=_color(gi), ecolor=_color(gi),
+                                       elinewidth=0.7, capsize=1.5, mew=1.0, ls="none", zorder=3,
+                                       label=f"data: {g}"))
+        drawn = set()
+        for s, nus, gi, i0 in f4:
+            d = depth[s]
+            r = d / d[0]
+            keep = np.isfinite(r)
+            ax.plot(nus[keep], r[keep], color=_color(gi), lw=1.0, alpha=0.75, zorder=2)
+            drawn.add(gi)
+        for gi in sorted(drawn):
+            handles.append(Line2D([], [], color=_color(gi), lw=1.0,
+                                  label=f"model, {problem.groups[gi]} (one line per configuration)"))
+        if math.isfinite(B):
+            x = np.linspace(0.0, nu_all.max() * 1.04, 50)
+            handles.append(ax.plot(x, 1.0 + B * x, color="k", ls="-.", lw=1.2, zorder=1,
+                                   label=rf"fit: $1 + B\nu$, $B$ = {B:.4f}")[0])
+        ax.axhline(1.0, color="0.6", lw=0.6, zorder=1)
+        ax.set_xlabel(r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)")
+        ax.set_ylabel(r"depth ratio $\delta/\delta_0$ (dimensionless)")
+        ax.set_xlim(left=0)
+    axes[0].set_title(r"Depth with spin, relative to $\omega = 0$" + (" (all data)" if zoom else ""))
+    axes[0].legend(handles=handles, loc="upper left", framealpha=0.9)
+    if zoom:
+        ax = axes[1]
+        xmax = min(gmax) * 1.08
+        ax.set_xlim(0, xmax)
+        inside = is_ratio & (nu <= xmax)
+        lo = np.min(ratio_meas[inside] - (0 if err is None else err[inside]))
+        hi = np.max(ratio_meas[inside] + (0 if err is None else err[inside]))
+        pad = 0.05 * (hi - lo)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_title(rf"zoom: $\nu \leq$ {xmax:.2g}")
+        axes[0].axvspan(0, xmax, color="0.92", zorder=0, lw=0)
+    return _save(fig, outdir / FILES[1])
+
+
+def _fig5(outdir, problem, joint, stepwise):
+    fig, ax = plt.subplots(figsize=(5.2, 4.2), layout="constrained")
+    nu_max = float(problem.nu.max()) if problem.nu.size and problem.nu.max() > 0 else 1.0
+    handles = []
+    if stepwise is not None and "chi" in stepwise.extra:
+        ex = stepwise.extra
+        for gi, g in enumerate(problem.groups):
+            m = np.asarray(ex["chi_group"]) == gi
+            if m.any():
+                handles.append(ax.scatter(np.asarray(ex["nu"])[m], np.asarray(ex["chi"])[m], s=22,
+                                          marker=_marker(gi), facecolor="none", edgecolor=_color(gi),
+                                          linewidth=1.0, zorder=3, label=f"stepwise, per drop: {g}"))
+        if len(ex["nu"]):
+            nu_max = max(nu_max, float(np.max(ex["nu"])))
+    x = np.linspace(0.0, nu_max * 1.04, 400)
+
+    def law_line(fit, ls, label):
+        params = _spin_params(problem, fit)
+        chi = _chi(problem, x, params)
+        ok = np.abs(chi) < 1.0
+        text = ", ".join(f"{p} = {v:.3g}" + _pm(fit, p) for p, v in params.items())
+        handles.append(ax.plot(x[ok], chi[ok], color="k", ls=ls, lw=1.4, zorder=2,
+                               label=f"{label}: {problem.law.name} law, {text}")[0])
+        if not ok.all():
+            nu_bad = x[np.argmax(~ok)]
+            ax.axvline(nu_bad, color="0.5", ls=ls, lw=0.7)
+            ax.annotate(rf"$|\chi| = 1$ at $\nu$ = {nu_bad:.3g}", (nu_bad, 0.98), xycoords=("data", "axes fraction"),
+                        ha="right", va="top", rotation=90, fontsize=7, color="0.35")
+
+    law_line(joint, "-", "joint fit")
+    if stepwise is not None:
+        law_line(stepwise, "--", "stepwise fit")
+    ax.axhline(0.0, color="0.6", lw=0.6, zorder=0)
+    ax.set_xlabel(r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)")
+    ax.set_ylabel(r"$\chi = (K_z(0) - K_z(\nu)) / K_z(0)$ (dimensionless)")
+    ax.set_title(r"Reduction of $K_z$ by spin")
+    ax.set_xlim(left=0)
+    ax.legend(handles=handles, loc="upper left", framealpha=0.9)
+    return _save(fig, outdir / FILES[2])
+
+
+def _nice_levels(vmin, vmax):
+    """Round contour-line values (1, 1.5, 2, 3, 4, 5, 7 x 10^k) inside [vmin, vmax]."""
+    vals = [m * 10.0**k for k in range(math.floor(math.log10(vmin)) - 1, math.ceil(math.log10(vmax)) + 1)
+            for m in (1, 1.5, 2, 3, 4, 5, 7)]
+    return [v for v in vals if vmin < v < vmax]
+
+
+def _fig6(outdir, problem, joint, g6, HT, NU, DT, spin, H0_data, nu_data):
+    # x: H~0 = h~ + delta~0(h~) from the model's omega = 0 row (the grid's nu = 0 row).
+    H = np.broadcast_to(HT[0] + DT[0], HT.shape)
+    law = PAPER_A * H**PAPER_ALPHA * (1.0 + PAPER_B * NU)
+    rel = 100.0 * (DT / law - 1.0)
+    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
+    vmin = min(np.nanmin(DT), law.min())
+    vmax = max(np.nanmax(DT), law.max())
+    norm = LogNorm(vmin, vmax)
+    fill = np.geomspace(vmin, vmax, 40)
+    lines = _nice_levels(vmin, vmax)
+    cs = None
+    coefs = (rf"$K_v$ = {joint.value(f'Kv[{g6}]'):.3g}, $K_z(0)$ = {joint.value(f'Kz0[{g6}]'):.3g}, "
+             + ", ".join(f"{p} = {v:.3g}" for p, v in spin.items()))
+    for ax, Z, title in (
+        (axes[0], DT, f"(a) model (ODE, joint fit, group {g6})\n{coefs}"),
+        (axes[1], law, "(b) scaling law (paper)\n" + rf"$\tilde\delta = {PAPER_A}\,\tilde H_0^{{{PAPER_ALPHA}}}"
+                       rf"\,(1 + {PAPER_B}\,\nu)$"),
+    ):
+        cs = ax.contourf(H, NU, Z, levels=fill, norm=norm, cmap="viridis")
+        cl = ax.contour(H, NU, Z, levels=lines, colors="w", linewidths=0.6)
+        ax.clabel(cl, fmt="%g", fontsize=7, inline=True)
+        ax.set_title(title, fontsize=9)
+    cb = fig.colorbar(cs, ax=axes[:2], location="bottom", shrink=0.6, aspect=40, pad=0.02)
+    cb.set_label(r"final depth $\tilde\delta = \delta / L$ (dimensionless)")
+    cb.set_ticks(lines)
+    cb.set_ticklabels([f"{v:g}" for v in lines])
+    cb.minorticks_off()
+    finite = np.isfinite(rel)
+    lim = float(np.max(np.abs(rel[finite]))) if finite.any() else 1.0
+    step = 10 ** math.floor(math.log10(max(lim, 1e-3) / 4))
+    step *= 1 if lim / step <= 8 else (2 if lim / step <= 16 else 5)
+    lim = step * math.ceil(lim / step)
+    cr = axes[2].contourf(H, NU, rel, levels=np.linspace(-lim, lim, 2 * round(lim / step) * 2 + 1),
+                          norm=TwoSlopeNorm(0.0, -lim, lim), cmap="RdBu_r")
+    cl = axes[2].contour(H, NU, rel, levels=np.arange(-lim, lim + step / 2, step), colors="k", linewidths=0.5,
+                         alpha=0.6)
+    axes[2].clabel(cl, fmt="%g%%", fontsize=7, inline=True)
+    sel = (nu_data <= NU.max()) & (H0_data >= H.min()) & (H0_data <= H.max())
+    if sel.any():
+        axes[2].scatter(H0_data[sel], nu_data[sel], s=10, marker="o", facecolor="none", edgecolor="k",
+                        linewidth=0.6, label=f"drops of group {g6}")
+        axes[2].legend(loc="upper right", fontsize=7, framealpha=0.85)
+    axes[2].set_title("(c) relative difference\n" + r"$100\,(\tilde\delta_\mathrm{model}"
+                      r" / \tilde\delta_\mathrm{law} - 1)$", fontsize=9)
+    cb2 = fig.colorbar(cr, ax=axes[2], location="bottom", shrink=0.9, aspect=30, pad=0.02)
+    cb2.set_label("model vs scaling law (%)")
+    cb2.set_ticks(np.arange(-lim, lim + step / 2, 2 * step))
+    for ax in axes:
+        ax.set_xscale("log")
+        ax.set_xlabel(r"total distance $\tilde H_0 = \tilde h + \tilde\delta_0$ (dimensionless)")
+        ax.grid(False)
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    axes[0].set_ylabel(r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)")
+    return _save(fig, outdir / FILES[3])
+
+
+def _residuals(outdir, problem, joint, gidx, still, H0):
+    r = np.asarray(joint.residuals, float)
+    weighted = problem.ds.columns["sigma"] is not None
+    fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.9), layout="constrained", sharey=True)
+    for ax, x, xlabel, log in (
+        (axes[0], problem.nu, r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)", False),
+        (axes[1], H0, r"total distance $\tilde H_0 = \tilde h + \tilde\delta_0$ (dimensionless)", True),
+    ):
+        handles = []
+        for gi, g in enumerate(problem.groups):
+            for kind, m, face in (("$\\omega = 0$", still, _color(gi)), ("spinning", ~still, "none")):
+                rows = (gidx == gi) & m & np.isfinite(r)
+                if rows.any():
+                    handles.append(ax.scatter(x[rows], r[rows], s=20, marker=_marker(gi), facecolor=face,
+                                              edgecolor=_color(gi), linewidth=0.9, zorder=3, label=f"{g}, {kind}"))
+        ax.axhline(0.0, color="k", lw=0.8, zorder=1)
+        if weighted:
+            for y in (-2.0, 2.0):
+                ax.axhline(y, color="0.5", lw=0.6, ls=":", zorder=1)
+        ax.set_xlabel(xlabel)
+        if log:
+            ax.set_xscale("log")
+    axes[0].set_ylabel("weighted residual (log units / s)" if weighted else "residual (log units)")
+    axes[0].legend(handles=handles, loc="best", fontsize=7.5, framealpha=0.9)
+    fig.suptitle(f"Residuals of the joint fit ({joint.spin_law} law)\nfilled: $\\omega = 0$, r = log model $-$ "
+                 "log measured depth; open: spinning, r from log $\\delta/\\delta_0$"
+                 + (";\nr divided by the relative uncertainty s; dotted: |r| = 2" if weighted
+                    else " (no sigma column: unweighted)"), fontsize=8.5)
+    return _save(fig, outdir / FILES[4])

@@ -1,0 +1,109 @@
+"""Plain-text fit report and fit.json."""
+
+import json
+import math
+
+import numpy as np
+
+
+def _num(x, fmt="{:.5g}"):
+    return "-" if x is None or not math.isfinite(x) else fmt.format(x)
+
+
+def _table(fit, fixed):
+    w = max(len(n) for n in fit.names) + 2
+    lines = [f"  {'parameter':<{w}}{'value':>12}{'stderr':>12}{'rel. err':>10}"]
+    for name, v, se in zip(fit.names, fit.values, fit.stderr):
+        if name in fixed:
+            tail = f"{'fixed':>12}"
+        else:
+            tail = f"{_num(se):>12}{_num(abs(se / v) if v else math.nan, '{:.1%}'):>10}"
+        lines.append(f"  {name:<{w}}{_num(v):>12}{tail}")
+    return lines
+
+
+def _correlation(fit, fixed):
+    names = [n for n in fit.names if n not in fixed]
+    idx = [fit.names.index(n) for n in names]
+    if len(idx) < 2:
+        return []
+    w = max(len(n) for n in names) + 2
+    lines = ["  correlation:", "  " + " " * w + "".join(f"{n:>{w}}" for n in names)]
+    for i, n in zip(idx, names):
+        lines.append(f"  {n:<{w}}" + "".join(f"{_num(fit.corr[i, j], '{:+.3f}'):>{w}}" for j in idx))
+    return lines
+
+
+def _stats(fit):
+    its = ", ".join(f"{k} {v}" for k, v in fit.iterations.items())
+    return [
+        f"  loss (sum of squared weighted residuals) = {_num(fit.loss)}",
+        f"  reduced chi^2 = {_num(fit.reduced_chi2)}   AIC = {_num(fit.aic)}   BIC = {_num(fit.bic)}",
+        f"  points = {fit.n_points}   fitted parameters = {fit.n_params}",
+        f"  converged = {fit.converged}   iterations: {its}   |grad loss| = {fit.grad_norm:.2e}",
+    ]
+
+
+def report(problem, joint, stepwise=None, *, fixed=None, timing=None):
+    """The readable report printed by `jaxpen fit` (a string)."""
+    fixed = fixed or {}
+    ds = problem.ds
+    counts = ", ".join(f"{g}: {int(np.sum(ds.group == g))}" for g in problem.groups)
+    n_ratio = int(np.sum(np.asarray(problem.data.is_ratio)))
+    out = [
+        f"jaxpen fit of {ds.path}",
+        f"  {ds.n} drops in {len(problem.groups)} group(s) ({counts}); spin law: {problem.law.name}",
+        f"  residuals: {ds.n - n_ratio} log depths, {n_ratio} log ratios delta/delta0; "
+        + ("weighted by sigma" if joint.weighted else "unweighted (no sigma column)"),
+        "",
+        "Joint fit (optax L-BFGS, then Levenberg-Marquardt polish; forward-mode Jacobians)",
+        *_table(joint, fixed),
+        *_correlation(joint, fixed),
+        *_stats(joint),
+    ]
+    if stepwise is not None:
+        out += ["", "Stepwise fit (the paper's procedure: Kv, Kz0 on omega = 0; chi per drop; C from chi = C nu)",
+                *_table(stepwise, fixed), *_stats(stepwise), "",
+                "Joint against stepwise, on the same objective:",
+                f"  loss {_num(joint.loss)} (joint) vs {_num(stepwise.loss)} (stepwise)"
+                + ("" if not math.isfinite(stepwise.loss) else f": ratio {joint.loss / stepwise.loss:.3f}")]
+    notes = joint.warnings + ([f"stepwise: {w}" for w in stepwise.warnings] if stepwise else [])
+    out += ["", "Warnings:"] + ([f"  - {w}" for w in notes] or ["  none"])
+    excluded = joint.excluded + (stepwise.excluded if stepwise else [])
+    out += ["", "Excluded rows:"] + ([f"  - line {l}: {r}" for l, r in excluded] or ["  none (every row is in the fit)"])
+    if timing:
+        out += ["", "Time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timing.items())]
+    return "\n".join(out)
+
+
+def _finite_or_none(x):
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_none(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_fit_json(path, joint, stepwise=None, *, fixed=None):
+    """fit.json: the joint fit, with the stepwise one under "stepwise" (non-finite
+    numbers written as null, so the file is strict JSON)."""
+    out = joint.to_json()
+    out["fixed"] = dict(fixed or {})
+    if stepwise is not None:
+        out["stepwise"] = stepwise.to_json()
+    with open(path, "w") as f:
+        json.dump(_finite_or_none(out), f, indent=2)
+
+
+def read_fit_json(path):
+    """(spin_law, {group: (Kv, Kz0)}, {param: value}) from a fit.json."""
+    try:
+        with open(path) as f:
+            d = json.load(f)
+        groups = {g: (float(p["Kv"]["value"]), float(p["Kz0"]["value"])) for g, p in d["groups"].items()}
+        shared = {k: float(v["value"]) for k, v in d["shared"].items()}
+        return d.get("spin_law", "linear"), groups, shared
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{path}: not a jaxpen fit.json ({type(e).__name__}: {e})") from None

@@ -230,6 +230,20 @@ def make_figures(problem, joint, stepwise, outdir):
     return [str(p) for p in paths]
 
 
+def _plain_log_ticks(axis):
+    """Plain numbers (0.3, 1, 20) on a log axis instead of powers of ten; minor ticks
+    labelled (2, 3, 5 x 10^k) only when the axis spans under about two decades."""
+    lo, hi = sorted(axis.get_view_interval())
+    axis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    if hi / lo < 120:
+        def minor(v, _):
+            m = v / 10 ** math.floor(math.log10(v) + 1e-9)
+            return f"{v:g}" if any(abs(m - k) < 1e-6 for k in (2, 3, 5)) else ""
+        axis.set_minor_formatter(matplotlib.ticker.FuncFormatter(minor))
+    else:
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+
+
 def _save(fig, path):
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -266,7 +280,9 @@ def _fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0):
     ax.set_ylabel(r"final depth $\tilde\delta_0 = \delta_0/L$ (dimensionless)")
     ax.set_title(r"Depth without spin ($\omega = 0$)")
     ax.grid(True, which="both", alpha=0.2)
-    ax.legend(handles=handles, loc="lower right", frameon=True, framealpha=0.9)
+    _plain_log_ticks(ax.xaxis)
+    _plain_log_ticks(ax.yaxis)
+    ax.legend(handles=handles, loc="best", frameon=True, framealpha=0.9)
     return _save(fig, outdir / FILES[0])
 
 
@@ -312,7 +328,11 @@ def _fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, spin):
         ax.set_ylabel(r"depth ratio $\delta/\delta_0$ (dimensionless)")
         ax.set_xlim(left=0)
     axes[0].set_title(r"Depth with spin, relative to $\omega = 0$" + (" (all data)" if zoom else ""))
-    axes[0].legend(handles=handles, loc="upper left", framealpha=0.9)
+    if handles:
+        axes[0].legend(handles=handles, loc="upper left", framealpha=0.9)
+    else:
+        axes[0].text(0.5, 0.5, "no spinning drops with an $\\omega = 0$ reference\nin this data set",
+                     transform=axes[0].transAxes, ha="center", va="center", color="0.4")
     if zoom:
         ax = axes[1]
         xmax = min(gmax) * 1.08
@@ -349,7 +369,8 @@ def _fig5(outdir, problem, joint, stepwise):
         ok = np.abs(chi) < 1.0
         text = ", ".join(f"{p} = {v:.3g}" + _pm(fit, p) for p, v in params.items())
         handles.append(ax.plot(x[ok], chi[ok], color="k", ls=ls, lw=1.4, zorder=2,
-                               label=f"{label}: {problem.law.name} law, {text}")[0])
+                               label=f"{label}: {problem.law.name} law, {text}"
+                               + ("" if problem.spin_free else " (not fitted: no spinning drops)"))[0])
         if not ok.all():
             nu_bad = x[np.argmax(~ok)]
             ax.axvline(nu_bad, color="0.5", ls=ls, lw=0.7)
@@ -427,7 +448,7 @@ def _fig6(outdir, problem, joint, g6, HT, NU, DT, spin, H0_data, nu_data):
         ax.set_xscale("log")
         ax.set_xlabel(r"total distance $\tilde H_0 = \tilde h + \tilde\delta_0$ (dimensionless)")
         ax.grid(False)
-        ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        _plain_log_ticks(ax.xaxis)
     axes[0].set_ylabel(r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)")
     return _save(fig, outdir / FILES[3])
 
@@ -454,6 +475,7 @@ def _residuals(outdir, problem, joint, gidx, still, H0):
         ax.set_xlabel(xlabel)
         if log:
             ax.set_xscale("log")
+            _plain_log_ticks(ax.xaxis)
     axes[0].set_ylabel("weighted residual (log units / s)" if weighted else "residual (log units)")
     axes[0].legend(handles=handles, loc="best", fontsize=7.5, framealpha=0.9)
     fig.suptitle(f"Residuals of the joint fit ({joint.spin_law} law)\nfilled: $\\omega = 0$, r = log model $-$ "

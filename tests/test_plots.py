@@ -1,0 +1,65 @@
+"""make_figures writes the five PNGs, at >= 150 dpi, for a small synthetic fit."""
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy.special import lambertw
+
+from jaxpen import _fit
+from jaxpen._data import load_csv
+from jaxpen._plots import FILES, make_figures
+
+# (group, d, rho, rho_g, phi, Kv, Kz0), drops (h [m], omega [rad/s])
+_GROUPS = {
+    "lab": ((0.02, 8000.0, 2500.0, 0.6, 0.39, 7.2), [(0.01, 0), (0.05, 0), (0.2, 0), (0.8, 0), (0.05, 5), (0.05, 10),
+                                                   (0.2, 0), (0.2, 8)]),
+    "dem": ((0.015, 7865.0, 2600.0, 0.554, 0.68, 26.8), [(0.01, 0), (0.03, 0), (0.01, 150), (0.01, 300)]),
+}
+C_TRUE = 0.05
+
+
+def _exact_depth(d, rho, rho_g, phi, h, omega, Kv, Kz0, g=9.81):
+    """Closed-form depth [m] (Lambert W, ../shared/PHYSICS.md) with Kz = Kz0 (1 - C nu)."""
+    L = np.pi * rho * d / (6 * rho_g * phi)
+    nu = omega * d / np.sqrt(2 * g * h)
+    Kz = Kz0 * (1 - C_TRUE * nu)
+    r = 2 * Kv / Kz
+    xi = -(1 + r - r * Kv * 2 * h / L) * np.exp(-(1 + r))
+    return L * (1 / Kz + (1 + lambertw(xi, 0).real) / (2 * Kv))
+
+
+def tiny_fit(path):
+    """Write a 12-row, two-group CSV at `path`; return (problem, joint fit, stepwise fit)."""
+    rng = np.random.default_rng(0)
+    lines = ["group,d,rho,rho_g,phi,h,omega,delta,sigma"]
+    for g, ((d, rho, rho_g, phi, Kv, Kz0), drops) in _GROUPS.items():
+        for h, omega in drops:
+            delta = _exact_depth(d, rho, rho_g, phi, h, omega, Kv, Kz0) * (1 + 0.01 * rng.standard_normal())
+            lines.append(f"{g},{d},{rho},{rho_g},{phi},{h},{omega},{delta:.6g},{0.01 * delta:.3g}")
+    path.write_text("\n".join(lines) + "\n")
+    problem = _fit.prepare(load_csv(path))
+    joint = _fit.fit_joint(problem)
+    stepwise = _fit.fit_stepwise(problem)
+    return problem, joint, stepwise
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    return tiny_fit(tmp_path_factory.mktemp("data") / "tiny.csv")
+
+
+def test_make_figures_writes_five_pngs(fitted, tmp_path):
+    problem, joint, stepwise = fitted
+    paths = make_figures(problem, joint, stepwise, tmp_path / "figs")
+    assert sorted(p.split("/")[-1] for p in paths) == sorted(FILES)
+    for p in paths:
+        with Image.open(p) as im:
+            assert im.format == "PNG"
+            assert min(im.info["dpi"]) >= 150, (p, im.info.get("dpi"))
+            assert im.size[0] >= 600 and im.size[1] >= 400, (p, im.size)
+            # not a blank canvas: a real figure has many distinct colours
+            assert len(im.convert("RGB").getcolors(maxcolors=1 << 20) or ()) > 50, p
+        assert (tmp_path / "figs" / p.split("/")[-1]).stat().st_size > 20_000, p
+    # without a stepwise fit, Fig. 5 shows the joint law only and nothing breaks
+    again = make_figures(problem, joint, None, tmp_path / "figs2")
+    assert len(again) == 5

@@ -26,10 +26,26 @@ def _linear(nu, p):
     return p["C"] * nu
 
 
+def _saturating(nu, p):
+    # chi_max (1 - exp(-C nu / chi_max)): slope C at nu = 0 like the linear law,
+    # monotone, and below chi_max < 1 for every nu, so Kz(nu) >= Kz0 (1 - chi_max) > 0.
+    return p["chi_max"] * -jnp.expm1(-p["C"] * nu / p["chi_max"])
+
+
+def _rational(nu, p):
+    # C nu / (1 + C nu / chi_max): the same limits as the saturating law, but the
+    # approach to chi_max is algebraic (slow) rather than exponential (fast).
+    x = p["C"] * nu
+    return x / (1.0 + x / p["chi_max"])
+
+
 # C > 0 (spin deepens, as measured) and C nu_max < 1 (every drop stops).
 LINEAR = SpinLaw("linear", ("C",), _linear, lambda nu_max: {"C": (0.0, 1.0 / nu_max)})
+_BOUNDED = lambda nu_max: {"C": (0.0, float("inf")), "chi_max": (0.0, 1.0)}
+SATURATING = SpinLaw("saturating", ("C", "chi_max"), _saturating, _BOUNDED)
+RATIONAL = SpinLaw("rational", ("C", "chi_max"), _rational, _BOUNDED)
 
-SPIN_LAWS = {law.name: law for law in (LINEAR,)}
+SPIN_LAWS = {law.name: law for law in (LINEAR, SATURATING, RATIONAL)}
 
 
 def get_spin_law(law):

@@ -1,24 +1,27 @@
 """Benchmark: batched depth prediction (diffrax ODE, closed form) against a scipy loop.
 
-Run:  python benchmarks/bench_predict.py [--quick] [--n-large N]
+Run:  python benchmarks/bench_predict.py [--quick] [--n-large N] [--host-devices N]
 
 1. draws N random valid drops (seeded); 2. times jaxpen's method="ode" and
 method="exact" (compile and warm) and a Python loop of scipy solve_ivp calls whose
 tolerance is the loosest that is at least as accurate as diffrax (measured against
 the closed form); 3. predicts n_large drops in one call and reports wall time and
 peak RSS; 4. prints the targets with PASS/MISS.
+
+--host-devices N sets XLA_FLAGS=--xla_force_host_platform_device_count=N before jax
+is imported, so jaxpen splits each batch over N CPU devices (jax.sharding).
 """
 
 import argparse
 import math
+import os
 import resource
 import time
 
-import jax.numpy as jnp
 import numpy as np
 from scipy.integrate import solve_ivp
 
-import jaxpen
+# jax and jaxpen are imported in main(), after --host-devices has set XLA_FLAGS
 
 G, RHO_G, PHI, KV, KZ0, C = 9.81, 2500.0, 0.6, 0.39, 7.2, 0.08
 # scipy settings tried from loose to tight; the first as accurate as diffrax is used
@@ -42,6 +45,8 @@ def draw_drops(n, seed):
 
 
 def predict(x, method):
+    import jaxpen
+
     return jaxpen.penetration_depth(x["d"], x["rho"], RHO_G, PHI, x["h"], x["omega"],
                                     Kv=KV, Kz0=KZ0, C=C, method=method)
 
@@ -96,10 +101,21 @@ def main():
     ap.add_argument("--n-large", type=int, default=1_000_000, help="drops in the one large call")
     ap.add_argument("--quick", action="store_true", help="small sizes (n=2000, n-scipy=50, n-large=50000)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--host-devices", type=int, metavar="N",
+                    help="split batches over N CPU devices (sets XLA_FLAGS before jax is imported)")
     a = ap.parse_args()
+    if a.host_devices is not None:
+        flag = f"--xla_force_host_platform_device_count={a.host_devices}"
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + flag).strip()
+    import jax
+    import jax.numpy as jnp
+
+    import jaxpen
+
     if a.quick:
         a.n, a.n_scipy, a.n_large = 2000, 50, 50_000
-    print(f"jaxpen benchmark: n={a.n}, scipy subset={a.n_scipy}, n_large={a.n_large}, seed={a.seed}")
+    print(f"jaxpen benchmark: n={a.n}, scipy subset={a.n_scipy}, n_large={a.n_large}, seed={a.seed}, "
+          f"jax devices: {jax.device_count()} ({jax.devices()[0].platform}), CHUNK={jaxpen._api.CHUNK}")
 
     x, s = draw_drops(a.n, a.seed)
     print(f"drops: C*nu max = {C * np.max((x['omega'] * x['d'] / np.sqrt(2 * G * x['h']))):.3f} "

@@ -12,27 +12,33 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._exact import exact_depth_tilde
 from ._scaling import scale
-from ._solve import Tolerances, ode_depth_tilde
+from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
 from ._spin import get_spin_law, kz_of_nu
 
 CHUNK = 1024  # drops per vmapped while loop: bounds memory; larger chunks measured slower (cache)
 
-# (message, benign value used in place of a bad input so no NaN reaches a gradient)
-_CHECKS = (
-    ("d (sphere diameter, m) must be finite and > 0", "d"),
-    ("rho (sphere density, kg/m^3) must be finite and > 0", "rho"),
-    ("rho_g (grain density, kg/m^3) must be finite and > 0", "rho_g"),
-    ("phi (packing fraction) must be in (0, 1)", "phi"),
-    ("h (drop height, m) must be finite and >= 0", "h"),
-    ("omega (spin, rad/s) must be finite, and 0 when h = 0 (nu = omega d / v_i is undefined)", "omega"),
-    ("g (gravity, m/s^2) must be finite and > 0", "g"),
-    ("Kv must be finite and > 0", "Kv"),
-    ("Kz0 must be finite and > 0", "Kz0"),
-    ("the spin law needs |chi(nu)| < 1 (linear law: C |nu| < 1), else Kz(nu) <= 0 and the sphere never stops", None),
-    ("no stop (v = 0) found within the solver's step budget max_steps; raise max_steps or loosen rtol/atol", None),
+_positive = lambda v: ~(v > 0) | ~jnp.isfinite(v)
+
+# (input, message, test that fails); a bad input is replaced by the benign value
+# below before anything is computed from it, so no NaN reaches a gradient.
+_INPUT_CHECKS = (
+    ("d", "d (sphere diameter, m) must be finite and > 0", _positive),
+    ("rho", "rho (sphere density, kg/m^3) must be finite and > 0", _positive),
+    ("rho_g", "rho_g (grain density, kg/m^3) must be finite and > 0", _positive),
+    ("phi", "phi (packing fraction) must be in (0, 1)", lambda v: ~((v > 0) & (v < 1))),
+    ("h", "h (drop height, m) must be finite and >= 0", lambda v: ~(v >= 0) | ~jnp.isfinite(v)),
+    ("omega", "omega (spin, rad/s) must be finite, and 0 when h = 0 (nu = omega d / v_i is undefined)", None),
+    ("g", "g (gravity, m/s^2) must be finite and > 0", _positive),
+    ("Kv", "Kv must be finite and > 0", _positive),
+    ("Kz0", "Kz0 must be finite and > 0", _positive),
+    ("tau", "tau (dimensionless torque stress of the spin decay) must be finite and >= 0",
+     lambda v: ~(v >= 0) | ~jnp.isfinite(v)),
 )
-MESSAGES = tuple(m for m, _ in _CHECKS)
-_BENIGN = dict(d=0.02, rho=8000.0, rho_g=2500.0, phi=0.6, h=0.1, omega=0.0, g=9.81, Kv=0.4, Kz0=7.0)
+NO_STOP = "the spin law needs |chi(nu)| < 1 (linear law: C |nu| < 1), else Kz(nu) <= 0 and the sphere never stops"
+NO_EVENT = "no stop (v = 0) found within the solver's step budget max_steps; raise max_steps or loosen rtol/atol"
+MESSAGES = tuple(m for _, m, _ in _INPUT_CHECKS) + (NO_STOP, NO_EVENT)
+_CODE = {m: i + 1 for i, m in enumerate(MESSAGES)}  # status value of each message
+_BENIGN = dict(d=0.02, rho=8000.0, rho_g=2500.0, phi=0.6, h=0.1, omega=0.0, g=9.81, Kv=0.4, Kz0=7.0, tau=0.0)
 
 
 class Penetration(NamedTuple):
@@ -54,37 +60,39 @@ class Penetration(NamedTuple):
 
 
 def _one_drop(x, law, method, tol):
+    """One drop: x holds scalars (tau only when the spin decays)."""
     p = {k: x[k] for k in law.params}
     raw = scale(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], x["g"])
-    fails = [
-        ~(x["d"] > 0) | ~jnp.isfinite(x["d"]),
-        ~(x["rho"] > 0) | ~jnp.isfinite(x["rho"]),
-        ~(x["rho_g"] > 0) | ~jnp.isfinite(x["rho_g"]),
-        ~((x["phi"] > 0) & (x["phi"] < 1)),
-        ~(x["h"] >= 0) | ~jnp.isfinite(x["h"]),
-        ~jnp.isfinite(x["omega"]) | ((x["h"] == 0) & (x["omega"] != 0)),
-        ~(x["g"] > 0) | ~jnp.isfinite(x["g"]),
-        ~(x["Kv"] > 0) | ~jnp.isfinite(x["Kv"]),
-        ~(x["Kz0"] > 0) | ~jnp.isfinite(x["Kz0"]),
-    ]
     status = jnp.zeros((), jnp.int32)
-    for i, f in reversed(list(enumerate(fails))):
-        status = jnp.where(f, i + 1, status)
+    for key, message, fails in reversed(_INPUT_CHECKS):
+        if key not in x:
+            continue
+        bad = fails(x[key]) if fails else ~jnp.isfinite(x["omega"]) | ((x["h"] == 0) & (x["omega"] != 0))
+        status = jnp.where(bad, _CODE[message], status)
     bad_inputs = status > 0
-    # Substitute a harmless drop where inputs are bad (double-where: no NaN in grads).
-    xs = {k: jnp.where(bad_inputs, _BENIGN[k], x[k]) for k in _BENIGN}
+    xs = {k: jnp.where(bad_inputs, _BENIGN[k], x[k]) for k in _BENIGN if k in x}
     s = scale(xs["d"], xs["rho"], xs["rho_g"], xs["phi"], xs["h"], xs["omega"], xs["g"])
     Kz = kz_of_nu(xs["Kz0"], s.nu, law, p)
-    no_stop = ~(Kz > 0) & ~bad_inputs
-    status = jnp.where(no_stop, 10, status)
-    Kz_s = jnp.where(status > 0, 1.0, Kz)
+    status = jnp.where(~(Kz > 0) & ~bad_inputs, _CODE[NO_STOP], status)
+    # Benign values again where the law has no stopping point.
+    ok_in = status == 0
+    Kz_s, nu_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, s.nu, 0.0)
     u0 = 2.0 * s.h_tilde
-    if method == "ode":
-        dt, ts, ok = ode_depth_tilde(u0, xs["Kv"], Kz_s, tol=tol)
-        status = jnp.where((status == 0) & ~ok, 11, status)
-    elif method == "exact":
+    if method == "exact":
+        if "tau" in x:
+            raise ValueError("method='exact' has no closed form with spin decay (tau); use method='ode'")
         dt = exact_depth_tilde(u0, xs["Kv"], Kz_s)
         ts = jnp.full_like(dt, jnp.nan)  # the closed form gives no stop time
+    elif method == "ode":
+        if "tau" in x:
+            # d nu / dt~ = -tau / v~_i (see decay_model); nu = 0 whenever v~_i = 0.
+            v = jnp.sqrt(2.0 * s.h_tilde)
+            rate = jnp.where(v > 0, xs["tau"] / jnp.where(v > 0, v, 1.0), 0.0)
+            Kz0_s = jnp.where(ok_in, xs["Kz0"], 1.0)
+            dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, rate, law, p, tol=tol)
+        else:
+            dt, ts, ok = ode_depth_tilde(u0, xs["Kv"], Kz_s, tol=tol)
+        status = jnp.where((status == 0) & ~ok, _CODE[NO_EVENT], status)
     else:
         raise ValueError(f"method must be 'ode' or 'exact', got {method!r}")
     nan = lambda a: jnp.where(status > 0, jnp.nan, a)
@@ -145,7 +153,7 @@ def _raise_or_flag(out, where):
 
 
 def penetration(
-    d, rho, rho_g, phi, h, omega, *, Kv, Kz0, g=9.81, spin_law="linear", method="ode",
+    d, rho, rho_g, phi, h, omega, *, Kv, Kz0, g=9.81, spin_law="linear", tau=None, method="ode",
     rtol=1e-10, atol=1e-10, max_steps=4096, check=True, **spin_params,
 ):
     """Final depth and related quantities of spheres dropped into a granular bed.
@@ -163,7 +171,12 @@ def penetration(
         Kv, Kz0: dimensionless drag coefficients of Eq. 3 / Eq. 8, > 0.
         g: gravity [m/s^2].
         spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`); its parameters
-            are keyword arguments (linear: ``C``, chi = C nu).
+            are keyword arguments (linear: ``C``, chi = C nu; saturating and
+            rational: ``C`` and ``chi_max``).
+        tau: None (default) for the paper's constant spin; else the dimensionless
+            torque stress >= 0 of spin decay: the spin is an ODE state that falls
+            at the constant rate d omega/dt = -tau g / d until it stops, and Kz
+            follows nu(t) = omega(t) d / v_i (only with method="ode").
         method: "ode" (diffrax solve with a stopping event) or "exact" (Lambert-W
             closed form, valid because Kz(nu) is constant along a trajectory).
         rtol, atol, max_steps: ODE step-controller tolerances and step budget.
@@ -179,6 +192,8 @@ def penetration(
     if missing or extra:
         raise TypeError(f"spin law {law.name!r} takes parameters {law.params}; missing {missing}, unexpected {extra}")
     named = dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g, Kv=Kv, Kz0=Kz0, **spin_params)
+    if tau is not None:
+        named["tau"] = tau
     arrays = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in named.values()))
     shape = arrays[0].shape
     flat = {k: a.reshape(-1) for k, a in zip(named, arrays)}

@@ -62,10 +62,12 @@ class Problem:
     nu: np.ndarray
     names: list  # parameter names in theta order, e.g. "Kv[dem]", "C"
     spin_free: bool  # False when no drop spins: the spin parameters are then not fitted
+    decay: bool = False  # spin decay: one more shared parameter, tau, after the law's
 
 
-def prepare(ds, spin_law="linear"):
-    """Build the `Problem` for a `Dataset` and a spin law."""
+def prepare(ds, spin_law="linear", decay=False):
+    """Build the `Problem` for a `Dataset`, a spin law, and whether the spin decays
+    (then the dimensionless torque stress tau >= 0 is fitted too)."""
     law = get_spin_law(spin_law)
     c = ds.columns
     groups = sorted(set(ds.group.tolist()))
@@ -74,8 +76,11 @@ def prepare(ds, spin_law="linear"):
     nu = np.where(c["h"] > 0, np.abs(c["omega"]) * c["d"] / np.sqrt(2 * c["g"] * np.where(c["h"] > 0, c["h"], 1.0)), 0.0)
     nu_max = float(nu.max()) if spins.any() else 1.0
     bounds = law.bounds(nu_max)
-    lo = np.array([bounds[p][0] for p in law.params], float)
-    hi = np.array([bounds[p][1] for p in law.params], float)
+    if decay:
+        bounds = {**bounds, "tau": (0.0, float("inf"))}
+    spin_names = list(law.params) + (["tau"] if decay else [])
+    lo = np.array([bounds[p][0] for p in spin_names], float)
+    hi = np.array([bounds[p][1] for p in spin_names], float)
 
     rel = np.ones(ds.n) if c["sigma"] is None else c["sigma"] / c["delta"]
     log_meas = np.log(c["delta"])
@@ -96,8 +101,8 @@ def prepare(ds, spin_law="linear"):
     x["omega"] = jnp.asarray(np.concatenate([c["omega"], np.zeros(ds.n)]))
     data = FitData(x, jnp.asarray(np.concatenate([gidx, gidx])), jnp.asarray(log_meas), jnp.asarray(log_ref),
                    jnp.asarray(is_ratio), jnp.asarray(1.0 / s), jnp.asarray(lo), jnp.asarray(hi))
-    names = [f"Kv[{g}]" for g in groups] + [f"Kz0[{g}]" for g in groups] + list(law.params)
-    return Problem(ds, law, groups, data, nu, names, bool(spins.any()))
+    names = [f"Kv[{g}]" for g in groups] + [f"Kz0[{g}]" for g in groups] + spin_names
+    return Problem(ds, law, groups, data, nu, names, bool(spins.any()), decay)
 
 
 # ---- parameter maps -------------------------------------------------------------
@@ -128,9 +133,11 @@ def natural_values(problem, theta):
 
 # ---- residuals --------------------------------------------------------------------
 
-def _residuals_natural(Kv, Kz0, spin, data, law):
+def _residuals_natural(Kv, Kz0, spin, data, law, decay):
     """Weighted residuals (N,), solver status (2N,) and model depths [m] (2N,)."""
     kw = {p: spin[i] for i, p in enumerate(law.params)}
+    if decay:
+        kw["tau"] = spin[-1]
     x = data.x
     out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
                       Kv=Kv[data.group], Kz0=Kz0[data.group], spin_law=law, check=False, **kw)
@@ -209,15 +216,15 @@ class Fit:
         return out
 
 
-@partial(jax.jit, static_argnames=("law", "G"))
-def _kernel(theta, data, rows, law, G):
+@partial(jax.jit, static_argnames=("law", "G", "decay"))
+def _kernel(theta, data, rows, law, G, decay):
     """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
     through the ODE solve, the model depths [m] (2N,) and the solver status (2N,).
     Every stage of a fit calls this one compiled function."""
 
     def res(t):
         Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
-        r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law)
+        r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay)
         return r * rows, (r * rows, status, depth)  # aux: primal values, no second trace
 
     J, (r, status, depth) = jax.jacfwd(res, has_aux=True)(theta)
@@ -230,7 +237,7 @@ class _Evaluator:
 
     def __init__(self, problem, rows, free):
         self.args = (problem.data, jnp.asarray(rows, float))
-        self.static = dict(law=problem.law, G=len(problem.groups))
+        self.static = dict(law=problem.law, G=len(problem.groups), decay=problem.decay)
         self.free = np.asarray(free)
         self.calls = 0
         self._key = None
@@ -377,13 +384,15 @@ def _information(loss, n, k, weighted):
 def _bound_notes(problem, theta, free):
     G = len(problem.groups)
     notes = []
-    for i, name in enumerate(problem.law.params):
+    why = {"linear": " (the linear law needs C nu < 1 for every drop)"}.get(problem.law.name, "")
+    for i, name in enumerate(problem.names[2 * G:]):
         j = 2 * G + i
-        if free[j] and np.isfinite(float(problem.data.hi[i])) and abs(theta[j]) > 10:
+        at_edge = abs(theta[j]) > 10 if np.isfinite(float(problem.data.hi[i])) else theta[j] < -15
+        if free[j] and at_edge:
             lo, hi = float(problem.data.lo[i]), float(problem.data.hi[i])
-            notes.append(f"{name} = {natural_values(problem, theta)[j]:.4g} sits at the edge of its allowed range "
-                         f"({lo:.4g}, {hi:.4g}) (linear law: C nu < 1 for every drop); the law cannot follow "
-                         "the data there and the standard error of a parameter at a bound is not meaningful")
+            notes.append(f"{name} = {natural_values(problem, theta)[j]:.3g} sits at the edge of its allowed range "
+                         f"({lo:.4g}, {hi:.4g}){why}: the law cannot follow the data there, and the standard "
+                         "error of a parameter at a bound is not meaningful")
     return notes
 
 

@@ -6,7 +6,7 @@ stops at the root of v~ on its down-crossing, located by a Newton root find on
 the dense interpolant, so the depth is not tied to a step end.
 """
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import diffrax
 import equinox as eqx
@@ -25,10 +25,50 @@ class Tolerances(NamedTuple):
     max_steps: int = 4096
 
 
-def _rhs(t, y, args):
+class _Model(NamedTuple):
+    """An ODE for the solver: rhs(t, y, p), the initial state y0(v0, p), the initial
+    Kz(p) (for the integration window and the at-rest derivative) and the kink time
+    jump(p) of a non-smooth right-hand side (or None). p is a 1-D parameter array."""
+
+    rhs: Callable
+    y0: Callable
+    kz_start: Callable
+    jump: Callable | None = None
+
+
+def _rhs_constant(t, y, p):
     z, v = y
-    Kv, Kz = args
+    Kv, Kz = p
     return jnp.stack([v, 1.0 - Kv * v * v - Kz * z])
+
+
+CONSTANT = _Model(_rhs_constant, lambda v0, p: jnp.stack([jnp.zeros_like(v0), v0]), lambda p: p[1])
+
+
+def decay_model(law):
+    """Eq. 8 with the spin as a state: p = (Kv, Kz0, nu_i, rate, *law params).
+
+    nu(t) = omega(t) d / v_i falls at the constant rate `rate` (a Coulomb-like
+    frictional torque) until it reaches 0, where it stays; Kz follows it,
+    Kz = Kz0 (1 - |chi(nu(t))|)."""
+
+    def rhs(t, y, p):
+        z, v, nu = y
+        Kv, Kz0, _, rate = p[0], p[1], p[2], p[3]
+        params = {k: p[4 + i] for i, k in enumerate(law.params)}
+        Kz = Kz0 * (1.0 - jnp.abs(law.chi(jnp.maximum(nu, 0.0), params)))
+        return jnp.stack([v, 1.0 - Kv * v * v - Kz * z, jnp.where(nu > 0, -rate, 0.0)])
+
+    def kz_start(p):
+        params = {k: p[4 + i] for i, k in enumerate(law.params)}
+        return p[1] * (1.0 - jnp.abs(law.chi(p[2], params)))
+
+    def jump(p):
+        # The spin stops at t = nu_i / rate: a step ends there, so the kink in
+        # d nu/dt costs no accuracy.
+        return jnp.where(p[3] > 0, p[2] / jnp.where(p[3] > 0, p[3], 1.0), jnp.inf)
+
+    return _Model(rhs, lambda v0, p: jnp.stack([jnp.zeros_like(v0), v0, p[2]]), kz_start, jump)
 
 
 def _stop_velocity(t, y, args, **kwargs):
@@ -39,27 +79,29 @@ def _t_end(Kv, Kz):
     # Integration window, not a guess of the stop: weak drag stops within half a
     # period pi/sqrt(Kz); strong drag creeps at terminal speed to the stop, taking
     # ~ int dz sqrt(Kv / (1 - Kz z)) = 2 sqrt(Kv)/Kz. Twice both keeps the event
-    # inside; a stop beyond it is reported as not found, never silently.
+    # inside; a stop beyond it is reported as not found, never silently. (With spin
+    # decay Kz only grows from its start value, so the window still holds.)
     return 2.0 * jnp.pi / jnp.sqrt(Kz) + 4.0 * jnp.sqrt(Kv) / Kz + 1.0
 
 
-def _diffeqsolve(v0, Kv, Kz, tol, saveat, t1=None):
+def _diffeqsolve(model, v0, p, tol, saveat, t1=None):
     """Solve from impact; with t1=None, up to the stop event (v = 0, down-crossing,
     Newton root find), else without event up to the given time."""
-    ctrl = diffrax.PIDController(rtol=tol.rtol, atol=tol.atol)
+    jump = None if model.jump is None else jnp.reshape(model.jump(p), (1,))
+    ctrl = diffrax.PIDController(rtol=tol.rtol, atol=tol.atol, jump_ts=jump)
     event = None if t1 is not None else diffrax.Event(
         _stop_velocity,
         root_finder=optx.Newton(rtol=tol.rtol * 1e-2, atol=tol.atol * 1e-2),
         direction=False,
     )
     return diffrax.diffeqsolve(
-        diffrax.ODETerm(_rhs),
+        diffrax.ODETerm(model.rhs),
         diffrax.Tsit5(),
         t0=0.0,
-        t1=_t_end(Kv, Kz) if t1 is None else t1,
+        t1=_t_end(p[0], model.kz_start(p)) if t1 is None else t1,
         dt0=None,
-        y0=jnp.stack([jnp.zeros_like(v0), v0]),
-        args=(Kv, Kz),
+        y0=model.y0(v0, p),
+        args=p,
         saveat=saveat,
         stepsize_controller=ctrl,
         event=event,
@@ -69,13 +111,45 @@ def _diffeqsolve(v0, Kv, Kz, tol, saveat, t1=None):
     )
 
 
-def _solve_v0(v0, Kv, Kz, tol):
-    sol = _diffeqsolve(v0, Kv, Kz, tol, diffrax.SaveAt(t1=True))
+def _solve_v0(model, v0, p, tol):
+    sol = _diffeqsolve(model, v0, p, tol, diffrax.SaveAt(t1=True))
     ok = sol.result == diffrax.RESULTS.event_occurred
     return sol.ys[0, 0], sol.ts[0], ok
 
 
 @eqx.filter_custom_jvp
+def _depth(u0, p, *, model, tol):
+    return _solve_v0(model, jnp.sqrt(u0), p, tol)
+
+
+@_depth.def_jvp
+def _depth_jvp(primals, tangents, *, model, tol):
+    # The Jacobian is built by forward mode through a solve and applied as a
+    # linear map, so reverse mode (jax.grad) transposes that map instead of the
+    # solver's while loop: grad and jacfwd both cost one forward sensitivity solve.
+    u0, p = primals
+    du0, dp = (jnp.zeros_like(x) if t is None else t for x, t in zip(primals, tangents))
+    v0 = jnp.sqrt(u0)
+    out = _solve_v0(model, v0, p, tol)
+    z, t_stop = out[0], jax.lax.stop_gradient(out[1])
+
+    # Since v = 0 at the stop, d delta/dq = dz(t_stop)/dq at fixed t_stop: the
+    # sensitivities come from a second solve to t_stop without the event, so no
+    # root-finder derivative (with its runtime checks) enters the Jacobian.
+    def depth_at_stop(a, q):
+        return _diffeqsolve(model, a, q, tol, diffrax.SaveAt(t1=True), t1=t_stop).ys[0, 0]
+
+    j_v0, j_p = jax.jacfwd(depth_at_stop, argnums=(0, 1))(v0, p)
+    # d delta/d u0 = (d delta/d v0) / (2 v0) is 0/0 at u0 = 0 (sphere laid on the
+    # surface, so no spin either and Kz is constant). There the limit follows from
+    # u(z) = v^2 obeying du/dz = 2 (1 - Kv u - Kz z): d u(delta)/d u0 = exp(-2 Kv
+    # delta), divided by -du/dz at the stop.
+    Kv, Kz = p[0], model.kz_start(p)
+    at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (Kz * z - 1.0))
+    j_u0 = jnp.where(u0 > 0, j_v0 / (2.0 * jnp.where(u0 > 0, v0, 1.0)), at_rest)
+    return out, (j_u0 * du0 + j_p @ dp, jnp.zeros_like(out[1]), None)
+
+
 def ode_depth_tilde(u0, Kv, Kz, *, tol=Tolerances()):
     """Solve Eq. 3 for one drop (scalars, dimensionless).
 
@@ -89,36 +163,17 @@ def ode_depth_tilde(u0, Kv, Kz, *, tol=Tolerances()):
         meaningless and must be masked by the caller. Only delta~ carries
         derivatives; t~_stop is treated as a constant by autodiff.
     """
-    return _solve_v0(jnp.sqrt(u0), Kv, Kz, tol)
+    return _depth(u0, jnp.stack([Kv, Kz]), model=CONSTANT, tol=tol)
 
 
-@ode_depth_tilde.def_jvp
-def _ode_depth_jvp(primals, tangents, *, tol=Tolerances()):
-    # The Jacobian is built by forward mode through a solve and applied as a
-    # linear map, so reverse mode (jax.grad) transposes that map instead of the
-    # solver's while loop: grad and jacfwd both cost one forward sensitivity solve.
-    u0, Kv, Kz = primals
-    du0, dKv, dKz = (jnp.zeros_like(p) if t is None else t for p, t in zip(primals, tangents))
-    v0 = jnp.sqrt(u0)
+def ode_decay_depth_tilde(u0, Kv, Kz0, nu0, rate, law, params, *, tol=Tolerances()):
+    """Solve Eq. 8 with spin decay for one drop (scalars, dimensionless).
 
-    out = _solve_v0(v0, Kv, Kz, tol)
-    z, t_stop = out[0], jax.lax.stop_gradient(out[1])
-
-    # Since v = 0 at the stop, d delta/dp = dz(t_stop)/dp at fixed t_stop: the
-    # sensitivities come from a second solve to t_stop without the event, so no
-    # root-finder derivative (with its runtime checks) enters the Jacobian.
-    def depth_at_stop(a, b, c):
-        return _diffeqsolve(a, b, c, tol, diffrax.SaveAt(t1=True), t1=t_stop).ys[0, 0]
-
-    j_v0, j_Kv, j_Kz = jax.jacfwd(depth_at_stop, argnums=(0, 1, 2))(v0, Kv, Kz)
-    # d delta/d u0 = (d delta/d v0) / (2 v0) is 0/0 at u0 = 0 (sphere laid on the
-    # surface). There the limit follows from u(z) = v^2 obeying the linear ODE
-    # du/dz = 2 (1 - Kv u - Kz z): d u(delta)/d u0 = exp(-2 Kv delta), divided by
-    # -du/dz at the stop.
-    at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (Kz * z - 1.0))
-    j_u0 = jnp.where(u0 > 0, j_v0 / (2.0 * jnp.where(u0 > 0, v0, 1.0)), at_rest)
-    dz = j_u0 * du0 + j_Kv * dKv + j_Kz * dKz
-    return out, (dz, jnp.zeros_like(out[1]), None)
+    nu decreases from nu0 at `rate` = d(-nu)/dt~ until it reaches 0; params: dict of
+    the `SpinLaw` law's parameters. Returns (delta~, t~_stop, ok) as
+    `ode_depth_tilde`."""
+    p = jnp.stack([Kv, Kz0, nu0, rate] + [params[k] for k in law.params])
+    return _depth(u0, p, model=decay_model(law), tol=tol)
 
 
 def ode_trajectory_tilde(u0, Kv, Kz, *, n=200, tol=Tolerances()):
@@ -126,7 +181,7 @@ def ode_trajectory_tilde(u0, Kv, Kz, *, n=200, tol=Tolerances()):
 
     Returns (t~, z~, v~, ok), arrays of shape (n,) (ok is a scalar).
     """
-    sol = _diffeqsolve(jnp.sqrt(u0), Kv, Kz, tol, diffrax.SaveAt(t1=True, dense=True))
+    sol = _diffeqsolve(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol, diffrax.SaveAt(t1=True, dense=True))
     ts = jnp.linspace(0.0, sol.ts[0], n)
     ys = jax.vmap(sol.evaluate)(ts)
     return ts, ys[:, 0], ys[:, 1], sol.result == diffrax.RESULTS.event_occurred

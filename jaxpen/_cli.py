@@ -71,7 +71,7 @@ def _fit(a):
     out.mkdir(parents=True, exist_ok=True)
     _report.write_fit_json(out / "fit.json", joint, stepwise, fixed=fixed)
     write_predictions(out / "predictions.csv", ds, joint.predicted, ds.columns["delta"] - joint.predicted,
-                      {"weighted_residual": joint.residuals})
+                      {"delta_stderr": joint.predicted_stderr, "weighted_residual": joint.residuals})
     figures = []
     if not a.no_figures:
         from ._plots import make_figures
@@ -91,30 +91,27 @@ def _predict_csv(a):
     import jaxpen
 
     from ._data import DataError, load_csv, write_predictions
+    from ._fit import predict_with_stderr
     from ._report import read_fit_json
 
-    law, groups, shared = read_fit_json(a.params)
-    ds = load_csv(a.csv, spin_law=law, measured=False)
-    labels = ds.group if "group" in ds.header else np.full(ds.n, next(iter(groups)) if len(groups) == 1 else "all")
+    params = read_fit_json(a.params)
+    groups = list(params["groups"])
+    ds = load_csv(a.csv, spin_law=params["spin_law"], measured=False)
+    labels = ds.group if "group" in ds.header else np.full(ds.n, groups[0] if len(groups) == 1 else "all")
     for i, g in enumerate(labels):
         if g not in groups:
             raise DataError(f"{a.csv}, line {ds.lines[i]}, column 'group': {g!r} is not a group of {a.params} "
                             f"({', '.join(groups)})")
     c = ds.columns
-    Kv = np.array([groups[g][0] for g in labels])
-    Kz0 = np.array([groups[g][1] for g in labels])
-    out = jaxpen.penetration(c["d"], c["rho"], c["rho_g"], c["phi"], c["h"], c["omega"], g=c["g"], Kv=Kv, Kz0=Kz0,
-                             spin_law=law, check=False, **shared)
-    status = np.asarray(out.status)
+    pred, stderr, status = predict_with_stderr(params, c, labels)
     if status.any():
         i = int(np.argmax(status > 0))
         raise DataError(f"{a.csv}, line {ds.lines[i]}: {jaxpen.MESSAGES[status[i] - 1]} "
                         f"({int((status > 0).sum())} rows cannot be predicted)")
-    pred = np.asarray(out.depth)
     resid = c["delta"] - pred if c["delta"] is not None else np.full(ds.n, np.nan)
     target = a.out or str(Path(a.csv).with_suffix("")) + "_predictions.csv"
-    write_predictions(target, ds, pred, resid)
-    print(f"predicted {ds.n} drops with {a.params} ({law} spin law); wrote {target}")
+    write_predictions(target, ds, pred, resid, {"delta_stderr": stderr})
+    print(f"predicted {ds.n} drops with {a.params} ({params['spin_law']} spin law); wrote {target}")
 
 
 def main(argv=None):

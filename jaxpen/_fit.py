@@ -181,6 +181,7 @@ class Fit:
     residuals: np.ndarray
     predicted: np.ndarray
     weighted: bool
+    predicted_stderr: np.ndarray | None = None
     warnings: list = field(default_factory=list)
     excluded: list = field(default_factory=list)  # (file line, reason)
     extra: dict = field(default_factory=dict)
@@ -210,6 +211,8 @@ class Fit:
             "bic": self.bic,
             "parameters": self.names,
             "correlation": np.asarray(self.corr).tolist(),
+            "covariance": np.asarray(self.cov).tolist(),
+            "decay": "tau" in self.names,
             "warnings": self.warnings,
             "excluded": [{"line": int(l), "reason": r} for l, r in self.excluded],
         }
@@ -219,16 +222,18 @@ class Fit:
 @partial(jax.jit, static_argnames=("law", "G", "decay"))
 def _kernel(theta, data, rows, law, G, decay):
     """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
-    through the ODE solve, the model depths [m] (2N,) and the solver status (2N,).
+    through the ODE solve, d log(depth) / d theta (N, P) for prediction errors, the
+    model depths [m] (2N,) and the solver status (2N,).
     Every stage of a fit calls this one compiled function."""
 
     def res(t):
         Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
         r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay)
-        return r * rows, (r * rows, status, depth)  # aux: primal values, no second trace
+        logd = jnp.log(depth[: r.shape[0]])
+        return (r * rows, logd), (r * rows, status, depth)  # aux: primal values, no second trace
 
-    J, (r, status, depth) = jax.jacfwd(res, has_aux=True)(theta)
-    return r, J, depth, status
+    (J, J_logd), (r, status, depth) = jax.jacfwd(res, has_aux=True)(theta)
+    return r, J, J_logd, depth, status
 
 
 class _Evaluator:
@@ -245,15 +250,15 @@ class _Evaluator:
     def __call__(self, theta):
         key = np.asarray(theta).tobytes()
         if key != self._key:
-            r, J, depth, status = self._kernel(theta)
-            self._key, self.r, self.J, self.depth, self.status = key, r, J, depth, status
+            r, J, J_logd, depth, status = self._kernel(theta)
+            self._key, self.r, self.J, self.J_logd, self.depth, self.status = key, r, J, J_logd, depth, status
         return self
 
     def _kernel(self, theta):
         self.calls += 1
         out = _kernel(jnp.asarray(theta), *self.args, **self.static)
-        r, J, depth, status = (np.asarray(a) for a in out)
-        return r, J[:, self.free], depth, status
+        r, J, J_logd, depth, status = (np.asarray(a) for a in out)
+        return r, J[:, self.free], J_logd[:, self.free], depth, status
 
     def loss(self, theta):
         r = self(theta).r
@@ -364,14 +369,22 @@ def _statistics(problem, ev, theta):
     if not np.isfinite(cond) or cond > 1e12:
         notes.append(f"the covariance is singular or ill-conditioned (cond(J^T J) = {cond:.2e}): "
                      "some parameters are not determined by these data and their standard errors are not reliable")
+    cov_t = np.linalg.pinv(JTJ) * rss / dof
     cov = np.full((len(theta), len(theta)), np.nan)
-    cov[np.ix_(free, free)] = dnat[:, None] * (np.linalg.pinv(JTJ) * rss / dof) * dnat[None, :]
+    cov[np.ix_(free, free)] = dnat[:, None] * cov_t * dnat[None, :]
     se = np.sqrt(np.diag(cov))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
-    stats = dict(loss=rss, n_points=n, n_params=k, reduced_chi2=rss / dof, residuals=e.r)
+    stats = dict(loss=rss, n_points=n, n_params=k, reduced_chi2=rss / dof, residuals=e.r,
+                 predicted_stderr=e.depth[: e.r.shape[0]] * _delta_method(e.J_logd, cov_t))
     stats.update(_information(rss, n, k, problem.ds.columns["sigma"] is not None))
     return cov, se, corr, stats, notes
+
+
+def _delta_method(jac, cov):
+    """Standard error of each output from its parameter gradient (rows of jac) and
+    the parameter covariance: sqrt(g_i C g_i^T)."""
+    return np.sqrt(np.maximum(np.einsum("ip,pq,iq->i", jac, cov, jac), 0.0))
 
 
 def _information(loss, n, k, weighted):
@@ -523,3 +536,39 @@ def fit_stepwise(problem, *, fixed=None, progress=False):
                weighted=c["sigma"] is not None, warnings=notes, excluded=excluded,
                extra={"nu": nu[use], "chi": chi[use], "chi_group": gidx[use]},
                **_information(loss, n, k, c["sigma"] is not None))
+
+
+@partial(jax.jit, static_argnames=("law", "decay", "G"))
+def _depth_and_jacobian(values, x, gidx, law, decay, G):
+    def depth(v):
+        kw = {p: v[2 * G + i] for i, p in enumerate(law.params)}
+        if decay:
+            kw["tau"] = v[-1]
+        out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
+                          Kv=v[:G][gidx], Kz0=v[G:2 * G][gidx], spin_law=law, check=False, **kw)
+        return out.depth, (out.depth, out.status)
+
+    J, (d, status) = jax.jacfwd(depth, has_aux=True)(values)
+    return d, J, status
+
+
+def predict_with_stderr(params, columns, labels):
+    """Model depths [m] and their delta-method standard errors [m] for new drops.
+
+    params: a fit.json dict (`Fit.to_json()`); columns: dict of arrays d, rho, rho_g,
+    phi, h, omega, g (SI); labels: group of each drop (names in params["groups"]).
+    Returns (depth, stderr, status) arrays; status as `jaxpen.penetration`.
+    """
+    law = get_spin_law(params["spin_law"])
+    groups = list(params["groups"])
+    names = params["parameters"]
+    G = len(groups)
+    pick = {f"{k}[{g}]": v["value"] for g, p in params["groups"].items() for k, v in p.items()}
+    pick.update({k: v["value"] for k, v in params["shared"].items()})
+    values = jnp.asarray([pick[n] for n in names], float)
+    cov = np.nan_to_num(np.array(params["covariance"], dtype=float))  # fixed parameters: no variance
+    gidx = jnp.asarray([groups.index(g) for g in labels])
+    x = {k: jnp.asarray(columns[k], float) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    depth, J, status = (np.asarray(a) for a in
+                        _depth_and_jacobian(values, x, gidx, law, bool(params.get("decay", False)), G))
+    return depth, _delta_method(J, cov), status

@@ -25,9 +25,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm, TwoSlopeNorm  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch  # noqa: E402
 
-from ._api import CHUNK, penetration  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from ._api import CHUNK  # noqa: E402
+from ._fit import _delta_method, _depth_and_jacobian  # noqa: E402
 from ._data import configuration_keys  # noqa: E402
 
 DPI = 200
@@ -74,7 +78,7 @@ class _Batch:
     """Collects drops (SI inputs) for one `penetration` call; `add` returns a slice
     into the result, `solve` runs the call and returns (depth [m], L [m], ok)."""
 
-    KEYS = ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0")
+    KEYS = ("d", "rho", "rho_g", "phi", "h", "omega", "g", "group")
 
     def __init__(self):
         self.parts = {k: [] for k in self.KEYS}
@@ -88,20 +92,29 @@ class _Batch:
         self.n += m
         return s
 
-    def solve(self, law, spin):
-        x = {k: np.concatenate(v) if v else np.zeros(0) for k, v in self.parts.items()}
+    def solve(self, problem, fit):
+        """Depths [m] (n,) (NaN where invalid) and their gradients (n, P) in the
+        fit's natural parameters, for the uncertainty bands."""
+        x = {k: np.concatenate(v) for k, v in self.parts.items()}
         n = self.n
-        if n == 0:
-            return np.zeros(0), np.zeros(0), np.zeros(0, bool)
         # Pad to a multiple of the solver's chunk: one vmapped body, no remainder
         # compile, and the same shape (no recompile) for data sets of similar size.
         m = -(-n // CHUNK) * CHUNK
         x = {k: np.concatenate([v, np.full(m - n, v[0])]) for k, v in x.items()}
-        out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"], Kv=x["Kv"],
-                          Kz0=x["Kz0"], spin_law=law, method="ode", check=False, **spin)
-        depth, L, status = (np.asarray(a)[:n] for a in (out.depth, out.L, out.status))
+        gidx = jnp.asarray(x.pop("group").astype(int))
+        depth, J, status = (np.asarray(a)[:n] for a in _depth_and_jacobian(
+            jnp.asarray(fit.values), {k: jnp.asarray(v) for k, v in x.items()}, gidx, problem.law, problem.decay,
+            len(problem.groups)))
         ok = (status == 0) & np.isfinite(depth)
-        return np.where(ok, depth, np.nan), L, ok
+        return np.where(ok, depth, np.nan), J
+
+
+_BAND_PATCH = Patch(facecolor="0.6", alpha=0.35, lw=0, label=r"shaded: model $\pm$ 2 standard errors (delta method)")
+
+
+def _band(grad, fit):
+    """One standard error of a model curve from its gradient rows (delta method)."""
+    return _delta_method(grad, np.nan_to_num(fit.cov))
 
 
 def _omega_for(nu, h, d, g):
@@ -191,7 +204,7 @@ def make_figures(problem, joint, stepwise, outdir):
         lo, hi = _log_range(H0[rows].min(), H0[rows].max())
         ht = np.concatenate([[0.0], np.logspace(-3, math.log10(max(hi * 1.05, 2e-3)), 120)])
         s = batch.add(d=c["d"][i0], rho=c["rho"][i0], rho_g=c["rho_g"][i0], phi=c["phi"][i0], h=ht * L[i0],
-                      omega=0.0, g=c["g"][i0], Kv=Kv[g], Kz0=Kz0[g])
+                      omega=0.0, g=c["g"][i0], group=gi)
         f3[g] = (s, ht, L[i0], lo, hi)
 
     # Fig. 4: ratio curves per spinning configuration (with a reference).
@@ -203,7 +216,7 @@ def make_figures(problem, joint, stepwise, outdir):
         g = ds.group[i0]
         nu = np.linspace(0.0, problem.nu[rows].max() * 1.04, 80)
         s = batch.add(d=c["d"][i0], rho=c["rho"][i0], rho_g=c["rho_g"][i0], phi=c["phi"][i0], h=c["h"][i0],
-                      omega=_omega_for(nu, c["h"][i0], c["d"][i0], c["g"][i0]), g=c["g"][i0], Kv=Kv[g], Kz0=Kz0[g])
+                      omega=_omega_for(nu, c["h"][i0], c["d"][i0], c["g"][i0]), g=c["g"][i0], group=groups.index(g))
         f4.append((s, nu, groups.index(g), i0))
 
     # Fig. 6: a (h~, nu) grid with the fig6 group's coefficients.
@@ -215,14 +228,14 @@ def make_figures(problem, joint, stepwise, outdir):
     HT, NU = np.meshgrid(ht6, nu6)
     s6 = batch.add(d=c["d"][i6], rho=c["rho"][i6], rho_g=c["rho_g"][i6], phi=c["phi"][i6], h=HT.ravel() * L[i6],
                    omega=_omega_for(NU.ravel(), HT.ravel() * L[i6], c["d"][i6], c["g"][i6]), g=c["g"][i6],
-                   Kv=Kv[g6], Kz0=Kz0[g6])
+                   group=groups.index(g6))
 
-    depth, _, _ = batch.solve(problem.law, spin)
+    depth, grad = batch.solve(problem, joint)
 
     paths = []
     with plt.rc_context(_STYLE):
-        paths.append(_fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0))
-        paths.append(_fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, spin))
+        paths.append(_fig3(outdir, problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0))
+        paths.append(_fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad, spin))
         paths.append(_fig5(outdir, problem, joint, stepwise))
         paths.append(_fig6(outdir, problem, joint, g6, HT, NU, depth[s6].reshape(HT.shape) / L[i6], spin,
                            H0[(ds.group == g6) & (c["h"] > 0)], problem.nu[(ds.group == g6) & (c["h"] > 0)]))
@@ -250,7 +263,7 @@ def _save(fig, path):
     return path
 
 
-def _fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0):
+def _fig3(outdir, problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0):
     fig, ax = plt.subplots(figsize=(5.2, 4.2), layout="constrained")
     handles = []
     for gi, g in enumerate(problem.groups):
@@ -262,6 +275,9 @@ def _fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0):
         dtm = depth[s] / Lg
         Hm = ht + dtm
         keep = np.isfinite(dtm) & (Hm >= lo) & (Hm <= hi)
+        se = _band(grad[s], joint) / Lg
+        ax.fill_between(Hm[keep], (dtm - 2 * se)[keep], (dtm + 2 * se)[keep], color=_color(gi), alpha=0.2, lw=0,
+                        zorder=1)
         (line,) = ax.plot(Hm[keep], dtm[keep], color=_color(gi), lw=1.6, zorder=2,
                           label=rf"ODE, {g}: $K_v$ = {Kv[g]:.3g}, $K_{{z}}(0)$ = {Kz0[g]:.3g}")
         handles.append(line)
@@ -274,6 +290,7 @@ def _fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0):
                                label=rf"fit: {A:.3f} $\tilde H_0^{{{alpha:.3f}}}$ (all $\omega=0$ data)")[0])
     handles.append(ax.plot(Hs, PAPER_A * Hs**PAPER_ALPHA, color="0.45", lw=0.8, ls="--", zorder=1,
                            label=rf"paper: {PAPER_A} $\tilde H_0^{{{PAPER_ALPHA}}}$")[0])
+    handles.append(_BAND_PATCH)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(r"total distance $\tilde H_0 = h/L + \tilde\delta_0$ (dimensionless)")
@@ -286,7 +303,7 @@ def _fig3(outdir, problem, gidx, still, H0, dt_meas, f3, depth, Kv, Kz0):
     return _save(fig, outdir / FILES[0])
 
 
-def _fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, spin):
+def _fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad, spin):
     c = problem.ds.columns
     nu = problem.nu
     err = ratio_meas / np.asarray(problem.data.weight) if c["sigma"] is not None else None
@@ -314,11 +331,16 @@ def _fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, spin):
             d = depth[s]
             r = d / d[0]
             keep = np.isfinite(r)
+            g_log_ratio = grad[s] / d[:, None] - grad[s][:1] / d[0]
+            se = r * _band(g_log_ratio, joint)
+            ax.fill_between(nus[keep], (r - 2 * se)[keep], (r + 2 * se)[keep], color=_color(gi), alpha=0.12, lw=0,
+                            zorder=1)
             ax.plot(nus[keep], r[keep], color=_color(gi), lw=1.0, alpha=0.75, zorder=2)
             drawn.add(gi)
         for gi in sorted(drawn):
             handles.append(Line2D([], [], color=_color(gi), lw=1.0,
                                   label=f"model, {problem.groups[gi]} (one line per configuration)"))
+        handles.append(_BAND_PATCH)
         if math.isfinite(B):
             x = np.linspace(0.0, nu_all.max() * 1.04, 50)
             handles.append(ax.plot(x, 1.0 + B * x, color="k", ls="-.", lw=1.2, zorder=1,

@@ -98,12 +98,15 @@ def write_fit_json(path, joint, stepwise=None, *, fixed=None):
 
 
 def read_fit_json(path):
-    """(spin_law, {group: (Kv, Kz0)}, {param: value}) from a fit.json."""
+    """The dict of a fit.json written by `jaxpen fit`, checked for the keys that
+    prediction needs."""
     try:
         with open(path) as f:
             d = json.load(f)
-        groups = {g: (float(p["Kv"]["value"]), float(p["Kz0"]["value"])) for g, p in d["groups"].items()}
-        shared = {k: float(v["value"]) for k, v in d["shared"].items()}
-        return d.get("spin_law", "linear"), groups, shared
+        for key in ("spin_law", "groups", "shared", "parameters", "covariance"):
+            d[key]
+        for g, p in d["groups"].items():
+            float(p["Kv"]["value"]), float(p["Kz0"]["value"])
+        return d
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ValueError(f"{path}: not a jaxpen fit.json ({type(e).__name__}: {e})") from None

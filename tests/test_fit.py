@@ -144,3 +144,9 @@ def test_cli_fit_and_predict_keep_every_row(noisy, tmp_path, capsys):
         pred = list(csv.DictReader(f))
     assert len(pred) == problem.ds.n
     np.testing.assert_allclose([float(r["delta_pred"]) for r in pred], [float(r["delta_pred"]) for r in rows], rtol=1e-12)
+    # Prediction errors: the fit's (theta space, from the fit's Jacobian) and
+    # predict's (natural parameters, a separate Jacobian) are the same delta method.
+    se_fit = np.array([float(r["delta_stderr"]) for r in rows])
+    se_pred = np.array([float(r["delta_stderr"]) for r in pred])
+    assert np.all(se_fit > 0)
+    np.testing.assert_allclose(se_pred, se_fit, rtol=1e-8)

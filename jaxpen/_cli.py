@@ -61,15 +61,22 @@ def _fit(a):
         raise ValueError(f"the shipped data set {SHIPPED} is not there (install from a clone: pip install -e .)")
     fixed = _parse_fixed(a.fix) if a.fix is not None else (SHIPPED_FIXED if a.csv is None else {})
     ds = load_csv(path, spin_law=a.spin_law)
-    problem = _fit.prepare(ds, a.spin_law)
+    problem = _fit.prepare(ds, a.spin_law, decay=a.decay)
     print(f"fitting {ds.n} drops from {path} ...", flush=True)
     joint = _fit.fit_joint(problem, fixed=fixed, progress=True)
     t_joint = time.monotonic()
-    stepwise = _fit.fit_stepwise(problem, fixed=fixed) if problem.law.name == "linear" and problem.spin_free else None
+    stepwise = (_fit.fit_stepwise(problem, fixed=fixed)
+                if problem.law.name == "linear" and problem.spin_free and not a.decay else None)
+    boot = None
+    if a.bootstrap:
+        samples = _fit.resample(problem, joint, a.bootstrap, scheme=a.bootstrap_scheme)
+        t_b = time.monotonic()
+        boot = _fit.bootstrap(problem, joint, samples, fixed=fixed)
+        boot.update(B=a.bootstrap, scheme=a.bootstrap_scheme, seconds=time.monotonic() - t_b)
     t_fits = time.monotonic()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    _report.write_fit_json(out / "fit.json", joint, stepwise, fixed=fixed)
+    _report.write_fit_json(out / "fit.json", joint, stepwise, fixed=fixed, bootstrap=boot)
     write_predictions(out / "predictions.csv", ds, joint.predicted, ds.columns["delta"] - joint.predicted,
                       {"delta_stderr": joint.predicted_stderr, "weighted_residual": joint.residuals})
     figures = []
@@ -77,8 +84,9 @@ def _fit(a):
         from ._plots import make_figures
 
         figures = make_figures(problem, joint, stepwise, out)
-    timing = {"joint fit": t_joint - t0, "stepwise fit": t_fits - t_joint, "outputs": time.monotonic() - t_fits}
-    text = _report.report(problem, joint, stepwise, fixed=fixed, timing=timing)
+    timing = {"joint fit": t_joint - t0, "stepwise fit and bootstrap": t_fits - t_joint,
+              "outputs": time.monotonic() - t_fits}
+    text = _report.report(problem, joint, stepwise, fixed=fixed, timing=timing, bootstrap=boot)
     (out / "report.txt").write_text(text + "\n")
     print(text)
     print(f"\nwrote {out / 'fit.json'}, {out / 'predictions.csv'}, {out / 'report.txt'}"
@@ -124,6 +132,12 @@ def main(argv=None):
     fi.add_argument("--fix", action="append", metavar="NAME=VALUE",
                     help="hold a parameter fixed, e.g. --fix 'Kv[dem]=0.68' (repeatable; for the shipped "
                          "data the default is Kv[dem]=0.68)")
+    fi.add_argument("--decay", action="store_true", help="let the spin decay (fits the torque stress tau)")
+    fi.add_argument("--bootstrap", type=int, default=0, metavar="B",
+                    help="refit B resampled data sets (one vmapped computation) for percentile intervals")
+    fi.add_argument("--bootstrap-scheme", choices=["parametric", "bayesian", "cases"], default="parametric",
+                    help="parametric (default: new data from the fit with the stated errors), Bayesian "
+                         "bootstrap weights, or case resampling")
     fi.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     pr = sub.add_parser("predict", help="depth of one drop given by flags (SI units), or of every row of a CSV")
     pr.add_argument("csv", nargs="?", help="CSV of drops to predict (needs --params)")

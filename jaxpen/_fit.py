@@ -27,7 +27,7 @@ import numpy as np
 import optax
 import optimistix as optx
 
-from ._api import penetration
+from ._api import CHUNK, penetration
 from ._data import Dataset, configuration_keys
 from ._spin import get_spin_law
 
@@ -63,6 +63,8 @@ class Problem:
     names: list  # parameter names in theta order, e.g. "Kv[dem]", "C"
     spin_free: bool  # False when no drop spins: the spin parameters are then not fitted
     decay: bool = False  # spin decay: one more shared parameter, tau, after the law's
+    ref_matrix: np.ndarray | None = None  # (N, N): log_ref = ref_matrix @ log_meas
+    rel: np.ndarray | None = None  # (N,) relative measurement error sigma / delta (1 without sigma)
 
 
 def prepare(ds, spin_law="linear", decay=False):
@@ -88,10 +90,12 @@ def prepare(ds, spin_law="linear", decay=False):
     log_ref = np.zeros(ds.n)
     var_ref = np.zeros(ds.n)
     is_ratio = np.zeros(ds.n, bool)
+    ref_matrix = np.zeros((ds.n, ds.n))
     for k in np.unique(keys[spins]):
         ref = (keys == k) & ~spins
         if ref.any():
             rows = (keys == k) & spins
+            ref_matrix[np.ix_(rows, ref)] = 1.0 / ref.sum()
             log_ref[rows] = log_meas[ref].mean()
             var_ref[rows] = (rel[ref] ** 2).mean() / ref.sum()
             is_ratio[rows] = True
@@ -102,7 +106,7 @@ def prepare(ds, spin_law="linear", decay=False):
     data = FitData(x, jnp.asarray(np.concatenate([gidx, gidx])), jnp.asarray(log_meas), jnp.asarray(log_ref),
                    jnp.asarray(is_ratio), jnp.asarray(1.0 / s), jnp.asarray(lo), jnp.asarray(hi))
     names = [f"Kv[{g}]" for g in groups] + [f"Kz0[{g}]" for g in groups] + spin_names
-    return Problem(ds, law, groups, data, nu, names, bool(spins.any()), decay)
+    return Problem(ds, law, groups, data, nu, names, bool(spins.any()), decay, ref_matrix, rel)
 
 
 # ---- parameter maps -------------------------------------------------------------
@@ -230,7 +234,8 @@ def _kernel(theta, data, rows, law, G, decay):
         Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
         r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay)
         logd = jnp.log(depth[: r.shape[0]])
-        return (r * rows, logd), (r * rows, status, depth)  # aux: primal values, no second trace
+        r = r * jnp.sqrt(rows)  # rows: weights of the squared residuals (0 leaves a drop out)
+        return (r, logd), (r, status, depth)  # aux: primal values, no second trace
 
     (J, J_logd), (r, status, depth) = jax.jacfwd(res, has_aux=True)(theta)
     return r, J, J_logd, depth, status
@@ -436,15 +441,16 @@ def _theta_start(problem, start, fixed):
     return theta0, free
 
 
-def fit_joint(problem, start=None, *, fixed=None, progress=False):
+def fit_joint(problem, start=None, *, fixed=None, rows=None, progress=False):
     """Fit every free parameter to every residual at once (see module docstring).
 
     start: optional (Kv[G], Kz0[G], spin[P]) natural starting values (default
     `default_start`). fixed: {parameter name: value} held constant, e.g.
-    {"Kv[dem]": 0.68}. Returns a `Fit`.
+    {"Kv[dem]": 0.68}. rows: optional weights (N,) of the squared residuals, e.g.
+    0/1 for cross-validation or counts for a bootstrap resample. Returns a `Fit`.
     """
     theta0, free = _theta_start(problem, start, fixed)
-    rows = np.ones(problem.ds.n)
+    rows = np.ones(problem.ds.n) if rows is None else np.asarray(rows, float)
     theta, its, gnorm, ok, ev = _minimize(problem, theta0, rows, free, progress=progress)
     cov, se, corr, stats, notes = _statistics(problem, ev, theta)
     if fixed:
@@ -572,3 +578,112 @@ def predict_with_stderr(params, columns, labels):
     depth, J, status = (np.asarray(a) for a in
                         _depth_and_jacobian(values, x, gidx, law, bool(params.get("decay", False)), G))
     return depth, _delta_method(J, cov), status
+
+
+# ---- bootstrap -------------------------------------------------------------------
+
+class Resamples(NamedTuple):
+    """B resampled data sets, as arrays (B, N): weights of the squared residuals,
+    log measured depths and log measured references."""
+
+    weights: np.ndarray
+    log_meas: np.ndarray
+    log_ref: np.ndarray
+
+
+def resample(problem, fit, B, *, seed=0, scheme="parametric"):
+    """B resampled data sets (seeded).
+
+    "parametric" (default): new measurements drawn from the fitted model with the
+    stated errors, log delta* = log delta_model + e, e ~ N(0, sigma / delta) (with
+    no sigma column, the residual standard deviation); the references delta0 are
+    recomputed from the new omega = 0 drops, so the error a shared reference passes
+    to all its ratios is resampled too. "bayesian": Rubin's Bayesian bootstrap,
+    n x Dirichlet(1, ..., 1) weights on the measured drops (no drop ever leaves the
+    fit). "cases": classical case resampling, counts of n draws with replacement.
+    The two weighting schemes keep each reference's error fixed, so they
+    understate the error of parameters set by a few shared references.
+    """
+    rng = np.random.default_rng(seed)
+    n = problem.ds.n
+    ones = np.ones((B, n))
+    log_meas = np.broadcast_to(np.asarray(problem.data.log_meas), (B, n))
+    log_ref = np.broadcast_to(np.asarray(problem.data.log_ref), (B, n))
+    if scheme == "parametric":
+        scale = 1.0 if fit.weighted else math.sqrt(fit.loss / max(fit.n_points - fit.n_params, 1))
+        new = np.log(fit.predicted) + scale * problem.rel * rng.standard_normal((B, n))
+        return Resamples(ones, new, new @ problem.ref_matrix.T)
+    if scheme == "bayesian":
+        return Resamples(n * rng.dirichlet(np.ones(n), size=B), log_meas, log_ref)
+    if scheme == "cases":
+        return Resamples(rng.multinomial(n, np.full(n, 1.0 / n), size=B).astype(float), log_meas, log_ref)
+    raise ValueError(f"bootstrap scheme must be 'parametric', 'bayesian' or 'cases', got {scheme!r}")
+
+
+def _refit(theta0, free, data, sample, law, G, decay, n_iter):
+    """Levenberg-Marquardt from theta0 (the full-data optimum) on one resampled
+    data set `sample` (weights, log_meas, log_ref), with a fixed number of steps
+    so that B resamples run as one vmapped computation. Each step costs one kernel
+    call: the trial point's residuals and Jacobian are kept if the loss falls.
+    Steps are capped at 1 in theta (log parameters), and a parameter a resample
+    leaves undetermined gets the absolute damping only. Returns (theta, |grad|)."""
+    weights, log_meas, log_ref = sample
+    data = data._replace(log_meas=log_meas, log_ref=log_ref)
+    fixed = (~free).astype(theta0.dtype)
+
+    def evaluate(theta):
+        r, J, _, _, _ = _kernel(theta, data, weights, law, G, decay)
+        return r, J * free, jnp.sum(r**2)
+
+    def step(carry, _):
+        theta, r, J, f, lam = carry
+        A = J.T @ J
+        damp = lam * (jnp.diag(jnp.diag(A)) + 1e-12 * jnp.trace(A) * jnp.eye(A.shape[0]))
+        delta = jnp.linalg.solve(A + damp + jnp.diag(fixed), -J.T @ r) * free
+        delta = delta / jnp.maximum(1.0, jnp.linalg.norm(delta))
+        trial = theta + delta
+        r_t, J_t, f_t = evaluate(trial)
+        better = jnp.isfinite(f_t) & (f_t < f)
+        keep = lambda new, old: jnp.where(better, new, old)
+        return (keep(trial, theta), keep(r_t, r), keep(J_t, J), keep(f_t, f),
+                jnp.where(better, lam / 4.0, lam * 4.0)), None
+
+    r, J, f = evaluate(theta0)
+    (theta, r, J, f, _), _ = jax.lax.scan(step, (theta0, r, J, f, jnp.asarray(1e-3)), None, length=n_iter)
+    return theta, jnp.linalg.norm(2.0 * J.T @ r)
+
+
+_refit_one = jax.jit(_refit, static_argnames=("law", "G", "decay", "n_iter"))
+
+
+@partial(jax.jit, static_argnames=("law", "G", "decay", "n_iter"))
+def _refit_many(theta0, free, data, samples, law, G, decay, n_iter):
+    # vmapped in groups of resamples of about CHUNK drops in all: larger vmapped
+    # solver batches run slower per drop on a CPU (measured, see benchmarks/).
+    per = max(1, CHUNK // data.group.shape[0])
+    return jax.lax.map(lambda s: _refit(theta0, free, data, s, law, G, decay, n_iter), samples, batch_size=per)
+
+
+def bootstrap(problem, fit, samples, *, fixed=None, n_iter=10, vmapped=True):
+    """Refit the `Resamples` `samples` starting from `fit`, as one vmapped
+    computation (or, with vmapped=False, a Python loop of the same refit, for
+    comparison). Returns {"values": (B, P) natural parameters, "grad_norm": (B,),
+    "converged": (B,) bool, "low", "high": 2.5 and 97.5 percentiles (P,)}."""
+    G = len(problem.groups)
+    theta_hat = _to_theta(fit.values[:G], fit.values[G:2 * G], fit.values[2 * G:], problem.data.lo, problem.data.hi)
+    _, free = _theta_start(problem, None, fixed)
+    args = (jnp.asarray(theta_hat), jnp.asarray(free), problem.data)
+    static = dict(law=problem.law, G=G, decay=problem.decay, n_iter=n_iter)
+    samples = tuple(jnp.asarray(a) for a in samples)
+    if vmapped:
+        thetas, gnorm = _refit_many(*args, samples, **static)
+    else:
+        out = [_refit_one(*args, tuple(a[b] for a in samples), **static) for b in range(samples[0].shape[0])]
+        thetas, gnorm = jnp.stack([o[0] for o in out]), jnp.stack([o[1] for o in out])
+    values = np.stack([natural_values(problem, t) for t in np.asarray(thetas)])
+    gnorm = np.asarray(gnorm)
+    # |grad| ~ 1e-5 (1 + loss) is the floor the ODE tolerance leaves in a refit.
+    ok = np.isfinite(gnorm) & (gnorm <= 1e-5 * (1.0 + fit.loss)) & np.all(np.isfinite(values), axis=1)
+    low, high = (np.percentile(values[ok], q, axis=0) if ok.any() else np.full(values.shape[1], np.nan)
+                 for q in (2.5, 97.5))
+    return {"values": values, "grad_norm": gnorm, "converged": ok, "low": low, "high": high}

@@ -44,7 +44,21 @@ def _stats(fit):
     ]
 
 
-def report(problem, joint, stepwise=None, *, fixed=None, timing=None):
+def _bootstrap_table(fit, boot, fixed):
+    ok = boot["converged"]
+    lines = [f"Bootstrap: {boot['B']} resampled data sets ({boot['scheme']}), refitted as one vmapped "
+             f"computation in {boot['seconds']:.2f} s; {int(ok.sum())} converged",
+             f"  {'parameter':<18}{'value':>11}{'GN stderr':>12}{'2.5 %':>12}{'97.5 %':>12}{'boot. sd':>11}"]
+    sd = boot["values"][ok].std(axis=0, ddof=1) if ok.sum() > 1 else np.full(len(fit.names), math.nan)
+    for i, name in enumerate(fit.names):
+        if name in fixed:
+            continue
+        lines.append(f"  {name:<18}{_num(fit.values[i]):>11}{_num(fit.stderr[i]):>12}{_num(boot['low'][i]):>12}"
+                     f"{_num(boot['high'][i]):>12}{_num(sd[i]):>11}")
+    return lines
+
+
+def report(problem, joint, stepwise=None, *, fixed=None, timing=None, bootstrap=None):
     """The readable report printed by `jaxpen fit` (a string)."""
     fixed = fixed or {}
     ds = problem.ds
@@ -67,6 +81,8 @@ def report(problem, joint, stepwise=None, *, fixed=None, timing=None):
                 "Joint against stepwise, on the same objective:",
                 f"  loss {_num(joint.loss)} (joint) vs {_num(stepwise.loss)} (stepwise)"
                 + ("" if not math.isfinite(stepwise.loss) else f": ratio {joint.loss / stepwise.loss:.3f}")]
+    if bootstrap is not None:
+        out += ["", *_bootstrap_table(joint, bootstrap, fixed)]
     notes = joint.warnings + ([f"stepwise: {w}" for w in stepwise.warnings] if stepwise else [])
     out += ["", "Warnings:"] + ([f"  - {w}" for w in notes] or ["  none"])
     excluded = joint.excluded + (stepwise.excluded if stepwise else [])
@@ -86,13 +102,18 @@ def _finite_or_none(x):
     return x
 
 
-def write_fit_json(path, joint, stepwise=None, *, fixed=None):
+def write_fit_json(path, joint, stepwise=None, *, fixed=None, bootstrap=None):
     """fit.json: the joint fit, with the stepwise one under "stepwise" (non-finite
     numbers written as null, so the file is strict JSON)."""
     out = joint.to_json()
     out["fixed"] = dict(fixed or {})
     if stepwise is not None:
         out["stepwise"] = stepwise.to_json()
+    if bootstrap is not None:
+        out["bootstrap"] = {"B": bootstrap["B"], "scheme": bootstrap["scheme"],
+                            "converged": int(np.sum(bootstrap["converged"])),
+                            "percentile_2.5": dict(zip(joint.names, map(float, bootstrap["low"]))),
+                            "percentile_97.5": dict(zip(joint.names, map(float, bootstrap["high"])))}
     with open(path, "w") as f:
         json.dump(_finite_or_none(out), f, indent=2)
 

@@ -150,3 +150,40 @@ def test_cli_fit_and_predict_keep_every_row(noisy, tmp_path, capsys):
     se_pred = np.array([float(r["delta_stderr"]) for r in pred])
     assert np.all(se_fit > 0)
     np.testing.assert_allclose(se_pred, se_fit, rtol=1e-8)
+
+
+def test_bootstrap_intervals_cover_the_truth(noisy):
+    _, problem, fit = noisy
+    boot = _fit.bootstrap(problem, fit, _fit.resample(problem, fit, 100, seed=0))
+    assert boot["converged"].all()
+    truth = _truth_vector(problem)
+    assert np.all((boot["low"] <= truth) & (truth <= boot["high"])), (boot["low"], truth, boot["high"])
+    assert np.all(boot["low"] < fit.values) and np.all(fit.values < boot["high"])
+
+
+def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy):
+    _, problem, fit = noisy
+    for scheme in ("parametric", "bayesian"):
+        samples = _fit.resample(problem, fit, 3, seed=1, scheme=scheme)
+        vm = _fit.bootstrap(problem, fit, samples)["values"]
+        loop = _fit.bootstrap(problem, fit, samples, vmapped=False)["values"]
+        np.testing.assert_allclose(vm, loop, rtol=1e-6)
+
+
+def test_resampling_schemes(noisy):
+    _, problem, fit = noisy
+    n = problem.ds.n
+    w = _fit.resample(problem, fit, 5, scheme="cases").weights
+    assert w.shape == (5, n) and np.all(w.sum(axis=1) == n) and np.all(w == np.round(w))
+    b = _fit.resample(problem, fit, 5, scheme="bayesian").weights
+    assert np.all(b > 0) and np.allclose(b.sum(axis=1), n)
+    p = _fit.resample(problem, fit, 2000, scheme="parametric")
+    ratio = np.asarray(problem.data.is_ratio)
+    # New measurements scatter around the model with the stated relative errors,
+    # and each ratio row's reference is the new omega = 0 measurement.
+    z = (p.log_meas - np.log(fit.predicted)) / problem.rel
+    assert abs(z.std() - 1) < 0.05 and abs(z.mean()) < 0.05
+    ref_rows = problem.ref_matrix[ratio].argmax(axis=1)
+    np.testing.assert_allclose(p.log_ref[:, ratio], p.log_meas[:, ref_rows])
+    with pytest.raises(ValueError, match="scheme"):
+        _fit.resample(problem, fit, 5, scheme="jackknife")

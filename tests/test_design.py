@@ -1,0 +1,156 @@
+"""Inverse design (jaxpen._design): round trips through penetration_depth, implicit
+gradients against finite differences, unreachable targets, and the CLI.
+
+Compiles dominate the run time (~5 s per new shape, law or transformation), so the
+tests share a few shapes: scalars, (2, 3) for the height round trip, (3,) for the spin.
+"""
+
+import argparse
+import json
+import re
+
+import jax
+import numpy as np
+import pytest
+
+import jaxpen
+from jaxpen._design import MESSAGES, add_design_parser, design_height, design_main, design_spin
+
+# The paper's 25 mm steel sphere on 1 mm glass beads, with its Kv, Kz0 and C.
+SPHERE = (0.025, 8160.0, 2500.0, 0.6)
+KW = dict(Kv=0.39, Kz0=7.2, C=0.08)
+SAT = dict(Kv=0.39, Kz0=7.2, C=0.08, chi_max=0.7, spin_law="saturating")
+
+
+def depth(h, omega, **kw):
+    return np.asarray(jaxpen.penetration_depth(*SPHERE, h, omega, **(kw or KW)))
+
+
+def reach(message):
+    """The reachable range (lo, hi) [m] quoted by an error message."""
+    m = re.search(r"reachable range ([0-9.e+-]+) mm .* to ([0-9.e+-]+) mm", message)
+    assert m, message
+    return 1e-3 * float(m.group(1)), 1e-3 * float(m.group(2))
+
+
+def test_design_height_round_trip():
+    targets = np.array([0.03, 0.05, 0.12])
+    omega = np.array([[0.0], [10.0]])
+    r = design_height(targets, *SPHERE, omega, check=False, **KW)  # one vmapped call, shape (2, 3)
+    assert r.value.shape == (2, 3) and np.all(np.asarray(r.status) == 0)
+    h = np.asarray(r.value)
+    np.testing.assert_allclose(depth(h, omega), np.broadcast_to(targets, (2, 3)), rtol=1e-9, atol=0)
+    # Without spin the depth rises with h: one root. At 10 rad/s the depth falls from
+    # C nu ~ 1 at tiny h, has a minimum, then rises: two roots, the smallest returned.
+    assert np.all(np.diff(h[0]) > 0)
+    np.testing.assert_array_equal(np.asarray(r.n_roots), [[1, 1, 1], [2, 2, 2]])
+    assert np.all(np.diff(h[1]) < 0) and np.all(h[1] < np.asarray(r.lo_at)[1])
+    nu = 10.0 * SPHERE[0] / np.sqrt(2 * 9.81 * h[1])
+    np.testing.assert_allclose(np.asarray(r.nu)[1], nu, rtol=1e-12)
+    assert np.all(0.08 * nu < 1)
+
+
+@pytest.mark.parametrize("law,targets", [("linear", [0.05, 0.08, 0.2]), ("saturating", [0.05, 0.07, 0.09])])
+def test_design_spin_round_trip(law, targets):
+    kw = KW if law == "linear" else SAT
+    omega = np.asarray(design_spin(np.array(targets), *SPHERE, 0.1, **kw))
+    assert np.all(omega > 0) and np.all(np.diff(omega) > 0)
+    np.testing.assert_allclose(depth(0.1, omega, **kw), targets, rtol=1e-9, atol=0)
+
+
+def test_design_height_gradients():
+    def h_of(target, Kz0, omega):
+        return design_height(target, *SPHERE, omega, Kv=0.39, Kz0=Kz0, C=0.08)
+
+    grad = jax.jit(jax.grad(h_of, argnums=(0, 1)))
+    for omega, target in [(0.0, 0.04), (10.0, 0.04)]:
+        g = grad(target, 7.2, omega)
+        # The bisection stops at ~1e-11 relative in h: a step of 1e-4 keeps that noise
+        # (and the O(step^2) truncation) below 1e-7.
+        e = 1e-4
+        fd_t = (h_of(target * (1 + e), 7.2, omega) - h_of(target * (1 - e), 7.2, omega)) / (2 * e * target)
+        fd_k = (h_of(target, 7.2 * (1 + e), omega) - h_of(target, 7.2 * (1 - e), omega)) / (2 * e * 7.2)
+        np.testing.assert_allclose(g[0], fd_t, rtol=1e-5)
+        np.testing.assert_allclose(g[1], fd_k, rtol=1e-5)
+    # Under a transformation an unreachable target raises at run time (equinox).
+    with pytest.raises(Exception, match="shallower than the depth of the sphere laid on the surface"):
+        jax.block_until_ready(grad(0.001, 7.2, 0.0))
+
+
+def test_design_height_unreachable():
+    d0 = float(depth(0.0, 0.0))  # the sphere laid on the surface
+    d100 = float(depth(100.0, 0.0))
+    with pytest.raises(ValueError, match="laid on the surface") as e:
+        design_height(0.001, *SPHERE, 0.0, **KW)
+    np.testing.assert_allclose(reach(str(e.value)), (d0, d100), rtol=1e-5)
+    with pytest.raises(ValueError, match="up to h = 100 m") as e:
+        design_height(1.0, *SPHERE, 0.0, **KW)
+    np.testing.assert_allclose(reach(str(e.value)), (d0, d100), rtol=1e-5)
+    # With spin: the minimum over h of the depth (about 22.7 mm at 10 rad/s).
+    with pytest.raises(ValueError, match="shallower than any drop height reaches at this spin") as e:
+        design_height(0.01, *SPHERE, 10.0, **KW)
+    lo, hi = reach(str(e.value))
+    hs = np.geomspace(1e-4, 1e-2, 201)
+    assert float(depth(hs, 10.0).min()) * (1 - 1e-9) >= lo > 0.0226 and hi > 1.0
+    with pytest.raises(ValueError, match="omega is too large for the linear spin law"):
+        design_height(0.04, *SPHERE, 1e5, **KW)
+    with pytest.raises(ValueError, match="target .* must be finite and > 0"):
+        design_height(-0.04, *SPHERE, 0.0, **KW)
+
+
+def test_design_spin_unreachable():
+    d0 = float(depth(0.1, 0.0))
+    with pytest.raises(ValueError, match="spin only deepens") as e:
+        design_spin(0.045, *SPHERE, 0.1, **KW)
+    assert reach(str(e.value))[0] == pytest.approx(d0, rel=1e-5)
+    with pytest.raises(ValueError, match=r"invalid beyond nu = 1/C") as e:
+        design_spin(20.0, *SPHERE, 0.1, **KW)
+    omega_top = (1 - 1e-3) / 0.08 * np.sqrt(2 * 9.81 * 0.1) / SPHERE[0]  # C nu = 1 - 1e-3
+    assert reach(str(e.value))[1] == pytest.approx(float(depth(0.1, omega_top)), rel=1e-5)
+    # Saturating: the deepest is the depth with Kz = Kz0 (1 - chi_max), as nu -> infinity.
+    with pytest.raises(ValueError, match=r"Kz -> Kz0 \(1 - chi_max\)") as e:
+        design_spin(np.array([0.05, 0.2, 0.07]), *SPHERE, 0.1, **SAT)
+    deepest = float(jaxpen.penetration_depth(*SPHERE, 0.1, 0.0, Kv=0.39, Kz0=7.2 * 0.3, C=0.0))
+    assert reach(str(e.value))[1] == pytest.approx(deepest, rel=1e-6)
+    assert "at index (1,)" in str(e.value)
+    r = design_spin(np.array([0.05, 0.2, 0.04]), *SPHERE, 0.1, check=False, **SAT)
+    assert [MESSAGES[s - 1][:12] if s else "" for s in np.asarray(r.status)] == ["", "target is de", "spin only de"]
+    assert np.isnan(np.asarray(r.value)[1:]).all() and np.isfinite(np.asarray(r.value)[0])
+
+
+def _cli(argv):
+    p = argparse.ArgumentParser(prog="jaxpen")
+    add_design_parser(p.add_subparsers(dest="cmd", required=True))
+    return design_main(p.parse_args(["design", *argv]))
+
+
+SPHERE_FLAGS = ["--d", "0.025", "--rho", "8160", "--rho-g", "2500", "--phi", "0.6"]
+
+
+def test_cli_design(capsys, tmp_path):
+    assert _cli(["--target-depth", "0.04", *SPHERE_FLAGS, "--omega", "10", "--Kv", "0.39", "--Kz0", "7.2",
+                 "--C", "0.08"]) == 0
+    out = capsys.readouterr().out
+    h = 1e-3 * float(re.search(r"h     = ([0-9.]+) mm", out).group(1))
+    assert h == pytest.approx(float(design_height(0.04, *SPHERE, 10.0, **KW)), rel=1e-6)
+    assert "relative error" in out and "not monotone" in out and "nu" in out
+    # The same from a fit.json.
+    fit = tmp_path / "fit.json"
+    fit.write_text(json.dumps({"spin_law": "linear", "groups": {"exp": {"Kv": {"value": 0.39}, "Kz0": {"value": 7.2}}},
+                               "shared": {"C": {"value": 0.08}}}))
+    assert _cli(["--target-depth", "0.04", *SPHERE_FLAGS, "--omega", "10", "--params", str(fit),
+                 "--group", "exp"]) == 0
+    assert capsys.readouterr().out == out
+    # The spin at a given height.
+    assert _cli(["--target-depth", "0.05", *SPHERE_FLAGS, "--h", "0.1", "--Kv", "0.39", "--Kz0", "7.2",
+                 "--C", "0.08"]) == 0
+    out = capsys.readouterr().out
+    omega = float(re.search(r"omega = ([0-9.]+) rad/s", out).group(1))
+    assert depth(0.1, omega) == pytest.approx(0.05, rel=1e-6)
+    # Unreachable: exit status 2, the range on stderr.
+    assert _cli(["--target-depth", "0.045", *SPHERE_FLAGS, "--h", "0.1", "--Kv", "0.39", "--Kz0", "7.2",
+                 "--C", "0.08"]) == 2
+    err = capsys.readouterr().err
+    assert "spin only deepens" in err and "reachable range 47.46" in err
+    with pytest.raises(SystemExit):
+        _cli(["--target-depth", "0.04", *SPHERE_FLAGS, "--h", "0.1", "--omega", "1", "--Kv", "1", "--Kz0", "7"])

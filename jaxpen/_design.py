@@ -311,13 +311,26 @@ def _finish(status, x_ok, br, value, nu, at):
     )
 
 
+_TRACED = tuple(m + (" (call with concrete inputs, outside jit/vmap/grad, to see the reachable range)"
+                     if _CODE[m] in _RANGE_CODES else "") for m in MESSAGES)
+
+
+def _guard(a, status, guard):
+    """a, made to raise at run time (equinox) where status > 0, if guard. It is put on
+    values the derivatives need (the root finder's arguments and its root), so the
+    check survives jax.grad under jit, which drops checks on unused primal outputs."""
+    if not guard:
+        return a
+    return eqx.branched_error_if(a, status > 0, jnp.maximum(status - 1, 0), _TRACED)
+
+
 def _unreachable_status(br, shallow, deep):
     """Status for a target the search did not bracket (shallow, deep: codes)."""
     return jnp.where(br["found"], 0,
                      jnp.where(~br["any_ok"], _CODE[NO_VALID], jnp.where(br["f_min"] > 0, shallow, deep)))
 
 
-def _height_one(x, law, root, tol):
+def _height_one(x, law, root, tol, guard):
     """design_height for one drop (a dict of scalars)."""
     status, xs = _input_status(x, "height", law)
     sg = jax.lax.stop_gradient(xs)
@@ -356,14 +369,15 @@ def _height_one(x, law, root, tol):
         depth, _ = _drop(xa, base_a + b_a * jnp.expm1(s), xa["omega"], law, tol)
         return sign_a * _FSCALE * jnp.log(depth / xa["target"])
 
-    s_root, conv = _bisect(residual, lo, hi, (xr, base_r, b_r, sign))
+    s_root, conv = _bisect(residual, lo, hi, (xr, base_r, b_r, _guard(sign, status, guard)))
     status = jnp.where((status == 0) & ~conv, _CODE[NOT_CONVERGED], status)
+    s_root = _guard(s_root, status, guard)
     h = base_r + b_r * jnp.expm1(s_root)
     nu = jnp.where(h > 0, xr["omega"] * xr["d"] / jnp.sqrt(2.0 * xr["g"] * jnp.where(h > 0, h, 1.0)), 0.0)
     return _finish(status, sg, br, h, nu, h_of)
 
 
-def _spin_one(x, law, root, tol):
+def _spin_one(x, law, root, tol, guard):
     """design_spin for one drop (a dict of scalars)."""
     status, xs = _input_status(x, "spin", law)
     sg = jax.lax.stop_gradient(xs)
@@ -400,19 +414,29 @@ def _spin_one(x, law, root, tol):
         depth, _ = _drop(xa, xa["h"], nu_map(t, p_a) * scale_a, law, tol)
         return sign_a * _FSCALE * jnp.log(depth / xa["target"])
 
-    t_root, conv = _bisect(residual, lo, hi, (xr, p_r, scale_r, sign))
+    t_root, conv = _bisect(residual, lo, hi, (xr, p_r, scale_r, _guard(sign, status, guard)))
     status = jnp.where((status == 0) & ~conv, _CODE[NOT_CONVERGED], status)
+    t_root = _guard(t_root, status, guard)
     nu = nu_map(t_root, p_r)
     return _finish(status, sg, br, nu * scale_r, nu, om_of)
 
 
-@partial(jax.jit, static_argnames=("kind", "law", "root", "tol"))
-def _evaluate(x, kind, law, root, tol):
+@partial(jax.jit, static_argnames=("kind", "law", "root", "tol", "guard"))
+def _evaluate(x, kind, law, root, tol, guard):
     """All drops of a flat batch (dict of 1-D arrays of one length)."""
     one = _height_one if kind == "height" else _spin_one
-    fn = partial(one, law=law, root=root, tol=tol)
+    fn = partial(one, law=law, root=root, tol=tol, guard=guard)
     n = next(iter(x.values())).shape[0]
     return jax.lax.map(fn, x, batch_size=min(n, CHUNK))
+
+
+def _bucket(n):
+    """Padded batch length: 8, 16, ..., CHUNK, then multiples of CHUNK, so that
+    concrete calls of similar sizes share one compiled program (a compile costs
+    seconds, a few padded drops microseconds)."""
+    if n > CHUNK:
+        return -(-n // CHUNK) * CHUNK
+    return max(8, 1 << (n - 1).bit_length())
 
 
 # --------------------------------------------------------------------------- public API
@@ -444,19 +468,10 @@ def _describe(kind, code, i, r, named):
     return msg
 
 
-def _raise_or_flag(kind, r, named, check):
-    """check=False: the Design. Else raise ValueError for concrete bad drops, or make
-    the value raise at run time through equinox.error_if under a transformation."""
-    if not check:
-        return r
-    status = r.status
-    if isinstance(status, jax.core.Tracer):
-        bad = status > 0
-        first = jnp.ravel(status)[jnp.argmax(jnp.ravel(bad))]
-        traced = tuple(m + (" (call with concrete inputs, outside jit/vmap/grad, to see the reachable range)"
-                            if _CODE[m] in _RANGE_CODES else "") for m in MESSAGES)
-        return eqx.branched_error_if(r.value, jnp.any(bad), jnp.maximum(first - 1, 0), traced)
-    s = np.asarray(status)
+def _raise_if_bad(kind, r, named):
+    """Raise ValueError, with the reachable range, for the first bad drop of a
+    concrete result."""
+    s = np.asarray(r.status)
     if s.any():
         flat = np.ravel(s)
         i = int(np.argmax(flat > 0))
@@ -466,7 +481,6 @@ def _raise_or_flag(kind, r, named, check):
         raise ValueError(
             f"design_{kind}: {_describe(kind, int(flat[i]), i, r, named)}{loc} ({vals})"
             + (f" ({int((s > 0).sum())} of {s.size} drops cannot be designed)" if s.size > 1 else ""))
-    return r.value
 
 
 def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, check, spin_params):
@@ -483,11 +497,22 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     arrays = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in named.values()))
     shape = arrays[0].shape
     flat = {k: a.reshape(-1) for k, a in zip(named, arrays)}
-    if flat["target"].shape[0] == 0:
+    n = flat["target"].shape[0]
+    if n == 0:
         raise ValueError(f"design_{kind}: empty batch")
-    r = _evaluate(flat, kind, law, root, Tolerances(float(rtol), float(atol), int(max_steps)))
-    r = jax.tree.map(lambda a: a.reshape(shape), r)
-    return _raise_or_flag(kind, r, named, check)
+    # Traced (under jit/vmap/grad): no ValueError can be raised, so the checks run
+    # inside (equinox), and no padding (an outer vmap would multiply it).
+    traced = any(isinstance(a, jax.core.Tracer) for a in arrays)
+    nb = n if traced else _bucket(n)
+    if nb > n:  # pad with copies of the first drop
+        flat = {k: jnp.concatenate([a, jnp.broadcast_to(a[:1], (nb - n,))]) for k, a in flat.items()}
+    r = _evaluate(flat, kind, law, root, Tolerances(float(rtol), float(atol), int(max_steps)), check and traced)
+    r = jax.tree.map(lambda a: a[:n].reshape(shape), r)
+    if not check:
+        return r
+    if not traced:
+        _raise_if_bad(kind, r, named)
+    return r.value
 
 
 def design_height(target, d, rho, rho_g, phi, omega, *, Kv, Kz0, g=9.81, spin_law="linear", tau=None,
@@ -670,7 +695,7 @@ def design_main(a):
             r = design_spin(a.target_depth, a.d, a.rho, a.rho_g, a.phi, a.h, check=False, **common)
         else:
             r = design_height(a.target_depth, a.d, a.rho, a.rho_g, a.phi, omega, check=False, **common)
-        _raise_or_flag(kind, r, named, True)
+        _raise_if_bad(kind, r, named)
         value = float(r.value)
         h, om = (a.h, value) if spin else (value, omega)
         kw = {k: v for k, v in common.items() if k != "root"}
@@ -681,9 +706,9 @@ def design_main(a):
     depth = float(check.depth)
     law_txt = law + "".join(f", {k} = {v:g}" for k, v in params.items())
     if spin:
-        print(f"designed spin     omega = {value:.6f} rad/s  (at h = {1e3 * a.h:.6g} mm)")
+        print(f"designed spin     omega = {value:.9g} rad/s  (at h = {_fmt_h(a.h)})")
     else:
-        print(f"designed height   h     = {1e3 * value:.6f} mm  (at omega = {omega:g} rad/s)")
+        print(f"designed height   h     = {1e3 * value:.9g} mm  (at omega = {omega:g} rad/s)")
     print(f"spin ratio        nu    = {float(check.nu):.6g}  (Kz(nu) = {float(check.Kz):.6g}; {law_txt})")
     print(f"check: predicted depth  = {1e3 * depth:.9f} mm  (target {1e3 * a.target_depth:.9g} mm, "
           f"relative error {(depth - a.target_depth) / a.target_depth:.2e})")

@@ -35,14 +35,16 @@ from ._spin import get_spin_law
 class FitData(NamedTuple):
     """Arrays of one data set, shaped for the residuals (N drops).
 
-    x: drop inputs of shape (2N,): the N drops, then the same drops at omega = 0.
-    group: (2N,) group index. log_meas, log_ref: (N,) log measured depth and log
-    measured reference depth (0 where none). is_ratio: (N,) bool. weight: (N,) 1/s.
+    x: drop inputs (N,). group: (N,) group index. ref: (N,) index of an omega = 0
+    drop of the same configuration (a ratio row's model reference; the row itself
+    elsewhere). log_meas, log_ref: (N,) log measured depth and log measured
+    reference depth (0 where none). is_ratio: (N,) bool. weight: (N,) 1/s.
     lo, hi: bounds of the spin parameters.
     """
 
     x: dict
     group: jnp.ndarray
+    ref: jnp.ndarray
     log_meas: jnp.ndarray
     log_ref: jnp.ndarray
     is_ratio: jnp.ndarray
@@ -91,19 +93,20 @@ def prepare(ds, spin_law="linear", decay=False):
     var_ref = np.zeros(ds.n)
     is_ratio = np.zeros(ds.n, bool)
     ref_matrix = np.zeros((ds.n, ds.n))
+    ref_index = np.arange(ds.n)
     for k in np.unique(keys[spins]):
         ref = (keys == k) & ~spins
         if ref.any():
             rows = (keys == k) & spins
             ref_matrix[np.ix_(rows, ref)] = 1.0 / ref.sum()
+            ref_index[rows] = np.flatnonzero(ref)[0]  # the model's delta0 is the same for all of them
             log_ref[rows] = log_meas[ref].mean()
             var_ref[rows] = (rel[ref] ** 2).mean() / ref.sum()
             is_ratio[rows] = True
     s = np.sqrt(rel**2 + np.where(is_ratio, var_ref, 0.0)) if c["sigma"] is not None else np.ones(ds.n)
 
-    x = {k: jnp.asarray(np.concatenate([c[k], c[k]])) for k in ("d", "rho", "rho_g", "phi", "h", "g")}
-    x["omega"] = jnp.asarray(np.concatenate([c["omega"], np.zeros(ds.n)]))
-    data = FitData(x, jnp.asarray(np.concatenate([gidx, gidx])), jnp.asarray(log_meas), jnp.asarray(log_ref),
+    x = {k: jnp.asarray(c[k]) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    data = FitData(x, jnp.asarray(gidx), jnp.asarray(ref_index), jnp.asarray(log_meas), jnp.asarray(log_ref),
                    jnp.asarray(is_ratio), jnp.asarray(1.0 / s), jnp.asarray(lo), jnp.asarray(hi))
     names = [f"Kv[{g}]" for g in groups] + [f"Kz0[{g}]" for g in groups] + spin_names
     return Problem(ds, law, groups, data, nu, names, bool(spins.any()), decay, ref_matrix, rel)
@@ -138,16 +141,15 @@ def natural_values(problem, theta):
 # ---- residuals --------------------------------------------------------------------
 
 def _residuals_natural(Kv, Kz0, spin, data, law, decay):
-    """Weighted residuals (N,), solver status (2N,) and model depths [m] (2N,)."""
+    """Weighted residuals (N,), solver status (N,) and model depths [m] (N,)."""
     kw = {p: spin[i] for i, p in enumerate(law.params)}
     if decay:
         kw["tau"] = spin[-1]
     x = data.x
     out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
                       Kv=Kv[data.group], Kz0=Kz0[data.group], spin_law=law, check=False, **kw)
-    n = data.log_meas.shape[0]
     lp = jnp.log(out.depth)
-    r = jnp.where(data.is_ratio, lp[:n] - lp[n:] - (data.log_meas - data.log_ref), lp[:n] - data.log_meas)
+    r = jnp.where(data.is_ratio, lp - lp[data.ref] - (data.log_meas - data.log_ref), lp - data.log_meas)
     return r * data.weight, out.status, out.depth
 
 
@@ -227,13 +229,13 @@ class Fit:
 def _kernel(theta, data, rows, law, G, decay):
     """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
     through the ODE solve, d log(depth) / d theta (N, P) for prediction errors, the
-    model depths [m] (2N,) and the solver status (2N,).
+    model depths [m] (N,) and the solver status (N,).
     Every stage of a fit calls this one compiled function."""
 
     def res(t):
         Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
         r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay)
-        logd = jnp.log(depth[: r.shape[0]])
+        logd = jnp.log(depth)
         r = r * jnp.sqrt(rows)  # rows: weights of the squared residuals (0 leaves a drop out)
         return (r, logd), (r, status, depth)  # aux: primal values, no second trace
 
@@ -274,6 +276,10 @@ class _Evaluator:
         return 2.0 * e.J.T @ e.r
 
 
+_LBFGS = optax.scale_by_lbfgs()  # memory 10
+_lbfgs_update = jax.jit(_LBFGS.update)  # module level: compiled once per process, not per fit
+
+
 def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     """optax's L-BFGS direction (scale_by_lbfgs, memory 10) with a backtracking
     Armijo line search on the host. The line search reuses the one compiled kernel
@@ -282,10 +288,9 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     (relative) in a step. Returns (theta, iterations)."""
     free = ev.free
     theta = np.array(theta0, float)
-    opt = optax.scale_by_lbfgs()
     x = jnp.asarray(theta[free])
-    state = opt.init(x)
-    update = jax.jit(opt.update)
+    state = _LBFGS.init(x)
+    update = _lbfgs_update
     f, last = ev.loss(theta), time.monotonic()
     it = 0
     for it in range(1, max_iter + 1):
@@ -381,7 +386,7 @@ def _statistics(problem, ev, theta):
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     stats = dict(loss=rss, n_points=n, n_params=k, reduced_chi2=rss / dof, residuals=e.r,
-                 predicted_stderr=e.depth[: e.r.shape[0]] * _delta_method(e.J_logd, cov_t))
+                 predicted_stderr=e.depth * _delta_method(e.J_logd, cov_t))
     stats.update(_information(rss, n, k, problem.ds.columns["sigma"] is not None))
     return cov, se, corr, stats, notes
 
@@ -457,7 +462,7 @@ def fit_joint(problem, start=None, *, fixed=None, rows=None, progress=False):
         notes.insert(0, "fixed (not fitted): " + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()))
     return Fit(method="joint", spin_law=problem.law.name, groups=problem.groups, names=problem.names,
                values=natural_values(problem, theta), stderr=se, cov=cov, corr=corr, converged=ok,
-               iterations=its, grad_norm=gnorm, predicted=ev.depth[: problem.ds.n],
+               iterations=its, grad_norm=gnorm, predicted=ev.depth,
                weighted=problem.ds.columns["sigma"] is not None,
                warnings=notes + _bound_notes(problem, theta, free), **stats)
 
@@ -503,11 +508,11 @@ def fit_stepwise(problem, *, fixed=None, progress=False):
     # Step 2. Target: the measured ratio times the model's reference depth where a
     # ratio exists (as in the objective), else the measured depth.
     spin = ~still
-    gidx = np.asarray(problem.data.group)[:n]
-    depth0 = ev1.depth[n:]
+    gidx = np.asarray(problem.data.group)
+    depth0 = ev1.depth[np.asarray(problem.data.ref)]
     ratio = np.asarray(problem.data.is_ratio)
     target = np.where(ratio, depth0 * np.exp(np.asarray(problem.data.log_meas - problem.data.log_ref)), c["delta"])
-    x = {k: v[:n] for k, v in problem.data.x.items()}
+    x = problem.data.x
     chi, inside = (np.asarray(a) for a in _chi_for_depth(jnp.asarray(target), jnp.asarray(Kv[gidx]),
                                                          jnp.asarray(Kz0[gidx]), x))
     use = spin & inside
@@ -527,7 +532,7 @@ def fit_stepwise(problem, *, fixed=None, progress=False):
     if C < hi:
         ev = _Evaluator(problem, np.ones(n), np.ones(len(values), bool))
         e = ev(_to_theta(Kv, Kz0, [C], problem.data.lo, problem.data.hi))
-        r, loss, predicted = e.r, float(e.r @ e.r), e.depth[:n]
+        r, loss, predicted = e.r, float(e.r @ e.r), e.depth
     else:
         r = predicted = np.full(n, np.nan)
         loss = math.inf

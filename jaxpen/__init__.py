@@ -10,14 +10,17 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from ._api import MESSAGES, Penetration, penetration, penetration_depth  # noqa: E402
+from ._design import MESSAGES as DESIGN_MESSAGES  # noqa: E402
+from ._design import Design, design_height, design_spin  # noqa: E402
 from ._exact import exact_depth_tilde, lambertw0  # noqa: E402
 from ._scaling import Scaled, impact_speed, length_scale, scale  # noqa: E402
-from ._solve import Tolerances, ode_depth_tilde, ode_trajectory_tilde  # noqa: E402
+from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_trajectory_tilde  # noqa: E402
 from ._spin import SPIN_LAWS, SpinLaw, get_spin_law, kz_of_nu  # noqa: E402
 
 __all__ = [
     "MESSAGES", "Penetration", "penetration", "penetration_depth",
+    "DESIGN_MESSAGES", "Design", "design_height", "design_spin",
     "exact_depth_tilde", "lambertw0", "Scaled", "impact_speed", "length_scale", "scale",
-    "Tolerances", "ode_depth_tilde", "ode_trajectory_tilde",
+    "Tolerances", "ode_decay_depth_tilde", "ode_depth_tilde", "ode_trajectory_tilde",
     "SPIN_LAWS", "SpinLaw", "get_spin_law", "kz_of_nu",
 ]

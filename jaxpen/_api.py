@@ -76,7 +76,7 @@ def _one_drop(x, law, method, tol):
     status = jnp.where(~(Kz > 0) & ~bad_inputs, _CODE[NO_STOP], status)
     # Benign values again where the law has no stopping point.
     ok_in = status == 0
-    Kz_s, nu_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, s.nu, 0.0)
+    Kz_s, nu_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, jnp.abs(s.nu), 0.0)
     u0 = 2.0 * s.h_tilde
     if method == "exact":
         if "tau" in x:

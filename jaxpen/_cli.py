@@ -28,9 +28,9 @@ def _predict_one(a):
 
     import jaxpen
 
-    out = jaxpen.penetration(
-        a.d, a.rho, a.rho_g, a.phi, a.h, a.omega, Kv=a.Kv, Kz0=a.Kz0, C=a.C, g=a.g, method=a.method
-    )
+    spin = {"C": a.C} if a.chi_max is None else {"C": a.C, "chi_max": a.chi_max}
+    out = jaxpen.penetration(a.d, a.rho, a.rho_g, a.phi, a.h, a.omega, Kv=a.Kv, Kz0=a.Kz0, g=a.g, method=a.method,
+                             spin_law=a.spin_law, tau=a.tau, **spin)
     print(f"depth      delta  = {1e3 * float(out.depth):.4f} mm")
     print(f"           delta~ = {float(out.depth_tilde):.6g}  (L = {1e3 * float(out.L):.4f} mm)")
     print(f"spin ratio nu     = {float(out.nu):.6g}  (Kz(nu) = {float(out.Kz):.6g})")
@@ -51,16 +51,29 @@ def _parse_fixed(items):
     return fixed
 
 
+def _dataset(a, load_csv):
+    """(path, Dataset, fixed parameters) for `fit` and `compare`."""
+    path = a.csv or SHIPPED
+    if a.csv is None and not SHIPPED.exists():
+        raise ValueError(f"the shipped data set {SHIPPED} is not there (install from a clone: pip install -e .)")
+    fixed = _parse_fixed(a.fix) if a.fix is not None else (SHIPPED_FIXED if a.csv is None else {})
+    return path, load_csv(path, spin_law=getattr(a, "spin_law", "linear")), fixed
+
+
+def _compare(a):
+    from ._compare import run
+    from ._data import load_csv
+
+    _, ds, fixed = _dataset(a, load_csv)
+    run(ds, a.out, fixed=fixed, folds=a.folds, figures=not a.no_figures)
+
+
 def _fit(a):
     from . import _fit, _report
     from ._data import load_csv, write_predictions
 
     t0 = time.monotonic()
-    path = a.csv or SHIPPED
-    if a.csv is None and not SHIPPED.exists():
-        raise ValueError(f"the shipped data set {SHIPPED} is not there (install from a clone: pip install -e .)")
-    fixed = _parse_fixed(a.fix) if a.fix is not None else (SHIPPED_FIXED if a.csv is None else {})
-    ds = load_csv(path, spin_law=a.spin_law)
+    path, ds, fixed = _dataset(a, load_csv)
     problem = _fit.prepare(ds, a.spin_law, decay=a.decay)
     print(f"fitting {ds.n} drops from {path} ...", flush=True)
     joint = _fit.fit_joint(problem, fixed=fixed, progress=True)
@@ -123,6 +136,8 @@ def _predict_csv(a):
 
 
 def main(argv=None):
+    from ._design import add_design_parser, design_main
+
     p = argparse.ArgumentParser(prog="jaxpen", description="Penetration of (spinning) spheres into granular beds.")
     sub = p.add_subparsers(dest="cmd", required=True)
     fi = sub.add_parser("fit", help="fit Kv, Kz0 (per group) and the spin law to a CSV data set")
@@ -139,6 +154,13 @@ def main(argv=None):
                     help="parametric (default: new data from the fit with the stated errors), Bayesian "
                          "bootstrap weights, or case resampling")
     fi.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    co = sub.add_parser("compare", help="fit every spin law, with and without spin decay, and compare them")
+    co.add_argument("csv", nargs="?", help="data file (default: the shipped reconstructed data set)")
+    co.add_argument("--out", default="out", help="output folder (default: out)")
+    co.add_argument("--folds", type=int, default=5, help="folds of the cross-validated prediction error")
+    co.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a parameter fixed (as for fit)")
+    co.add_argument("--no-figures", action="store_true", help="skip compare_laws.png")
+    add_design_parser(sub)
     pr = sub.add_parser("predict", help="depth of one drop given by flags (SI units), or of every row of a CSV")
     pr.add_argument("csv", nargs="?", help="CSV of drops to predict (needs --params)")
     pr.add_argument("--params", help="fit.json from `jaxpen fit`")
@@ -149,7 +171,10 @@ def main(argv=None):
         pr.add_argument(f"--{name}", type=float, default=0.0 if name == "omega" else None, help=unit)
     pr.add_argument("--Kv", type=float)
     pr.add_argument("--Kz0", type=float)
-    pr.add_argument("--C", type=float, default=0.0, help="linear spin law chi = C nu (default 0)")
+    pr.add_argument("--spin-law", default="linear", help="spin law (default linear: chi = C nu)")
+    pr.add_argument("--C", type=float, default=0.0, help="spin-law slope C (default 0)")
+    pr.add_argument("--chi-max", type=float, help="saturation chi_max of the saturating and rational laws")
+    pr.add_argument("--tau", type=float, help="dimensionless torque stress of spin decay (default: no decay)")
     pr.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
     pr.add_argument("--method", choices=["ode", "exact"], default="ode")
     a = p.parse_args(argv)
@@ -163,6 +188,10 @@ def main(argv=None):
     try:
         if a.cmd == "fit":
             _fit(a)
+        elif a.cmd == "compare":
+            _compare(a)
+        elif a.cmd == "design":
+            return design_main(a)
         elif a.csv is not None:
             _predict_csv(a)
         else:

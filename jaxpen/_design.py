@@ -52,7 +52,7 @@ NU_MARGIN = 1e-3
 N_GRID_HEIGHT = 64  # grid points of the height search (log-spaced)
 N_GRID_SPIN = 32  # grid points of the spin search (the depth is monotone in spin for the shipped laws)
 _H_FLOOR = 1e-10  # lowest searched h / L where h = 0 is not allowed (spin with a bounded law)
-_ZOOM_PASSES = 3  # refinements of an unbracketed minimum: 31^3 = 3e4 narrower, its depth to ~1e-10
+_ZOOM_PASSES = 3  # refinements of an interior minimum: 31^3 = 3e4 narrower, its depth to ~1e-10
 # Bisection stops when the bracket in the search variable is below _XTOL and
 # |log(depth / target)| < _XTOL / _FSCALE = 1e-9. The bracket rule drives it (the
 # depth error at that point is ~1e-11); the depth rule is the guarantee. The ODE's
@@ -62,7 +62,7 @@ _XTOL = 1e-11
 _FSCALE = 1e-2
 _MAX_BISECTIONS = 256
 
-# Saturating laws: the search variable t = -log(1 - chi / chi_sup) runs over
+# Spin search: the variable t = -log(1 - chi / chi_sup) runs over
 # [0, t_max]; nu(t) below. chi_sup = 1 for the linear law (valid while C nu < 1),
 # chi_max for the bounded ones. t_max puts chi at chi_sup to rounding (bounded laws)
 # or at C nu = 1 - NU_MARGIN (linear).
@@ -190,7 +190,7 @@ def _grid_drop(x, h, omega, law, tol):
     r = 2.0 * x["Kv"] / Kz
     # exp(-(1 + r)) underflows for r > ~700 and jaxpen's exact form turns NaN; there
     # W0(xi) = O(r e^-r) and delta~ = 1/Kz + 1/(2 Kv) to rounding.
-    dt = jnp.where(r > 600.0, 1.0 / Kz + 0.5 / x["Kv"], exact_depth_tilde(2.0 * h / L, x["Kv"], jnp.minimum(Kz, 1e300)))
+    dt = jnp.where(r > 600.0, 1.0 / Kz + 0.5 / x["Kv"], exact_depth_tilde(2.0 * h / L, x["Kv"], Kz))
     depth = L * dt
     return depth, ok & jnp.isfinite(depth) & (depth > 0)
 
@@ -272,8 +272,9 @@ def _height_map(x, law):
     - omega = 0: base = 0, b = 1e-10 L: h = 0 (the sphere laid on the surface) is
       the first point, log-spaced above 1e-10 L.
     - linear law with spin: C nu < 1 needs h > h* = (C omega d)^2 / (2 g); base is
-      the height of C nu = 1 - 1e-3 (NU_MARGIN) and b = base - h*, so h - h* = b e^s: the grid is
-      log-spaced in the distance to the singular height, where the depth ~ 1/(h - h*).
+      the height of C nu = 1 - 1e-3 (NU_MARGIN) and b = base - h*, so h - h* = b e^s:
+      the grid is log-spaced in the distance to the singular height, where the
+      depth ~ 1/(h - h*).
     - other laws with spin: h = 0 is excluded (nu = inf); base = b = 1e-10 L.
     All from stop-gradient inputs: the map is a fixed change of variable."""
     L = length_scale(x["d"], x["rho"], x["rho_g"], x["phi"])
@@ -516,11 +517,12 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
 
 
 def design_height(target, d, rho, rho_g, phi, omega, *, Kv, Kz0, g=9.81, spin_law="linear", tau=None,
-                  root="smallest", rtol=1e-10, atol=1e-10, max_steps=4096, check=True, **spin_params):
+                  root="largest", rtol=1e-10, atol=1e-10, max_steps=4096, check=True, **spin_params):
     """Drop height h [m] whose predicted depth (`penetration_depth`, method="ode")
     equals `target`, for a sphere spinning at `omega`.
 
-    Every array argument broadcasts numpy-style (one jitted call per shape), and the
+    Every array argument broadcasts numpy-style (one compile per batch size, padded
+    to 8, 16, 32, ... drops), and the
     result is differentiable (jax.grad / jax.jacfwd / jax.vmap / jax.jit) in every
     argument by the implicit function theorem at the root.
 
@@ -533,8 +535,9 @@ def design_height(target, d, rho, rho_g, phi, omega, *, Kv, Kz0, g=9.81, spin_la
             atol, max_steps: as in `penetration`; the defaults match
             `penetration_depth`'s, so predicting the designed drop with them returns
             the target (to 1e-9 relative or better).
-        root: "smallest" (default) or "largest": which height to return where
-            several give the target.
+        root: "largest" (default: the ordinary drop, on the branch that continues
+            the omega = 0 one) or "smallest": which height to return where several
+            give the target.
         check: True raises on targets out of reach (below); False returns a `Design`
             with ``status`` (and the reachable range) instead.
 
@@ -544,8 +547,8 @@ def design_height(target, d, rho, rho_g, phi, omega, *, Kv, Kz0, g=9.81, spin_la
     - omega != 0: nu = omega d / sqrt(2 g h) grows without bound as h -> 0. With
       the linear law (chi = C nu, valid only for C nu < 1) the search starts at the
       height where C nu = 1 - 1e-3 (just above h* = (C omega d)^2 / (2 g)), where
-      the depth is ~ 140 L (metres): it diverges at h*. With the bounded laws it starts at h = 1e-10 L
-      (chi ~ chi_max there).
+      the depth is ~ 140 L (metres): it diverges at h*. With the bounded laws it
+      starts at h = 1e-10 L (chi ~ chi_max there).
     - Above 100 m the model is out of its validity: the fall is no longer drag-free
       (a 25 mm steel sphere has a terminal speed of ~70 m/s in air, against
       sqrt(2 g h) = 44 m/s at 100 m), and impacts far above the ~6.5 m/s of the
@@ -554,9 +557,9 @@ def design_height(target, d, rho, rho_g, phi, omega, *, Kv, Kz0, g=9.81, spin_la
     the singular height for the linear law). With spin it need not be monotone in h:
     from the singular end it falls while spin dominates, has a minimum, then rises
     with the impact energy, so a target above that minimum is reached at two
-    heights. The first (smallest-h) sign change on the grid is bisected, or the last
-    with root="largest"; an interior minimum is refined by golden-section search
-    so that targets in a dip between grid points are found too. `Design.n_roots`
+    heights. The last (largest-h) sign change on the grid is bisected, or the first
+    with root="smallest"; an interior minimum is refined by zoom passes, so that
+    targets in a dip between grid points are found too. `Design.n_roots`
     counts the heights found. (The smallest root is often a drop of microns, where
     spin does all the work; the largest is the "ordinary" drop.)
 
@@ -635,19 +638,25 @@ def add_design_parser(subparsers):
     p.add_argument("--chi-max", type=float, help="saturation of the saturating / rational laws")
     p.add_argument("--tau", type=float, help="spin decay: dimensionless torque stress (default: constant spin)")
     p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
-    p.add_argument("--root", choices=["smallest", "largest"], default="smallest",
-                   help="which solution where several give the depth (default: smallest)")
+    p.add_argument("--root", choices=["smallest", "largest"], default="largest",
+                   help="which height where several give the depth (default: largest, the ordinary drop)")
     p.set_defaults(func=design_main)
     return p
 
 
 def _design_inputs(a):
-    """(Kv, Kz0, spin_law, spin_params) from the flags and --params."""
+    """(Kv, Kz0, spin_law, spin_params, tau) from the flags and --params (flags win)."""
     law_name, shared, Kv, Kz0 = "linear", {}, None, None
     if a.params:
         from ._report import read_fit_json
 
-        law_name, groups, shared = read_fit_json(a.params)
+        fit = read_fit_json(a.params)
+        if isinstance(fit, tuple):  # older reader: (spin_law, {group: (Kv, Kz0)}, {param: value})
+            law_name, groups, shared = fit
+        else:  # the fit.json dict
+            law_name = fit.get("spin_law") or "linear"
+            groups = {g: (float(p["Kv"]["value"]), float(p["Kz0"]["value"])) for g, p in fit["groups"].items()}
+            shared = {k: float(v["value"]) for k, v in fit["shared"].items()}
         if a.group is None and len(groups) != 1:
             raise ValueError(f"{a.params} has groups {', '.join(groups)}: choose one with --group")
         group = a.group if a.group is not None else next(iter(groups))
@@ -674,7 +683,8 @@ def _design_inputs(a):
     unused = [f"--{k.replace('_', '-')}" for k, v in flags.items() if v is not None and k not in law.params]
     if unused:
         raise ValueError(f"spin law {law.name!r} takes no {', '.join(unused)}")
-    return float(Kv), float(Kz0), law.name, params
+    tau = a.tau if a.tau is not None else shared.get("tau")  # a fit with spin decay
+    return float(Kv), float(Kz0), law.name, params, tau
 
 
 def design_main(a):
@@ -684,8 +694,8 @@ def design_main(a):
     import jaxpen
 
     try:
-        Kv, Kz0, law, params = _design_inputs(a)
-        common = dict(Kv=Kv, Kz0=Kz0, g=a.g, spin_law=law, tau=a.tau, root=a.root, **params)
+        Kv, Kz0, law, params, tau = _design_inputs(a)
+        common = dict(Kv=Kv, Kz0=Kz0, g=a.g, spin_law=law, tau=tau, root=a.root, **params)
         spin = a.h is not None
         kind = "spin" if spin else "height"
         omega = 0.0 if a.omega is None else a.omega
@@ -713,8 +723,10 @@ def design_main(a):
     print(f"check: predicted depth  = {1e3 * depth:.9f} mm  (target {1e3 * a.target_depth:.9g} mm, "
           f"relative error {(depth - a.target_depth) / a.target_depth:.2e})")
     unit = (lambda v: f"omega = {v:.6g} rad/s") if spin else (lambda v: f"h = {_fmt_h(v)}")
+    bounded = spin and law in ("saturating", "rational")  # deepest only as omega -> infinity
+    hi_at = "the limit omega -> infinity" if bounded else f"at {unit(float(r.hi_at))}"
     print(f"reachable depths        {_fmt_len(float(r.reach_lo))} (at {unit(float(r.lo_at))}) to "
-          f"{_fmt_len(float(r.reach_hi))} (at {unit(float(r.hi_at))})")
+          f"{_fmt_len(float(r.reach_hi))} ({hi_at})")
     if int(r.n_roots) > 1:
         other = "largest" if a.root == "smallest" else "smallest"
         what = "h" if not spin else "omega"

@@ -89,6 +89,10 @@ def exact_depth_tilde(u0, Kv, Kz):
         delta~, same broadcast shape.
     """
     r = 2.0 * Kv / Kz
-    # q = 1 + e xi = e^-r [(e^r - 1 - r) + r Kv u0]
-    q = jnp.exp(-r) * (_expm1_minus_x(r) + r * Kv * u0)
+    # q = 1 + e xi = e^-r [(e^r - 1 - r) + r Kv u0]; for r > 1 written without e^r,
+    # which overflows (q -> 1, delta~ -> 1/Kz + 1/(2 Kv) as r -> inf).
+    e = jnp.exp(-r)
+    small = e * (_expm1_minus_x(jnp.minimum(r, 1.0)) + r * Kv * u0)
+    large = -jnp.expm1(-r) - r * e + r * Kv * u0 * e
+    q = jnp.where(r < 1.0, small, large)
     return 1.0 / Kz + one_plus_w0(q) / (2.0 * Kv)

@@ -114,6 +114,9 @@ def prepare(ds, spin_law="linear", decay=False):
 
 # ---- parameter maps -------------------------------------------------------------
 
+THETA_MAX = 40.0  # |theta| bound: parameters within e^-40..e^40 (or that close to a bound)
+
+
 def _to_natural(theta, n_groups, lo, hi):
     """theta -> (Kv[G], Kz0[G], spin[P]) with Kv, Kz0 > 0 and lo < spin < hi."""
     Kv = jnp.exp(theta[:n_groups])
@@ -128,8 +131,9 @@ def _to_theta(Kv, Kz0, spin, lo, hi):
     lo, hi, spin = (np.asarray(a, float) for a in (lo, hi, spin))
     finite = np.isfinite(hi)
     frac = (spin - lo) / np.where(finite, hi - lo, 1.0)
-    t = np.where(finite, np.log(frac) - np.log1p(-frac), np.log(np.maximum(spin - lo, 1e-300)))
-    return np.concatenate([np.log(Kv), np.log(Kz0), t])
+    with np.errstate(divide="ignore"):
+        t = np.where(finite, np.log(frac) - np.log1p(-frac), np.log(np.maximum(spin - lo, 1e-300)))
+    return np.clip(np.concatenate([np.log(Kv), np.log(Kz0), t]), -THETA_MAX, THETA_MAX)
 
 
 def natural_values(problem, theta):
@@ -303,7 +307,7 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
         step = 1.0
         while True:
             trial = theta.copy()
-            trial[free] += step * direction
+            trial[free] = np.clip(trial[free] + step * direction, -THETA_MAX, THETA_MAX)
             f_new = ev.loss(trial)
             if f_new <= f + 1e-4 * step * slope or step < 1e-12:
                 break
@@ -334,7 +338,7 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12):
         while True:
             delta = np.linalg.solve(A + lam * D, -g)
             trial = theta.copy()
-            trial[free] += delta
+            trial[free] = np.clip(trial[free] + delta, -THETA_MAX, THETA_MAX)
             if ev.loss(trial) < f or lam > 1e16:
                 break
             lam *= 4.0
@@ -346,12 +350,12 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12):
     return theta, max_iter, False
 
 
-def _minimize(problem, theta0, rows, free, *, progress=False):
+def _minimize(problem, theta0, rows, free, *, lbfgs=True, progress=False):
     """Minimise sum r^2 over the free entries of theta: optax L-BFGS from theta0,
     then a Levenberg-Marquardt polish. Returns (theta, iterations by stage,
     |grad| at the end, converged, evaluator at the optimum)."""
     ev = _Evaluator(problem, rows, free)
-    theta, n_lbfgs = _lbfgs(ev, theta0, progress=progress)
+    theta, n_lbfgs = _lbfgs(ev, theta0, progress=progress) if lbfgs else (np.asarray(theta0, float), 0)
     theta, n_lm, ok = _levenberg_marquardt(ev, theta)
     gnorm = float(np.linalg.norm(ev.grad(theta)))
     # Converged: LM's step fell below xtol and the gradient vanishes (relative to
@@ -446,17 +450,18 @@ def _theta_start(problem, start, fixed):
     return theta0, free
 
 
-def fit_joint(problem, start=None, *, fixed=None, rows=None, progress=False):
+def fit_joint(problem, start=None, *, fixed=None, rows=None, lbfgs=True, progress=False):
     """Fit every free parameter to every residual at once (see module docstring).
 
     start: optional (Kv[G], Kz0[G], spin[P]) natural starting values (default
     `default_start`). fixed: {parameter name: value} held constant, e.g.
     {"Kv[dem]": 0.68}. rows: optional weights (N,) of the squared residuals, e.g.
-    0/1 for cross-validation or counts for a bootstrap resample. Returns a `Fit`.
+    0/1 for cross-validation or counts for a bootstrap resample. lbfgs=False skips
+    the optax phase (for a warm start next to the optimum). Returns a `Fit`.
     """
     theta0, free = _theta_start(problem, start, fixed)
     rows = np.ones(problem.ds.n) if rows is None else np.asarray(rows, float)
-    theta, its, gnorm, ok, ev = _minimize(problem, theta0, rows, free, progress=progress)
+    theta, its, gnorm, ok, ev = _minimize(problem, theta0, rows, free, lbfgs=lbfgs, progress=progress)
     cov, se, corr, stats, notes = _statistics(problem, ev, theta)
     if fixed:
         notes.insert(0, "fixed (not fitted): " + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()))

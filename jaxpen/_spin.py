@@ -59,5 +59,6 @@ def get_spin_law(law):
 
 
 def kz_of_nu(Kz0, nu, law, params):
-    """Kz(nu) = Kz0 (1 - |chi(nu)|) for a `SpinLaw` and its parameter dict."""
-    return Kz0 * (1.0 - jnp.abs(law.chi(nu, params)))
+    """Kz(nu) = Kz0 (1 - |chi(|nu|)|) for a `SpinLaw` and its parameter dict: the
+    sense of rotation does not matter (the paper's absolute value)."""
+    return Kz0 * (1.0 - jnp.abs(law.chi(jnp.abs(nu), params)))

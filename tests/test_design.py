@@ -136,8 +136,10 @@ def test_cli_design(capsys, tmp_path):
     assert "relative error" in out and "not monotone" in out and "nu" in out
     # The same from a fit.json.
     fit = tmp_path / "fit.json"
-    fit.write_text(json.dumps({"spin_law": "linear", "groups": {"exp": {"Kv": {"value": 0.39}, "Kz0": {"value": 7.2}}},
-                               "shared": {"C": {"value": 0.08}}}))
+    fit.write_text(json.dumps({
+        "spin_law": "linear", "groups": {"exp": {"Kv": {"value": 0.39}, "Kz0": {"value": 7.2}}},
+        "shared": {"C": {"value": 0.08}}, "parameters": ["Kv[exp]", "Kz0[exp]", "C"],
+        "covariance": np.eye(3).tolist()}))
     assert _cli(["--target-depth", "0.04", *SPHERE_FLAGS, "--omega", "10", "--params", str(fit),
                  "--group", "exp"]) == 0
     assert capsys.readouterr().out == out

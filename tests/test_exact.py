@@ -69,3 +69,17 @@ def test_katsuragi_durian_depths(method):
     h = v**2 / (2 * 9.81)
     depth = jaxpen.penetration_depth(0.0254, 8065.0, 2533.333333, 0.6, h, 0.0, Kv=0.81, Kz0=7.48, C=0.0, method=method)
     np.testing.assert_allclose(np.asarray(depth) * 100, [2.41, 3.36, 5.02, 6.37, 7.50], rtol=5e-3)
+
+
+@pytest.mark.parametrize("r", [0.999, 1.0, 1.001, 50.0, 800.0, 1e5])
+def test_exact_depth_large_drag_ratio_is_finite_and_continuous(r):
+    # r = 2 Kv / Kz beyond ~700 used to underflow exp(-r) into NaN; the limit
+    # r -> inf is 1/Kz + 1/(2 Kv) (q -> 1, 1 + W0(0) = 1).
+    Kv, u0 = 0.39, 2.0
+    Kz = 2 * Kv / r
+    got = float(jaxpen.exact_depth_tilde(u0, Kv, Kz))
+    if r < 100:
+        z, _ = scipy_depth_tilde(u0, Kv, Kz)
+        assert abs(got / z - 1) < 1e-9
+    else:
+        assert abs(got / (1 / Kz + 1 / (2 * Kv)) - 1) < 1e-12

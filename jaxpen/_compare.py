@@ -13,9 +13,15 @@ from ._spin import SPIN_LAWS
 
 def _cv_error(problem, fit, fixed, folds, seed):
     """k-fold cross-validated prediction error: RMS of the weighted residuals of
-    each fold's drops under the fit to the other folds (warm-started at `fit`)."""
+    each fold's drops under the fit to the other folds (warm-started at `fit`,
+    Levenberg-Marquardt only)."""
     n = problem.ds.n
-    fold = np.random.default_rng(seed).permutation(n) % folds
+    # The omega = 0 references of the ratio drops stay in every training set: a
+    # held-out ratio needs its reference, and a group whose only omega = 0 drop were
+    # held out would leave its Kv, Kz0 undetermined.
+    is_ref = problem.ref_matrix.sum(axis=0) > 0
+    fold = np.full(n, -1)
+    fold[~is_ref] = np.random.default_rng(seed).permutation(int((~is_ref).sum())) % folds
     G = len(problem.groups)
     start = (fit.values[:G], fit.values[G:2 * G], fit.values[2 * G:])
     held = np.empty(n)
@@ -25,7 +31,7 @@ def _cv_error(problem, fit, fixed, folds, seed):
                                problem.data.lo, problem.data.hi)
         r = _fit._Evaluator(problem, np.ones(n), np.ones(len(theta), bool))(theta).r
         held[fold == f] = r[fold == f]
-    return math.sqrt(np.mean(held**2))
+    return math.sqrt(np.mean(held[fold >= 0] ** 2))
 
 
 def compare(ds, *, fixed=None, folds=5, seed=0, progress=False):

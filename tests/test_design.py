@@ -41,10 +41,15 @@ def test_design_height_round_trip():
     h = np.asarray(r.value)
     np.testing.assert_allclose(depth(h, omega), np.broadcast_to(targets, (2, 3)), rtol=1e-9, atol=0)
     # Without spin the depth rises with h: one root. At 10 rad/s the depth falls from
-    # C nu ~ 1 at tiny h, has a minimum, then rises: two roots, the smallest returned.
+    # C nu ~ 1 at tiny h, has a minimum, then rises: two roots; by default the
+    # largest (the ordinary drop, beyond the minimum) is returned.
     assert np.all(np.diff(h[0]) > 0)
     np.testing.assert_array_equal(np.asarray(r.n_roots), [[1, 1, 1], [2, 2, 2]])
-    assert np.all(np.diff(h[1]) < 0) and np.all(h[1] < np.asarray(r.lo_at)[1])
+    assert np.all(np.diff(h[1]) > 0) and np.all(h[1] > np.asarray(r.lo_at)[1])
+    small = design_height(targets, *SPHERE, 10.0, check=False, root="smallest", **KW)
+    hs = np.asarray(small.value)
+    assert np.all(np.diff(hs) < 0) and np.all(hs < np.asarray(small.lo_at))
+    np.testing.assert_allclose(depth(hs, 10.0), targets, rtol=1e-9, atol=0)
     nu = 10.0 * SPHERE[0] / np.sqrt(2 * 9.81 * h[1])
     np.testing.assert_allclose(np.asarray(r.nu)[1], nu, rtol=1e-12)
     assert np.all(0.08 * nu < 1)

@@ -1,6 +1,5 @@
 """Public SI-unit predictions: broadcasting, batching over devices, input checks."""
 
-import math
 from functools import partial
 from typing import NamedTuple
 

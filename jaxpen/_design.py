@@ -229,8 +229,6 @@ def _search(evaluate, grid, root):
         k = jnp.argmin(fv)
         km, kp = jnp.maximum(k - 1, 0), jnp.minimum(k + 1, n - 1)
         first = p == 0
-        neg = f <= 0
-        pair = ok[:-1] & ok[1:] & (neg[:-1] != neg[1:])
         interior = (k > 0) & (k < n - 1) & ok[km] & ok[kp]
         need = jnp.where(first, interior & jnp.any(ok), need)
         better = first | (fv[k] < f_best)

@@ -25,7 +25,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-import optimistix as optx
 
 from ._api import CHUNK, penetration
 from ._data import Dataset, configuration_keys
@@ -210,7 +209,7 @@ class Fit:
             "spin_law": self.spin_law,
             "groups": {g: {"Kv": pick(f"Kv[{g}]"), "Kz0": pick(f"Kz0[{g}]")} for g in self.groups},
             "shared": {n: pick(n) for n in self.names[2 * len(self.groups):]},
-            "loss": self.loss if math.isfinite(self.loss) else None,
+            "loss": self.loss,
             "n_points": self.n_points,
             "converged": self.converged,
             "iterations": sum(self.iterations.values()),

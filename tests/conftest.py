@@ -2,8 +2,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import jaxpen
-
 # A reference bed and sphere; tests set h and omega to reach chosen h~ and nu.
 D, RHO, RHO_G, PHI, G = 0.02, 8000.0, 2500.0, 0.6, 9.81
 L_REF = np.pi * RHO * D / (6 * RHO_G * PHI)

@@ -41,9 +41,10 @@ def main():
     samples = _fit.resample(problem, fit, a.B, scheme=a.scheme, seed=0)
     print(f"{problem.ds.n} drops, B = {a.B} ({a.scheme}); parameters {fit.names}")
 
-    small = _fit.Resamples(*(x[:2] for x in samples))
-    _, t_c1 = timed(lambda: _fit.bootstrap(problem, fit, small, fixed=fixed))
+    # Each way runs twice: the first call compiles (the vmapped one per B).
+    _, t_c1 = timed(lambda: _fit.bootstrap(problem, fit, samples, fixed=fixed))
     vm, t_vm = timed(lambda: _fit.bootstrap(problem, fit, samples, fixed=fixed))
+    small = _fit.Resamples(*(x[:1] for x in samples))
     _, t_c2 = timed(lambda: _fit.bootstrap(problem, fit, small, fixed=fixed, vmapped=False))
     loop, t_loop = timed(lambda: _fit.bootstrap(problem, fit, samples, fixed=fixed, vmapped=False))
     agree = np.max(np.abs(vm["values"] / loop["values"] - 1))
@@ -58,8 +59,8 @@ def main():
     t_single = (time.perf_counter() - t) / a.n_single * a.B
 
     print(f"\n== refitting {a.B} resampled data sets ==")
-    print(f"vmapped (one computation):        {t_vm:8.2f} s   (first call with 2 resamples incl. compile: {t_c1:.1f} s)")
-    print(f"loop of the same jitted refit:    {t_loop:8.2f} s   (first call incl. compile: {t_c2:.1f} s)")
+    print(f"vmapped (one computation):        {t_vm:8.2f} s   (first call incl. compile: {t_c1:.1f} s)")
+    print(f"loop of the same jitted refit:    {t_loop:8.2f} s   (first refit incl. compile: {t_c2:.1f} s)")
     print(f"loop of full single fits:         {t_single:8.2f} s   (timed on {a.n_single}, scaled)")
     print(f"ratios: loop of refits / vmapped {t_loop / t_vm:.2f}x | loop of fits / vmapped {t_single / t_vm:.2f}x")
     print(f"vmapped and looped refits agree to {agree:.1e} (relative); converged {int(vm['converged'].sum())}/{a.B}")

@@ -8,10 +8,11 @@
     fig6_surface.png                   model delta~(H~0, nu) beside A H~0^alpha (1 + B nu)
     residuals.png                      weighted residuals of the joint fit against nu and H~0
 
-Every model curve of every figure comes from ONE `jaxpen.penetration(..., method="ode")`
-call on a flat batch (padded to a multiple of the solver's chunk size), because JAX
-compiles a solver per array shape. Points the solver flags (status != 0, e.g. a spin
-law with |chi| >= 1 and so no stopping point) are not drawn.
+Every model curve of every figure, with its gradient in the fitted parameters for
+the +-2 standard-error bands, comes from ONE forward-mode ODE call on a flat batch
+(padded to a multiple of the solver's chunk size), because JAX compiles a solver per
+array shape. Points the solver flags (status != 0, e.g. a spin law with |chi| >= 1
+and so no stopping point) are not drawn.
 """
 
 import math

@@ -1,4 +1,4 @@
-"""Command line: `jaxpen fit`, `jaxpen predict`."""
+"""Command line: `jaxpen fit`, `jaxpen compare`, `jaxpen predict`, `jaxpen design`."""
 
 import argparse
 import os
@@ -196,7 +196,7 @@ def main(argv=None):
             _predict_csv(a)
         else:
             _predict_one(a)
-    except ValueError as e:
+    except (ValueError, TypeError) as e:  # bad input or bad spin-law parameters: a message, not a traceback
         print(f"jaxpen {a.cmd}: error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -417,8 +417,9 @@ def _bound_notes(problem, theta, free):
         if free[j] and at_edge:
             lo, hi = float(problem.data.lo[i]), float(problem.data.hi[i])
             notes.append(f"{name} = {natural_values(problem, theta)[j]:.3g} sits at the edge of its allowed range "
-                         f"({lo:.4g}, {hi:.4g}){why}: the law cannot follow the data there, and the standard "
-                         "error of a parameter at a bound is not meaningful")
+                         f"({lo:.4g}, {hi:.4g}){why}: the data push it to its bound"
+                         + (" (no measurable spin decay)" if name == "tau" else "")
+                         + ", and the standard error of a parameter at a bound is not meaningful")
     return notes
 
 

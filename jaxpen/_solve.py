@@ -1,9 +1,10 @@
 """Dimensionless penetration ODE (Eq. 3 / Eq. 8) solved with diffrax.
 
 State y = (z~, v~); z~'' = 1 - Kv v~^2 - Kz z~ with Kz = Kz(0) (1 - |chi(nu)|)
-constant along the trajectory (nu is built from the impact values). The solve
-stops at the root of v~ on its down-crossing, located by a Newton root find on
-the dense interpolant, so the depth is not tied to a step end.
+constant along the trajectory (nu is built from the impact values), or, with spin
+decay, y = (z~, v~, nu) and Kz following nu(t) (`decay_model`). The solve stops at
+the root of v~ on its down-crossing, located by a Newton root find on the dense
+interpolant, so the depth is not tied to a step end.
 """
 
 from typing import Callable, NamedTuple
@@ -13,7 +14,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
-
 
 
 class Tolerances(NamedTuple):

@@ -27,8 +27,7 @@ def _cv_error(problem, fit, fixed, folds, seed):
     held = np.empty(n)
     for f in range(folds):
         part = _fit.fit_joint(problem, start, fixed=fixed, rows=(fold != f).astype(float), lbfgs=False)
-        theta = _fit._to_theta(part.values[:G], part.values[G:2 * G], part.values[2 * G:],
-                               problem.data.lo, problem.data.hi)
+        theta = _fit.theta_of(problem, part.values)
         r = _fit._Evaluator(problem, np.ones(n), np.ones(len(theta), bool))(theta).r
         held[fold == f] = r[fold == f]
     return math.sqrt(np.mean(held[fold >= 0] ** 2))

@@ -127,6 +127,7 @@ def _to_natural(theta, n_groups, lo, hi):
 
 
 def _to_theta(Kv, Kz0, spin, lo, hi):
+    """Inverse of `_to_natural` (clipped to |theta| <= THETA_MAX)."""
     lo, hi, spin = (np.asarray(a, float) for a in (lo, hi, spin))
     finite = np.isfinite(hi)
     frac = (spin - lo) / np.where(finite, hi - lo, 1.0)
@@ -141,16 +142,28 @@ def natural_values(problem, theta):
     return np.concatenate([np.asarray(Kv), np.asarray(Kz0), np.asarray(spin)])
 
 
+def theta_of(problem, values):
+    """theta for flat natural parameter values in `problem.names` order."""
+    G = len(problem.groups)
+    v = np.asarray(values, float)
+    return _to_theta(v[:G], v[G:2 * G], v[2 * G:], problem.data.lo, problem.data.hi)
+
+
 # ---- residuals --------------------------------------------------------------------
 
-def _residuals_natural(Kv, Kz0, spin, data, law, decay):
-    """Weighted residuals (N,), solver status (N,) and model depths [m] (N,)."""
+def _model(Kv, Kz0, spin, x, group, law, decay):
+    """`penetration` (unchecked) of drops x with per-group Kv[G], Kz0[G] and the
+    shared spin parameters spin[P] (the law's, then tau when the spin decays)."""
     kw = {p: spin[i] for i, p in enumerate(law.params)}
     if decay:
         kw["tau"] = spin[-1]
-    x = data.x
-    out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
-                      Kv=Kv[data.group], Kz0=Kz0[data.group], spin_law=law, check=False, **kw)
+    return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
+                       Kv=Kv[group], Kz0=Kz0[group], spin_law=law, check=False, **kw)
+
+
+def _residuals_natural(Kv, Kz0, spin, data, law, decay):
+    """Weighted residuals (N,), solver status (N,) and model depths [m] (N,)."""
+    out = _model(Kv, Kz0, spin, data.x, data.group, law, decay)
     lp = jnp.log(out.depth)
     r = jnp.where(data.is_ratio, lp - lp[data.ref] - (data.log_meas - data.log_ref), lp - data.log_meas)
     return r * data.weight, out.status, out.depth
@@ -200,9 +213,8 @@ class Fit:
 
     def to_json(self):
         """The fit.json layout of the README."""
-        def pick(n):
-            se = float(self.stderr[self.names.index(n)])
-            return {"value": self.value(n), "stderr": se if math.isfinite(se) else None}  # None: fixed or undetermined
+        # stderr NaN (fixed or undetermined) is written as null by write_fit_json.
+        pick = lambda n: {"value": self.value(n), "stderr": float(self.stderr[self.names.index(n)])}
 
         out = {
             "method": self.method,
@@ -444,7 +456,7 @@ def _theta_start(problem, start, fixed):
         values[j], free[j] = float(v), False
     if not problem.spin_free:
         free[2 * G:] = False
-    theta0 = _to_theta(values[:G], values[G:2 * G], values[2 * G:], problem.data.lo, problem.data.hi)
+    theta0 = theta_of(problem, values)
     if not np.all(np.isfinite(theta0)):
         raise ValueError(f"starting or fixed values outside the allowed ranges: {dict(zip(problem.names, values))}")
     return theta0, free
@@ -536,7 +548,7 @@ def fit_stepwise(problem, *, fixed=None, progress=False):
     hi = float(problem.data.hi[0])
     if C < hi:
         ev = _Evaluator(problem, np.ones(n), np.ones(len(values), bool))
-        e = ev(_to_theta(Kv, Kz0, [C], problem.data.lo, problem.data.hi))
+        e = ev(theta_of(problem, values))
         r, loss, predicted = e.r, float(e.r @ e.r), e.depth
     else:
         r = predicted = np.full(n, np.nan)
@@ -557,11 +569,7 @@ def fit_stepwise(problem, *, fixed=None, progress=False):
 @partial(jax.jit, static_argnames=("law", "decay", "G"))
 def _depth_and_jacobian(values, x, gidx, law, decay, G):
     def depth(v):
-        kw = {p: v[2 * G + i] for i, p in enumerate(law.params)}
-        if decay:
-            kw["tau"] = v[-1]
-        out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
-                          Kv=v[:G][gidx], Kz0=v[G:2 * G][gidx], spin_law=law, check=False, **kw)
+        out = _model(v[:G], v[G:2 * G], v[2 * G:], x, gidx, law, decay)
         return out.depth, (out.depth, out.status)
 
     J, (d, status) = jax.jacfwd(depth, has_aux=True)(values)
@@ -680,7 +688,7 @@ def bootstrap(problem, fit, samples, *, fixed=None, n_iter=10, vmapped=True):
     comparison). Returns {"values": (B, P) natural parameters, "grad_norm": (B,),
     "converged": (B,) bool, "low", "high": 2.5 and 97.5 percentiles (P,)}."""
     G = len(problem.groups)
-    theta_hat = _to_theta(fit.values[:G], fit.values[G:2 * G], fit.values[2 * G:], problem.data.lo, problem.data.hi)
+    theta_hat = theta_of(problem, fit.values)
     _, free = _theta_start(problem, None, fixed)
     args = (jnp.asarray(theta_hat), jnp.asarray(free), problem.data)
     static = dict(law=problem.law, G=G, decay=problem.decay, n_iter=n_iter)

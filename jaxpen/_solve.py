@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from ._spin import kz_of_nu
+
 
 class Tolerances(NamedTuple):
     """Solver settings: relative/absolute tolerance of the PID step controller and of
@@ -52,23 +54,20 @@ def decay_model(law):
     frictional torque) until it reaches 0, where it stays; Kz follows it,
     Kz = Kz0 (1 - |chi(nu(t))|)."""
 
+    def kz(nu, p):
+        return kz_of_nu(p[1], jnp.maximum(nu, 0.0), law, {k: p[4 + i] for i, k in enumerate(law.params)})
+
     def rhs(t, y, p):
         z, v, nu = y
-        Kv, Kz0, _, rate = p[0], p[1], p[2], p[3]
-        params = {k: p[4 + i] for i, k in enumerate(law.params)}
-        Kz = Kz0 * (1.0 - jnp.abs(law.chi(jnp.maximum(nu, 0.0), params)))
-        return jnp.stack([v, 1.0 - Kv * v * v - Kz * z, jnp.where(nu > 0, -rate, 0.0)])
-
-    def kz_start(p):
-        params = {k: p[4 + i] for i, k in enumerate(law.params)}
-        return p[1] * (1.0 - jnp.abs(law.chi(p[2], params)))
+        Kv, rate = p[0], p[3]
+        return jnp.stack([v, 1.0 - Kv * v * v - kz(nu, p) * z, jnp.where(nu > 0, -rate, 0.0)])
 
     def jump(p):
         # The spin stops at t = nu_i / rate: a step ends there, so the kink in
         # d nu/dt costs no accuracy.
         return jnp.where(p[3] > 0, p[2] / jnp.where(p[3] > 0, p[3], 1.0), jnp.inf)
 
-    return _Model(rhs, lambda v0, p: jnp.stack([jnp.zeros_like(v0), v0, p[2]]), kz_start, jump)
+    return _Model(rhs, lambda v0, p: jnp.stack([jnp.zeros_like(v0), v0, p[2]]), lambda p: kz(p[2], p), jump)
 
 
 def _stop_velocity(t, y, args, **kwargs):

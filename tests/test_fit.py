@@ -86,7 +86,7 @@ def test_noisy_data_recovered_within_three_standard_errors(noisy):
 
 def test_standard_errors_match_finite_difference_hessian(noisy):
     _, problem, fit = noisy
-    theta = _fit._to_theta(fit.values[:2], fit.values[2:4], fit.values[4:], problem.data.lo, problem.data.hi)
+    theta = _fit.theta_of(problem, fit.values)
     ev = _fit._Evaluator(problem, np.ones(problem.ds.n), np.ones(len(theta), bool))
     k, eps = len(theta), 1e-4
     H = np.empty((k, k))

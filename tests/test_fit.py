@@ -187,3 +187,21 @@ def test_resampling_schemes(noisy):
     np.testing.assert_allclose(p.log_ref[:, ratio], p.log_meas[:, ref_rows])
     with pytest.raises(ValueError, match="scheme"):
         _fit.resample(problem, fit, 5, scheme="jackknife")
+
+
+def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path):
+    from jaxpen import _compare
+
+    path, problem, fit = noisy
+    rows = _compare.run(problem.ds, tmp_path, folds=2, figures=False)
+    assert [r["model"] for r in rows] == ["linear", "linear + decay", "saturating", "saturating + decay",
+                                          "rational", "rational + decay"]
+    linear = rows[0]
+    # The data were made with the linear law: its joint fit is the one above, and
+    # no law with more parameters beats it by more than their AIC penalty allows.
+    assert linear["loss"] == pytest.approx(fit.loss, rel=1e-9) and linear["k"] == fit.n_params
+    assert all(r["aic"] >= linear["aic"] - 2 * (r["k"] - linear["k"]) - 1e-6 for r in rows)
+    assert all(np.isfinite(r["cv_rmse"]) and r["cv_rmse"] > 0 for r in rows)
+    text = (tmp_path / "compare.txt").read_text()
+    assert "CV-RMS(2-fold)" in text and "Lowest AIC" in text
+    assert len(json.loads((tmp_path / "compare.json").read_text())) == 6

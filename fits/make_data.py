@@ -12,9 +12,10 @@ states (Figs. 2 and 4 captions, Sec. IV) and its fitted laws, plus seeded noise:
 - noise: Gaussian, sigma = 1 mm (experiments, the probe's stated accuracy) or
   0.2 mm (DEM), recorded in the sigma column.
 
-Run from the repository root:  python fits/make_data.py
+Run:  python fits/make_data.py [--out PATH]   (default: data/spinning_sphere_reconstructed.csv)
 """
 
+import argparse
 import csv
 import os
 
@@ -62,7 +63,10 @@ def conditions():
     return rows
 
 
-def main():
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default=OUT, help="CSV to write")
+    out = p.parse_args(argv).out
     rng = np.random.default_rng(SEED)
     rows = conditions()
     col = lambda k: np.array([r[k] for r in rows])
@@ -81,14 +85,14 @@ def main():
             delta[i] = model[i] + rng.normal(0.0, sigma[i])
 
     names = ["group", "d", "rho", "rho_g", "phi", "h", "omega", "delta", "sigma", "source"]
-    with open(OUT, "w", newline="") as f:
+    with open(out, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(names)
         for r, x in zip(rows, delta):
             vals = {**r, "delta": x}
             w.writerow([v if isinstance(v, str) else f"{v:.10g}" for v in (vals[k] for k in names)])
     counts = {s: sum(r["source"] == s for r in rows) for s in ("fig2", "fig4", "dem")}
-    print(f"wrote {len(rows)} rows to {os.path.normpath(OUT)}: {counts}")
+    print(f"wrote {len(rows)} rows to {os.path.normpath(out)}: {counts}")
 
 
 if __name__ == "__main__":

@@ -6,13 +6,6 @@ import sys
 import time
 from pathlib import Path
 
-SHIPPED = Path(__file__).resolve().parent.parent / "data" / "spinning_sphere_reconstructed.csv"
-# The shipped DEM group has one drop height: its omega = 0 depth fixes one
-# combination of Kv and Kz0 only, so Kv is held at the DEM calibration the paper
-# quotes (Carvalho et al. 2023, Fig. 5 caption) and Kz0 is fitted.
-SHIPPED_FIXED = {"Kv[dem]": 0.68}
-
-
 def _use_compilation_cache():
     # A second run of the command line loads compiled solvers from disk.
     import jax
@@ -51,55 +44,61 @@ def _parse_fixed(items):
     return fixed
 
 
-def _dataset(a, load_csv):
-    """(path, Dataset, fixed parameters) for `fit` and `compare`."""
-    path = a.csv or SHIPPED
-    if a.csv is None and not SHIPPED.exists():
-        raise ValueError(f"the shipped data set {SHIPPED} is not there (install from a clone: pip install -e .)")
-    fixed = _parse_fixed(a.fix) if a.fix is not None else (SHIPPED_FIXED if a.csv is None else {})
-    return path, load_csv(path, spin_law=getattr(a, "spin_law", "linear")), fixed
+def _dataset(a):
+    """(Dataset, fixed parameters) for `fit` and `compare`."""
+    import jaxpen
+
+    ds = jaxpen.load_example() if a.csv is None else jaxpen.load_csv(a.csv, spin_law=getattr(a, "spin_law", "linear"))
+    fixed = _parse_fixed(a.fix) if a.fix is not None else (dict(jaxpen.EXAMPLE_FIXED) if a.csv is None else {})
+    return ds, fixed
 
 
 def _compare(a):
-    from ._compare import run
-    from ._data import load_csv
+    import jaxpen
 
-    _, ds, fixed = _dataset(a, load_csv)
-    run(ds, a.out, fixed=fixed, folds=a.folds, figures=not a.no_figures)
+    ds, fixed = _dataset(a)
+    comp = jaxpen.compare(ds, fix=fixed, folds=a.folds, objective=a.objective, progress=True)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    text = str(comp)
+    (out / "compare.txt").write_text(text + "\n")
+    comp.to_json(out / "compare.json")
+    written = [out / "compare.txt", out / "compare.json"]
+    if not a.no_figures:
+        comp.figure().savefig(out / "compare_laws.png", dpi=200)
+        written.append(out / "compare_laws.png")
+    print(text)
+    print("\nwrote " + ", ".join(map(str, written)))
 
 
 def _fit(a):
-    from . import _fit, _report
-    from ._data import load_csv, write_predictions
+    import jaxpen
+
+    from ._data import write_predictions
 
     t0 = time.monotonic()
-    path, ds, fixed = _dataset(a, load_csv)
-    problem = _fit.prepare(ds, a.spin_law, decay=a.decay)
-    print(f"fitting {ds.n} drops from {path} ...", flush=True)
-    joint = _fit.fit_joint(problem, fixed=fixed, progress=True)
+    ds, fixed = _dataset(a)
+    print(f"fitting {ds.n} drops from {ds.path} ...", flush=True)
+    joint = jaxpen.fit(ds, spin_law=a.spin_law, decay=a.decay, fix=fixed, objective=a.objective, progress=True)
     t_joint = time.monotonic()
-    stepwise = (_fit.fit_stepwise(problem, fixed=fixed)
-                if problem.law.name == "linear" and problem.spin_free and not a.decay else None)
-    boot = None
-    if a.bootstrap:
-        samples = _fit.resample(problem, joint, a.bootstrap, scheme=a.bootstrap_scheme)
-        t_b = time.monotonic()
-        boot = _fit.bootstrap(problem, joint, samples, fixed=fixed)
-        boot.update(B=a.bootstrap, scheme=a.bootstrap_scheme, seconds=time.monotonic() - t_b)
+    stepwise = (jaxpen.fit_stepwise(ds, fix=fixed, objective=a.objective)
+                if a.spin_law == "linear" and not a.decay and joint._problem.has_ref.any() else None)
+    boot = joint.bootstrap(a.bootstrap, scheme=a.bootstrap_scheme) if a.bootstrap else None
     t_fits = time.monotonic()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    _report.write_fit_json(out / "fit.json", joint, stepwise, fixed=fixed, bootstrap=boot)
+    sections = {}
+    if stepwise is not None:
+        sections["stepwise"] = {k: v for k, v in stepwise.to_dict().items() if k != "data"}
+    if boot is not None:
+        sections["bootstrap"] = boot.to_dict()
+    joint.to_json(out / "fit.json", **sections)
     write_predictions(out / "predictions.csv", ds, joint.predicted, ds.columns["delta"] - joint.predicted,
                       {"delta_stderr": joint.predicted_stderr, "weighted_residual": joint.residuals})
-    figures = []
-    if not a.no_figures:
-        from ._plots import make_figures
-
-        figures = make_figures(problem, joint, stepwise, out)
+    figures = [] if a.no_figures else joint.save_figures(out, baseline=stepwise)
     timing = {"joint fit": t_joint - t0, "stepwise fit and bootstrap": t_fits - t_joint,
               "outputs": time.monotonic() - t_fits}
-    text = _report.report(problem, joint, stepwise, fixed=fixed, timing=timing, bootstrap=boot)
+    text = joint.report(baseline=stepwise, bootstrap=boot, timing=timing)
     (out / "report.txt").write_text(text + "\n")
     print(text)
     print(f"\nwrote {out / 'fit.json'}, {out / 'predictions.csv'}, {out / 'report.txt'}"
@@ -111,28 +110,16 @@ def _predict_csv(a):
 
     import jaxpen
 
-    from ._data import DataError, load_csv, write_predictions
-    from ._fit import predict_with_stderr
-    from ._report import read_fit_json
+    from ._data import write_predictions
 
-    params = read_fit_json(a.params)
-    groups = list(params["groups"])
-    ds = load_csv(a.csv, spin_law=params["spin_law"], measured=False)
-    labels = ds.group if "group" in ds.header else np.full(ds.n, groups[0] if len(groups) == 1 else "all")
-    for i, g in enumerate(labels):
-        if g not in groups:
-            raise DataError(f"{a.csv}, line {ds.lines[i]}, column 'group': {g!r} is not a group of {a.params} "
-                            f"({', '.join(groups)})")
+    res = jaxpen.FitResult.from_json(a.params)
+    ds = jaxpen.load_csv(a.csv, spin_law=res.spin_law, measured=False)
+    pred = res.predict(ds)
     c = ds.columns
-    pred, stderr, status = predict_with_stderr(params, c, labels)
-    if status.any():
-        i = int(np.argmax(status > 0))
-        raise DataError(f"{a.csv}, line {ds.lines[i]}: {jaxpen.MESSAGES[status[i] - 1]} "
-                        f"({int((status > 0).sum())} rows cannot be predicted)")
-    resid = c["delta"] - pred if c["delta"] is not None else np.full(ds.n, np.nan)
+    resid = c["delta"] - pred.depth if c["delta"] is not None else np.full(ds.n, np.nan)
     target = a.out or str(Path(a.csv).with_suffix("")) + "_predictions.csv"
-    write_predictions(target, ds, pred, resid, {"delta_stderr": stderr})
-    print(f"predicted {ds.n} drops with {a.params} ({params['spin_law']} spin law); wrote {target}")
+    write_predictions(target, ds, pred.depth, resid, {"delta_stderr": pred.stderr})
+    print(f"predicted {ds.n} drops with {a.params} ({res.spin_law} spin law); wrote {target}")
 
 
 def main(argv=None):
@@ -160,6 +147,10 @@ def main(argv=None):
     co.add_argument("--folds", type=int, default=5, help="folds of the cross-validated prediction error")
     co.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a parameter fixed (as for fit)")
     co.add_argument("--no-figures", action="store_true", help="skip compare_laws.png")
+    for q in (fi, co):
+        q.add_argument("--objective", choices=["depths", "ratios"], default="depths",
+                       help="depths (default): one log-depth residual per drop, the exact likelihood; ratios: "
+                            "spinning drops as delta/delta0 ratios treated as independent (the paper's framing)")
     add_design_parser(sub)
     pr = sub.add_parser("predict", help="depth of one drop given by flags (SI units), or of every row of a CSV")
     pr.add_argument("csv", nargs="?", help="CSV of drops to predict (needs --params)")

@@ -2,19 +2,22 @@
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import _fit
 from ._data import configuration_keys
+from ._objective import Evaluator, prepare, theta_of
+from ._result import _joint, as_dataset
 from ._spin import SPIN_LAWS
 
 
-def _cv_error(problem, fit, fixed, folds, seed):
+def _cv_error(result, folds, seed):
     """k-fold cross-validated prediction error: RMS of the weighted residuals of
-    each fold's drops under the fit to the other folds (warm-started at `fit`,
+    each fold's drops under the fit to the other folds (warm-started at `result`,
     Levenberg-Marquardt only)."""
+    problem = result._problem
     n = problem.ds.n
     # The omega = 0 references of the ratio drops stay in every training set: a
     # held-out ratio needs its reference, and a group whose only omega = 0 drop were
@@ -22,40 +25,70 @@ def _cv_error(problem, fit, fixed, folds, seed):
     is_ref = problem.ref_matrix.sum(axis=0) > 0
     fold = np.full(n, -1)
     fold[~is_ref] = np.random.default_rng(seed).permutation(int((~is_ref).sum())) % folds
-    G = len(problem.groups)
-    start = (fit.values[:G], fit.values[G:2 * G], fit.values[2 * G:])
+    start = {p.name: p.value for p in result.params.values() if p.vary}
     held = np.empty(n)
     for f in range(folds):
-        part = _fit.fit_joint(problem, start, fixed=fixed, rows=(fold != f).astype(float), lbfgs=False)
-        theta = _fit.theta_of(problem, part.values)
-        r = _fit._Evaluator(problem, np.ones(n), np.ones(len(theta), bool))(theta).r
+        part = _joint(problem, start=start, fix=result.fixed, rows=(fold != f).astype(float), lbfgs=False)
+        r = Evaluator(problem, np.ones(n), np.ones(len(part.names), bool))(theta_of(problem, part.values)).r
         held[fold == f] = r[fold == f]
     return math.sqrt(np.mean(held[fold >= 0] ** 2))
 
 
-def compare(ds, *, fixed=None, folds=5, seed=0, progress=False):
-    """Fit every spin law of `SPIN_LAWS`, with and without decay, to a `Dataset`.
+@dataclass(frozen=True)
+class Comparison:
+    """Every spin law, with and without decay, fitted to one data set (`compare`).
 
-    Returns (rows, fits): rows are dicts with model, k, loss, reduced_chi2, aic,
-    bic, cv_rmse (k-fold cross-validated RMS weighted residual), converged and
-    warnings; fits maps the model name to (Problem, Fit)."""
+    rows: one dict per model (model, k, loss, reduced_chi2, aic, delta_aic, bic,
+    cv_rmse: the k-fold cross-validated RMS weighted residual, converged,
+    parameters, warnings); fits: {model: `FitResult`}; folds: k."""
+
+    rows: list
+    fits: dict
+    folds: int
+    fixed: dict
+
+    @property
+    def best(self):
+        """The `FitResult` with the lowest AIC."""
+        return self.fits[min(self.rows, key=lambda r: r["aic"])["model"]]
+
+    def __str__(self):
+        ds = next(iter(self.fits.values())).data
+        fixed = f"; fixed: {', '.join(f'{k} = {v:g}' for k, v in self.fixed.items())}" if self.fixed else ""
+        return "\n".join([f"Model comparison on {ds.path} ({ds.n} drops){fixed}", "", table(self.rows, self.folds),
+                          "", _verdict(self.rows)])
+
+    def to_json(self, path):
+        with open(path, "w") as f:
+            json.dump(self.rows, f, indent=2)
+
+    def figure(self):
+        """delta/delta0 against nu: the data and every model (a matplotlib Figure)."""
+        return figure(self.fits)
+
+
+def compare(data, *, fix=None, folds=5, seed=0, objective="depths", progress=False):
+    """Fit every spin law of `SPIN_LAWS`, with and without decay, to one data set
+    (a `Dataset`, a CSV path or a mapping of columns) and rank them by AIC, with a
+    k-fold cross-validated prediction error. Returns a `Comparison`."""
+    ds = as_dataset(data)
+    fix = dict(fix or {})
     rows, fits = [], {}
     for law in SPIN_LAWS:
         for decay in (False, True):
             name = law + (" + decay" if decay else "")
             if progress:
                 print(f"  fitting {name} and its {folds} cross-validation folds ...", flush=True)
-            problem = _fit.prepare(ds, law, decay=decay)
-            fit = _fit.fit_joint(problem, fixed=fixed)
-            fits[name] = (problem, fit)
-            rows.append({"model": name, "k": fit.n_params, "loss": fit.loss, "reduced_chi2": fit.reduced_chi2,
-                         "aic": fit.aic, "bic": fit.bic, "cv_rmse": _cv_error(problem, fit, fixed, folds, seed),
-                         "converged": fit.converged, "parameters": dict(zip(fit.names, map(float, fit.values))),
-                         "warnings": fit.warnings})
+            res = _joint(prepare(ds, law, decay, objective), fix=fix)
+            fits[name] = res
+            rows.append({"model": name, "k": res.n_params, "loss": res.loss, "reduced_chi2": res.reduced_chi2,
+                         "aic": res.aic, "bic": res.bic, "cv_rmse": _cv_error(res, folds, seed),
+                         "converged": res.converged, "parameters": dict(zip(res.names, map(float, res.values))),
+                         "warnings": list(res.warnings)})
     best = min(r["aic"] for r in rows)
     for r in rows:
         r["delta_aic"] = r["aic"] - best
-    return rows, fits
+    return Comparison(rows, fits, folds, fix)
 
 
 def table(rows, folds):
@@ -79,35 +112,33 @@ def _verdict(rows):
     return "\n".join(text)
 
 
-def figure(fits, path):
+def figure(fits):
     """delta/delta0 against nu: the data and every model, one panel per group."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from ._api import penetration
 
-    problem0 = next(iter(fits.values()))[0]
+    problem0 = next(iter(fits.values()))._problem
     ds = problem0.ds
     c = ds.columns
-    is_ratio = np.asarray(problem0.data.is_ratio)
-    ratio = np.exp(np.asarray(problem0.data.log_meas - problem0.data.log_ref))
+    is_ratio = problem0.has_ref
+    ratio = np.exp(np.log(c["delta"]) - problem0.log_ref)
+    err = ratio * problem0.log_ratio_sigma
     keys = configuration_keys(ds)
     groups = [g for g in problem0.groups if (is_ratio & (ds.group == g)).any()]
-    fig, axes = plt.subplots(1, max(len(groups), 1), figsize=(5.2 * max(len(groups), 1), 4.2),
-                             layout="constrained", squeeze=False)
+    fig = Figure(figsize=(5.2 * max(len(groups), 1), 4.2), layout="constrained")
+    axes = fig.subplots(1, max(len(groups), 1), squeeze=False)
     for ax, g in zip(axes[0], groups):
         rows = is_ratio & (ds.group == g)
-        ax.errorbar(problem0.nu[rows], ratio[rows], yerr=ratio[rows] / np.asarray(problem0.data.weight)[rows]
-                    if c["sigma"] is not None else None, fmt="o", ms=4, mfc="none", color="k", lw=0.7,
-                    capsize=1.5, label=f"data: {g}", zorder=3)
+        ax.errorbar(problem0.nu[rows], ratio[rows], yerr=err[rows] if problem0.weighted else None, fmt="o", ms=4,
+                    mfc="none", color="k", lw=0.7, capsize=1.5, label=f"data: {g}", zorder=3)
         # the configuration of this group with the widest nu range
         k = max(np.unique(keys[rows]), key=lambda k: problem0.nu[(keys == k) & rows].max())
         i0 = np.flatnonzero((keys == k) & rows)[0]
         nu = np.linspace(0.0, problem0.nu[rows].max() * 1.05, 120)
         omega = nu * np.sqrt(2 * c["g"][i0] * c["h"][i0]) / c["d"][i0]
-        for j, (name, (problem, fit)) in enumerate(fits.items()):
+        for j, (name, fit) in enumerate(fits.items()):
+            problem = fit._problem
             spin = {p: fit.value(p) for p in problem.law.params}
             if problem.decay:
                 spin["tau"] = fit.value("tau")
@@ -123,24 +154,6 @@ def figure(fits, path):
         ax.set_title(f"{g}: h = {1e3 * c['h'][i0]:.3g} mm, d = {1e3 * c['d'][i0]:.3g} mm")
         ax.set_xlim(left=0)
         ax.legend(fontsize=7, loc="upper left")
-    fig.savefig(path, dpi=200)
-    plt.close(fig)
-    return str(path)
+    return fig
 
 
-def run(ds, out, *, fixed=None, folds=5, figures=True):
-    """The `jaxpen compare` command: fit, print, and write compare.json, compare.txt
-    and compare_laws.png into `out`."""
-    rows, fits = compare(ds, fixed=fixed, folds=folds, progress=True)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    text = "\n".join([f"Model comparison on {ds.path} ({ds.n} drops)"
-                      + (f"; fixed: {', '.join(f'{k} = {v:g}' for k, v in fixed.items())}" if fixed else ""),
-                      "", table(rows, folds), "", _verdict(rows)])
-    (out / "compare.txt").write_text(text + "\n")
-    with open(out / "compare.json", "w") as f:
-        json.dump([{k: v for k, v in r.items()} for r in rows], f, indent=2)
-    paths = [figure(fits, out / "compare_laws.png")] if figures else []
-    print(text)
-    print(f"\nwrote {out / 'compare.txt'}, {out / 'compare.json'}" + "".join(f", {Path(p).name}" for p in paths))
-    return rows

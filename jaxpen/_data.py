@@ -11,13 +11,22 @@ Optional: ``group`` (text label, default "all"), ``sigma`` (depth uncertainty [m
 absent means equal weights), ``g`` (gravity [m/s^2], default 9.81). Any other column
 is kept as text and written back by `write_predictions`.
 
+`load_csv` reads a file, `Dataset.from_columns` takes columns in memory (a dict of
+arrays, a DataFrame), both with the same checks. `load_example` loads the data set
+that ships with the package.
+
 numpy and the standard library only: loading a file never imports a solver.
 """
 
+import atexit
+import contextlib
 import csv
+import functools
+import importlib.resources
 import math
+import numbers
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -50,33 +59,43 @@ _UNIT_HINTS = {
 
 
 class DataError(ValueError):
-    """A data file that cannot be used; the message names the file and, where it
-    applies, the file line (header = line 1) and the column."""
+    """A data set that cannot be used; the message names the file (or the name given
+    to `Dataset.from_columns`) and, where it applies, the row (file line, header =
+    line 1, or column index) and the column."""
 
 
 class UnitWarning(UserWarning):
     """Values that look like millimetres or g/cm^3 where SI units are expected."""
 
 
-def _where(path, line=None, column=None):
-    parts = [str(path)]
-    if line is not None:
-        parts.append(f"line {line}")
+def _where(source, row=None, column=None):
+    """Message prefix; row is a label such as "line 4" or "index 3"."""
+    parts = [str(source)]
+    if row is not None:
+        parts.append(row)
     if column is not None:
         parts.append(f"column {column!r}")
     return ", ".join(parts)
+
+
+def _required(measured):
+    return REQUIRED if measured else tuple(c for c in REQUIRED if c != "delta")
 
 
 @dataclass(frozen=True)
 class Dataset:
     """A validated data set (see module docstring for columns and units).
 
-    path: file it came from. columns: float64 arrays ``d, rho, rho_g, phi, h, omega,
-    delta, g`` and ``sigma`` (None when the file has no sigma column). group: str
+    path: file it came from, or the name given to `from_columns`. columns: float64
+    arrays ``d, rho, rho_g, phi, h, omega, delta, g`` and ``sigma`` (None when there
+    is no sigma column; ``delta`` None when absent and not required). group: str
     array of labels. extra: non-standard columns as text, in header order.
-    header: column names in file order. lines: file line number of each row
-    (header = line 1). text: every column as read (text), so rows can be written
-    back unchanged; None for a Dataset built by hand.
+    header: column names in file (or mapping) order. lines: the number naming each
+    row in messages: its file line (header = line 1) for a file, its index (from 0)
+    in the columns given to `from_columns`; `row_label` gives it in words. text:
+    every column as read (text), so rows can be written back unchanged; None for a
+    Dataset built from columns or by hand. row_kind: "line" or "index", which of the
+    two `lines` holds.
     """
 
     path: str
@@ -86,19 +105,69 @@ class Dataset:
     header: list
     lines: np.ndarray
     text: dict | None = field(default=None, repr=False)
+    row_kind: str = "line"
+
+    @classmethod
+    def from_columns(cls, mapping, *, name="<columns>", measured=True):
+        """A validated Dataset from in-memory columns, with the checks of `load_csv`.
+
+        mapping: column name -> 1-d array-like with one value per drop, columns and
+        SI units as in the module docstring (a dict of lists or numpy arrays; a pandas
+        DataFrame works through its ``keys()`` and ``[name]``). Rows keep their order
+        and none is dropped. Numeric values may be ints, floats or numpy integer and
+        float scalars; text is parsed as a CSV field is (so numbers held as text
+        work); a boolean is refused rather than read as 0 or 1. ``group`` labels must
+        be text; any other column is kept as text (``str`` of each value).
+
+        name: what messages call the data. measured: as for `load_csv`.
+
+        Raises `DataError` naming `name`, the row index (from 0) and the column, e.g.
+        "<columns>, index 3, column 'h': -0.1 is not >= 0", for what `load_csv`
+        refuses and for columns of unequal length or not 1-d. `text` is None (so
+        `write_predictions` writes the parsed values) and `lines` holds the indices.
+        """
+        if not callable(getattr(mapping, "keys", None)):
+            raise TypeError(f"from_columns: expected a mapping of column name -> values, got {type(mapping).__name__}")
+        keys = list(mapping.keys())
+        for k in keys:
+            if not isinstance(k, str):
+                raise DataError(f"{_where(name)}: column name {k!r} is not text")
+        header = _check_header(name, None, keys, _required(measured))
+        cols = []
+        for key, c in zip(keys, header):
+            v = mapping[key]
+            a = np.asarray(v, dtype=object)  # object: bools and text stay as given, to be checked
+            if a.ndim != 1:
+                raise DataError(f"{_where(name, column=c)}: expected a 1-d column of values, "
+                                f"got {type(v).__name__} of shape {a.shape}")
+            cols.append(a)
+        n = len(cols[0])  # there is a first column: the required ones were checked
+        for c, a in zip(header, cols):
+            if len(a) != n:
+                raise DataError(f"{_where(name, f'index {min(n, len(a))}', c)}: "
+                                f"{len(a)} values, column {header[0]!r} has {n}")
+        if n == 0:
+            raise DataError(f"{_where(name)}: no rows (the columns are empty)")
+        return _dataset(name, header, list(zip(*cols)), range(n), "index", text=None)
 
     @property
     def n(self):
         """Number of drops (rows)."""
         return int(self.lines.shape[0])
 
+    def row_label(self, i):
+        """How messages name row i (0-based position in this Dataset): "line N" (its
+        file line) for a file, "index N" (its index in the columns given to
+        `from_columns`) otherwise. A subset keeps the labels of the original rows."""
+        return f"{self.row_kind} {self.lines[i]}"
+
     def subset(self, mask):
         """The rows selected by a boolean mask or an index array, order kept."""
         idx = np.arange(self.n)[np.asarray(mask)]
         take = lambda v: None if v is None else _frozen(np.asarray(v)[idx])
         pick = lambda lst: [lst[i] for i in idx]
-        return Dataset(
-            path=self.path,
+        return replace(
+            self,
             columns={k: take(v) for k, v in self.columns.items()},
             group=take(self.group),
             extra={k: pick(v) for k, v in self.extra.items()},
@@ -107,26 +176,66 @@ class Dataset:
             text=None if self.text is None else {k: pick(v) for k, v in self.text.items()},
         )
 
+    def to_dict(self):
+        """The Dataset as JSON types (for fit.json); `from_dict` reads it back."""
+        return {"path": self.path, "header": list(self.header), "row_kind": self.row_kind,
+                "lines": self.lines.tolist(), "group": self.group.tolist(), "extra": self.extra, "text": self.text,
+                "columns": {k: None if v is None else v.tolist() for k, v in self.columns.items()}}
+
+    @classmethod
+    def from_dict(cls, d):
+        """The Dataset `to_dict` wrote."""
+        col = lambda v: None if v is None else _frozen(np.asarray(v, dtype=np.float64))
+        return cls(path=str(d["path"]), columns={k: col(v) for k, v in d["columns"].items()},
+                   group=_frozen(np.asarray(d["group"], dtype=str)), extra=dict(d["extra"]),
+                   header=list(d["header"]), lines=_frozen(np.asarray(d["lines"], dtype=int)),
+                   text=d["text"], row_kind=str(d["row_kind"]))
+
 
 def _frozen(a):
     a.flags.writeable = False  # a frozen Dataset should not change under a caller
     return a
 
 
-def _number(path, line, column, s):
-    s = s.strip()
-    if s == "":
-        raise DataError(f"{_where(path, line, column)}: empty value")
-    try:
-        x = float(s)
-    except ValueError:
-        raise DataError(f"{_where(path, line, column)}: {s!r} is not a number") from None
+def _show(v):
+    """A value as messages quote it: text as written (stripped), a number by str()."""
+    return v.strip() if isinstance(v, str) else str(v)
+
+
+def _number(source, row, column, v):
+    """The float of value v of a numeric column, checked: v is CSV text or a number."""
+    if isinstance(v, str):
+        s = v.strip()
+        if s == "":
+            raise DataError(f"{_where(source, row, column)}: empty value")
+        try:
+            x = float(s)
+        except ValueError:
+            raise DataError(f"{_where(source, row, column)}: {s!r} is not a number") from None
+    elif isinstance(v, (bool, np.bool_)):  # bool is an int to Python, but True as 1.0 is never meant
+        raise DataError(f"{_where(source, row, column)}: {v!r} is a boolean, not a number")
+    elif isinstance(v, numbers.Real):  # int, float, numpy integer and floating scalars
+        try:
+            x = float(v)
+        except OverflowError:  # an int beyond the float range
+            x = math.inf
+    else:
+        raise DataError(f"{_where(source, row, column)}: {v!r} ({type(v).__name__}) is not a number")
     if not math.isfinite(x):
-        raise DataError(f"{_where(path, line, column)}: {s} is not a finite number")
+        raise DataError(f"{_where(source, row, column)}: {_show(v)} is not a finite number")
     ok, rule = _RANGES[column]
     if not ok(x):
-        raise DataError(f"{_where(path, line, column)}: {s} is not {rule}")
+        raise DataError(f"{_where(source, row, column)}: {_show(v)} is not {rule}")
     return x
+
+
+def _label(source, row, v):
+    """The group label of value v, stripped: text, not empty."""
+    if not isinstance(v, str):
+        raise DataError(f"{_where(source, row, 'group')}: {v!r} ({type(v).__name__}) is not a text label")
+    if v.strip() == "":
+        raise DataError(f"{_where(source, row, 'group')}: empty group label")
+    return v.strip()
 
 
 def _read_rows(path):
@@ -151,22 +260,82 @@ def _read_rows(path):
     return header, rows
 
 
-def _check_header(path, header, required=REQUIRED):
+def _check_header(source, row, header, required):
+    """Column names stripped; refuses unnamed, duplicate and missing required ones.
+    row: how messages name the header ("line 1" in a file, None for columns)."""
     header = [name.strip() for name in header]
-    if not any(header):
-        raise DataError(f"{_where(path, 1)}: empty header row")
     for i, name in enumerate(header):
         if name == "":
-            raise DataError(f"{_where(path, 1)}: column {i + 1} has no name")
+            raise DataError(f"{_where(source, row)}: column {i + 1} has no name")
         if name in header[:i]:
-            raise DataError(f"{_where(path, 1, name)}: duplicate column name")
+            raise DataError(f"{_where(source, row, name)}: duplicate column name")
     missing = [c for c in required if c not in header]
     if missing:
         raise DataError(
-            f"{_where(path, 1)}: missing required column(s) {', '.join(map(repr, missing))}"
+            f"{_where(source, row)}: missing required column(s) {', '.join(map(repr, missing))}"
             f" (required: {', '.join(required)})"
         )
     return header
+
+
+_KNOWN = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
+
+
+def _dataset(source, header, rows, labels, row_kind, text):
+    """Validate rows into a Dataset: the checks of each value shared by `load_csv`
+    and `Dataset.from_columns`. rows: one sequence of raw values (CSV text or
+    numbers) per row, in header order, at least one. labels: the number naming each
+    row in messages, after row_kind ("line" or "index"). text: for `Dataset.text`."""
+    col = {c: j for j, c in enumerate(header)}
+    numeric = [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
+    values = {c: [] for c in numeric}
+    extra = {c: [] for c in header if c not in _KNOWN}
+    groups = []
+    for line, fields in zip(labels, rows):
+        at = f"{row_kind} {line}"
+        row = {c: _number(source, at, c, fields[col[c]]) for c in numeric}
+        if row["h"] == 0 and row["omega"] != 0:
+            raise DataError(
+                f"{_where(source, at, 'omega')}: omega = {row['omega']:g} rad/s with h = 0: "
+                "nu = omega d / sqrt(2 g h) is undefined (a spinning drop needs h > 0)"
+            )
+        for c in numeric:
+            values[c].append(row[c])
+        if "group" in col:
+            groups.append(_label(source, at, fields[col["group"]]))
+        for c in extra:
+            v = fields[col[c]]
+            extra[c].append(v if isinstance(v, str) else str(v))
+
+    lines = np.asarray(labels, dtype=int)
+    n = len(lines)
+    columns = {c: np.asarray(values[c], dtype=np.float64) for c in numeric}
+    columns.setdefault("g", np.full(n, DEFAULT_G))
+    columns.setdefault("sigma", None)
+    columns.setdefault("delta", None)
+    for c, (looks_wrong, hint) in _UNIT_HINTS.items():
+        if columns[c] is None:
+            continue
+        bad = np.flatnonzero(looks_wrong(columns[c]))
+        if bad.size:
+            i = bad[0]
+            warnings.warn(
+                f"{_where(source, f'{row_kind} {lines[i]}', c)}: {_show(rows[i][col[c]])} "
+                f"({bad.size} of {n} rows): {hint}",
+                UnitWarning,
+                stacklevel=3,  # the caller of load_csv or from_columns
+            )
+
+    return Dataset(
+        path=source,
+        columns={k: None if v is None else _frozen(v) for k, v in columns.items()},
+        group=_frozen(np.asarray(groups if groups else [DEFAULT_GROUP] * n, dtype=str)),
+        extra=extra,
+        header=header,
+        lines=_frozen(lines),
+        text=text,
+        row_kind=row_kind,
+    )
 
 
 def load_csv(path, *, spin_law="linear", measured=True):
@@ -176,10 +345,10 @@ def load_csv(path, *, spin_law="linear", measured=True):
     unreadable file, an empty file or a header without rows, missing required or
     duplicate columns, a row of the wrong length, a value that is empty, not a
     number or not finite, a value out of range (d, rho, rho_g, delta, sigma, g > 0;
-    h >= 0; 0 < phi < 1), and a drop with h = 0 and omega != 0 (nu = omega d /
-    sqrt(2 g h) undefined, so no spin law applies). Warns `UnitWarning` once per
-    column for values that look like mm (d, delta > 1 m; h > 20 m) or g/cm^3
-    (rho, rho_g < 100 kg/m^3).
+    h >= 0; 0 < phi < 1), an empty group label, and a drop with h = 0 and omega != 0
+    (nu = omega d / sqrt(2 g h) undefined, so no spin law applies). Warns
+    `UnitWarning` once per column for values that look like mm (d, delta > 1 m;
+    h > 20 m) or g/cm^3 (rho, rho_g < 100 kg/m^3).
 
     measured: if False (for prediction), the ``delta`` column is optional; its
     entry in ``columns`` is then None when absent.
@@ -196,61 +365,45 @@ def load_csv(path, *, spin_law="linear", measured=True):
             raise ValueError(f"unknown spin_law {spin_law!r}; choose one of {sorted(SPIN_LAWS)}")
 
     header, rows = _read_rows(path)
-    header = _check_header(path, header, REQUIRED if measured else tuple(c for c in REQUIRED if c != "delta"))
+    if not any(s.strip() for s in header):
+        raise DataError(f"{_where(path, 'line 1')}: empty header row")
+    header = _check_header(path, "line 1", header, _required(measured))
     if not rows:
         raise DataError(f"{_where(path)}: header but no data rows")
-
-    numeric = [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
-    values = {c: [] for c in numeric}
-    text = {c: [] for c in header}
-    groups, lines = [], []
     for line, fields in rows:
         if len(fields) != len(header):
-            raise DataError(f"{_where(path, line)}: {len(fields)} fields, the header has {len(header)}")
-        for c, s in zip(header, fields):
-            text[c].append(s)
-        row = {c: _number(path, line, c, s) for c, s in zip(header, fields) if c in values}
-        if row["h"] == 0 and row["omega"] != 0:
-            raise DataError(
-                f"{_where(path, line, 'omega')}: omega = {row['omega']:g} rad/s with h = 0: "
-                "nu = omega d / sqrt(2 g h) is undefined (a spinning drop needs h > 0)"
-            )
-        for c in numeric:
-            values[c].append(row[c])
-        if "group" in text:
-            label = text["group"][-1].strip()
-            if label == "":
-                raise DataError(f"{_where(path, line, 'group')}: empty group label")
-            groups.append(label)
-        lines.append(line)
+            raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has {len(header)}")
+    fields = [f for _, f in rows]
+    text = {c: list(col) for c, col in zip(header, zip(*fields))}
+    return _dataset(path, header, fields, [line for line, _ in rows], "line", text)
 
-    lines = np.asarray(lines, dtype=int)
-    columns = {c: np.asarray(values[c], dtype=np.float64) for c in numeric}
-    columns.setdefault("g", np.full(len(lines), DEFAULT_G))
-    columns.setdefault("sigma", None)
-    columns.setdefault("delta", None)
-    for c, (looks_wrong, hint) in _UNIT_HINTS.items():
-        if columns[c] is None:
-            continue
-        bad = np.flatnonzero(looks_wrong(columns[c]))
-        if bad.size:
-            i = bad[0]
-            warnings.warn(
-                f"{_where(path, lines[i], c)}: {text[c][i].strip()} ({bad.size} of {len(lines)} rows): {hint}",
-                UnitWarning,
-                stacklevel=2,
-            )
 
-    known = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
-    return Dataset(
-        path=path,
-        columns={k: None if v is None else _frozen(v) for k, v in columns.items()},
-        group=_frozen(np.asarray(groups if groups else [DEFAULT_GROUP] * len(lines), dtype=str)),
-        extra={c: text[c] for c in header if c not in known},
-        header=header,
-        lines=_frozen(lines),
-        text=text,
-    )
+EXAMPLE_CSV = "spinning_sphere_reconstructed.csv"
+# The example's DEM group has one drop height: its omega = 0 depth fixes one
+# combination of Kv and Kz0 only, so Kv is held at the DEM calibration the paper
+# quotes (Carvalho et al. 2023, Fig. 5 caption) and Kz0 is fitted.
+EXAMPLE_FIXED = {"Kv[dem]": 0.68}
+# temporary copies that as_file makes of a zipped package's file, removed at exit
+_extracted = contextlib.ExitStack()
+atexit.register(_extracted.close)
+
+
+@functools.cache
+def example_path():
+    """Path (`pathlib.Path`) of the shipped example data set, a CSV in the format and
+    SI units of the module docstring: drops reconstructed from the conditions and
+    fitted laws of Carvalho et al., not measurements (see data/README.md in the
+    repository). It ships inside the package (in a clone, jaxpen/ holds a link to
+    data/), so an installed wheel has it too."""
+    resource = importlib.resources.files(__package__) / EXAMPLE_CSV
+    # as_file is the identity for a package on disk; for one in a zip it extracts
+    # a copy, kept until exit so the returned path stays valid
+    return _extracted.enter_context(importlib.resources.as_file(resource))
+
+
+def load_example():
+    """The shipped example data set (see `example_path`), loaded by `load_csv`."""
+    return load_csv(example_path())
 
 
 def configuration_keys(ds):

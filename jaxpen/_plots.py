@@ -1,6 +1,8 @@
 """Figures of a fit: the paper's Figs. 3-6 redrawn for a data set, plus residuals.
 
-`make_figures(problem, joint, stepwise, outdir)` writes five PNGs (dpi 200):
+`make_figures(result, baseline)` draws five figures (matplotlib `Figure` objects,
+made without pyplot, so nothing global changes and a notebook shows them);
+`save` writes them as PNG (dpi 200):
 
     fig3_depth_vs_total_distance.png   delta~0 against H~0 = h~ + delta~0 (omega = 0), log-log
     fig4_ratio_vs_nu.png               delta / delta0 against nu (spinning drops with a reference)
@@ -18,22 +20,19 @@ and so no stopping point) are not drawn.
 import math
 from pathlib import Path
 
+import jax.numpy as jnp
 import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import matplotlib.ticker  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import LogNorm, TwoSlopeNorm  # noqa: E402
+import matplotlib.ticker
+import numpy as np
+from matplotlib.colors import LogNorm, TwoSlopeNorm
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.patches import Patch
 
-import jax.numpy as jnp  # noqa: E402
-
-from ._api import CHUNK  # noqa: E402
-from ._fit import _delta_method, _depth_and_jacobian  # noqa: E402
-from ._data import configuration_keys  # noqa: E402
+from ._api import CHUNK
+from ._data import configuration_keys
+from ._objective import depth_and_jacobian
+from ._stats import delta_method
 
 DPI = 200
 # The paper's reported scaling laws (for reference lines and Fig. 6).
@@ -103,7 +102,7 @@ class _Batch:
         m = -(-n // CHUNK) * CHUNK
         x = {k: np.concatenate([v, np.full(m - n, v[0])]) for k, v in x.items()}
         gidx = jnp.asarray(x.pop("group").astype(int))
-        depth, J, status = (np.asarray(a)[:n] for a in _depth_and_jacobian(
+        depth, J, status = (np.asarray(a)[:n] for a in depth_and_jacobian(
             jnp.asarray(fit.values), {k: jnp.asarray(v) for k, v in x.items()}, gidx, problem.law, problem.decay,
             len(problem.groups)))
         ok = (status == 0) & np.isfinite(depth)
@@ -115,7 +114,7 @@ _BAND_PATCH = Patch(facecolor="0.6", alpha=0.35, lw=0, label=r"shaded: model $\p
 
 def _band(grad, fit):
     """One standard error of a model curve from its gradient rows (delta method)."""
-    return _delta_method(grad, np.nan_to_num(fit.cov))
+    return delta_method(grad, np.nan_to_num(fit.covariance))
 
 
 def _omega_for(nu, h, d, g):
@@ -170,14 +169,13 @@ def _fig6_group(problem):
 
 # ---- figures ----------------------------------------------------------------------
 
-def make_figures(problem, joint, stepwise, outdir):
-    """Write the five figures for a fit into `outdir` (created if needed).
+def make_figures(joint, stepwise=None):
+    """The five figures of a fit, {file name: Figure}.
 
-    problem: `jaxpen._fit.Problem`; joint: the joint `Fit`; stepwise: the stepwise
-    `Fit` (its ``extra`` holds the per-point chi) or None. Returns the paths written.
+    joint: the `FitResult` whose model is drawn; stepwise: a stepwise `FitResult`
+    (its ``extra`` holds the per-point chi Fig. 5 shows) or None.
     """
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    problem = joint._problem
     ds, groups = problem.ds, problem.groups
     c = ds.columns
     gidx = np.array([groups.index(g) for g in ds.group])
@@ -185,10 +183,10 @@ def make_figures(problem, joint, stepwise, outdir):
     h_t = c["h"] / L
     dt_meas = c["delta"] / L
     still = c["omega"] == 0
-    is_ratio = np.asarray(problem.data.is_ratio)
-    ratio_meas = np.exp(np.asarray(problem.data.log_meas) - np.asarray(problem.data.log_ref))
+    is_ratio = problem.has_ref
+    ratio_meas = np.exp(np.log(c["delta"]) - problem.log_ref)
     # H~0 of every row: h~ plus the omega = 0 depth (the measured reference where there is one).
-    ref_t = np.where(is_ratio, np.exp(np.asarray(problem.data.log_ref)) / L, dt_meas)
+    ref_t = np.where(is_ratio, np.exp(problem.log_ref) / L, dt_meas)
     H0 = h_t + ref_t
     Kv = {g: joint.value(f"Kv[{g}]") for g in groups}
     Kz0 = {g: joint.value(f"Kz0[{g}]") for g in groups}
@@ -233,15 +231,16 @@ def make_figures(problem, joint, stepwise, outdir):
 
     depth, grad = batch.solve(problem, joint)
 
-    paths = []
-    with plt.rc_context(_STYLE):
-        paths.append(_fig3(outdir, problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0))
-        paths.append(_fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad, spin))
-        paths.append(_fig5(outdir, problem, joint, stepwise))
-        paths.append(_fig6(outdir, problem, joint, g6, HT, NU, depth[s6].reshape(HT.shape) / L[i6], spin,
-                           H0[(ds.group == g6) & (c["h"] > 0)], problem.nu[(ds.group == g6) & (c["h"] > 0)]))
-        paths.append(_residuals(outdir, problem, joint, gidx, still, H0))
-    return [str(p) for p in paths]
+    with matplotlib.rc_context(_STYLE):
+        figs = [
+            _fig3(problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0),
+            _fig4(problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad),
+            _fig5(problem, joint, stepwise),
+            _fig6(problem, joint, g6, HT, NU, depth[s6].reshape(HT.shape) / L[i6], spin,
+                  H0[(ds.group == g6) & (c["h"] > 0)], problem.nu[(ds.group == g6) & (c["h"] > 0)]),
+            _residuals(problem, joint, gidx, still, H0),
+        ]
+    return dict(zip(FILES, figs))
 
 
 def _plain_log_ticks(axis):
@@ -258,14 +257,24 @@ def _plain_log_ticks(axis):
         axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
 
 
-def _save(fig, path):
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+def save(figures, outdir, dpi=DPI):
+    """Write {file name: Figure} as PNG into `outdir` (created); returns the paths."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in figures.items():
+        fig.savefig(outdir / name, dpi=dpi)
+        paths.append(str(outdir / name))
+    return paths
 
 
-def _fig3(outdir, problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0):
-    fig, ax = plt.subplots(figsize=(5.2, 4.2), layout="constrained")
+def _figure(nrows=1, ncols=1, *, figsize, **kw):
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def _fig3(problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0):
+    fig, ax = _figure(figsize=(5.2, 4.2))
     handles = []
     for gi, g in enumerate(problem.groups):
         rows = (gidx == gi) & still
@@ -301,19 +310,19 @@ def _fig3(outdir, problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv,
     _plain_log_ticks(ax.xaxis)
     _plain_log_ticks(ax.yaxis)
     ax.legend(handles=handles, loc="best", frameon=True, framealpha=0.9)
-    return _save(fig, outdir / FILES[0])
+    return fig
 
 
-def _fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad, spin):
+def _fig4(problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad):
     c = problem.ds.columns
     nu = problem.nu
-    err = ratio_meas / np.asarray(problem.data.weight) if c["sigma"] is not None else None
+    err = ratio_meas * problem.log_ratio_sigma if problem.weighted else None
     nu_all = nu[is_ratio]
     # Zoom panel when one group's spins are confined to a small part of the nu range.
     gmax = [nu[is_ratio & (gidx == gi)].max() for gi in range(len(problem.groups)) if (is_ratio & (gidx == gi)).any()]
     zoom = len(gmax) > 1 and min(gmax) < 0.4 * max(gmax)
     ncol = 2 if zoom else 1
-    fig, axes = plt.subplots(1, ncol, figsize=(5.0 * ncol + 0.4, 4.2), layout="constrained", squeeze=False)
+    fig, axes = _figure(1, ncol, figsize=(5.0 * ncol + 0.4, 4.2), squeeze=False)
     axes = axes[0]
     ratios = ratio_meas[is_ratio]
     B = float(np.sum(nu_all * (ratios - 1.0)) / np.sum(nu_all**2)) if is_ratio.any() else math.nan
@@ -367,11 +376,11 @@ def _fig4(outdir, problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad, s
         ax.set_ylim(lo - pad, hi + pad)
         ax.set_title(rf"zoom: $\nu \leq$ {xmax:.2g}")
         axes[0].axvspan(0, xmax, color="0.92", zorder=0, lw=0)
-    return _save(fig, outdir / FILES[1])
+    return fig
 
 
-def _fig5(outdir, problem, joint, stepwise):
-    fig, ax = plt.subplots(figsize=(5.2, 4.2), layout="constrained")
+def _fig5(problem, joint, stepwise):
+    fig, ax = _figure(figsize=(5.2, 4.2))
     nu_max = float(problem.nu.max()) if problem.nu.size and problem.nu.max() > 0 else 1.0
     handles = []
     if stepwise is not None and "chi" in stepwise.extra:
@@ -409,7 +418,7 @@ def _fig5(outdir, problem, joint, stepwise):
     ax.set_title(r"Reduction of $K_z$ by spin")
     ax.set_xlim(left=0)
     ax.legend(handles=handles, loc="upper left", framealpha=0.9)
-    return _save(fig, outdir / FILES[2])
+    return fig
 
 
 def _nice_levels(vmin, vmax):
@@ -419,12 +428,12 @@ def _nice_levels(vmin, vmax):
     return [v for v in vals if vmin < v < vmax]
 
 
-def _fig6(outdir, problem, joint, g6, HT, NU, DT, spin, H0_data, nu_data):
+def _fig6(problem, joint, g6, HT, NU, DT, spin, H0_data, nu_data):
     # x: H~0 = h~ + delta~0(h~) from the model's omega = 0 row (the grid's nu = 0 row).
     H = np.broadcast_to(HT[0] + DT[0], HT.shape)
     law = PAPER_A * H**PAPER_ALPHA * (1.0 + PAPER_B * NU)
     rel = 100.0 * (DT / law - 1.0)
-    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.3), layout="constrained")
+    fig, axes = _figure(1, 3, figsize=(13.0, 4.3))
     vmin = min(np.nanmin(DT), law.min())
     vmax = max(np.nanmax(DT), law.max())
     norm = LogNorm(vmin, vmax)
@@ -473,13 +482,13 @@ def _fig6(outdir, problem, joint, g6, HT, NU, DT, spin, H0_data, nu_data):
         ax.grid(False)
         _plain_log_ticks(ax.xaxis)
     axes[0].set_ylabel(r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)")
-    return _save(fig, outdir / FILES[3])
+    return fig
 
 
-def _residuals(outdir, problem, joint, gidx, still, H0):
+def _residuals(problem, joint, gidx, still, H0):
     r = np.asarray(joint.residuals, float)
-    weighted = problem.ds.columns["sigma"] is not None
-    fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.9), layout="constrained", sharey=True)
+    weighted = problem.weighted
+    fig, axes = _figure(1, 2, figsize=(9.6, 3.9), sharey=True)
     for ax, x, xlabel, log in (
         (axes[0], problem.nu, r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)", False),
         (axes[1], H0, r"total distance $\tilde H_0 = \tilde h + \tilde\delta_0$ (dimensionless)", True),
@@ -501,8 +510,10 @@ def _residuals(outdir, problem, joint, gidx, still, H0):
             _plain_log_ticks(ax.xaxis)
     axes[0].set_ylabel("weighted residual (log units / s)" if weighted else "residual (log units)")
     axes[0].legend(handles=handles, loc="best", fontsize=7.5, framealpha=0.9)
-    fig.suptitle(f"Residuals of the joint fit ({joint.spin_law} law)\nfilled: $\\omega = 0$, r = log model $-$ "
-                 "log measured depth; open: spinning, r from log $\\delta/\\delta_0$"
+    how = ("filled: $\\omega = 0$, r = log model $-$ log measured depth; open: spinning, r from log "
+           "$\\delta/\\delta_0$" if joint.objective == "ratios"
+           else "r = log model $-$ log measured depth; filled: $\\omega = 0$, open: spinning")
+    fig.suptitle(f"Residuals of the {joint.method} fit ({joint.spin_law} law, objective: {joint.objective})\n{how}"
                  + (";\nr divided by the relative uncertainty s; dotted: |r| = 2" if weighted
                     else " (no sigma column: unweighted)"), fontsize=8.5)
-    return _save(fig, outdir / FILES[4])
+    return fig

@@ -1,126 +1,103 @@
-"""Plain-text fit report and fit.json."""
+"""The plain-text report of a `FitResult`, and the reader of fit.json for prediction."""
 
 import json
 import math
 
 import numpy as np
 
+OBJECTIVE_TEXT = {
+    "depths": "one log-depth residual per drop (the exact joint likelihood of every delta0 and "
+              "delta/delta0 point)",
+    "ratios": "spinning drops as log(delta/delta0) ratios treated as independent (the paper's framing; "
+              "it ignores the error a shared reference passes to all its ratios)",
+}
 
-def _num(x, fmt="{:.5g}"):
+
+def num(x, fmt="{:.5g}"):
+    """A number for a table: "-" for None or non-finite."""
     return "-" if x is None or not math.isfinite(x) else fmt.format(x)
 
 
-def _table(fit, fixed):
-    w = max(len(n) for n in fit.names) + 2
+def _table(res):
+    w = max(len(n) for n in res.names) + 2
     lines = [f"  {'parameter':<{w}}{'value':>12}{'stderr':>12}{'rel. err':>10}"]
-    for name, v, se in zip(fit.names, fit.values, fit.stderr):
-        if name in fixed:
+    for p in res.params.values():
+        if not p.vary:
             tail = f"{'fixed':>12}"
+        elif p.stderr is None:
+            tail = f"{'undetermined':>12}"
         else:
-            tail = f"{_num(se):>12}{_num(abs(se / v) if v else math.nan, '{:.1%}'):>10}"
-        lines.append(f"  {name:<{w}}{_num(v):>12}{tail}")
+            tail = f"{num(p.stderr):>12}{num(abs(p.stderr / p.value) if p.value else math.nan, '{:.1%}'):>10}"
+        lines.append(f"  {p.name:<{w}}{num(p.value):>12}{tail}")
     return lines
 
 
-def _correlation(fit, fixed):
-    names = [n for n in fit.names if n not in fixed]
-    idx = [fit.names.index(n) for n in names]
+def _correlation(res):
+    names = [p.name for p in res.params.values() if p.vary]
+    idx = [res.names.index(n) for n in names]
     if len(idx) < 2:
         return []
     w = max(len(n) for n in names) + 2
     lines = ["  correlation:", "  " + " " * w + "".join(f"{n:>{w}}" for n in names)]
     for i, n in zip(idx, names):
-        lines.append(f"  {n:<{w}}" + "".join(f"{_num(fit.corr[i, j], '{:+.3f}'):>{w}}" for j in idx))
+        lines.append(f"  {n:<{w}}" + "".join(f"{num(res.correlation[i, j], '{:+.3f}'):>{w}}" for j in idx))
     return lines
 
 
-def _stats(fit):
-    its = ", ".join(f"{k} {v}" for k, v in fit.iterations.items())
-    return [
-        f"  loss (sum of squared weighted residuals) = {_num(fit.loss)}",
-        f"  reduced chi^2 = {_num(fit.reduced_chi2)}   AIC = {_num(fit.aic)}   BIC = {_num(fit.bic)}",
-        f"  points = {fit.n_points}   fitted parameters = {fit.n_params}",
-        f"  converged = {fit.converged}   iterations: {its}   |grad loss| = {fit.grad_norm:.2e}",
+def _stats(res):
+    its = ", ".join(f"{k} {v}" for k, v in res.iterations.items())
+    how = ("standard errors scaled by the reduced chi^2" if res.method == "joint"
+           else "standard errors of each step: Kv, Kz0 from step 1, C from the chi = C nu regression")
+    if res.weighted:
+        scale = [f"  chi^2 = {num(res.loss)}   reduced chi^2 = {num(res.reduced_chi2)}   ({how})"]
+    elif res.method != "joint":
+        scale = [f"  residual scatter = {num(100 * res.residual_scatter, '{:.3g}')} % RMS (relative; {how})"]
+    else:
+        scale = [f"  residual scatter = {num(100 * res.residual_scatter, '{:.3g}')} % RMS (relative; no sigma column, "
+                 "so chi^2 has no scale and the standard errors come from the residual variance)"]
+    return scale + [
+        f"  AIC = {num(res.aic)}   BIC = {num(res.bic)}   points = {res.n_points}   fitted parameters = {res.n_params}",
+        f"  converged = {res.converged}   iterations: {its}   |grad loss| = {res.grad_norm:.2e}",
     ]
 
 
-def _bootstrap_table(fit, boot, fixed):
-    ok = boot["converged"]
-    lines = [f"Bootstrap: {boot['B']} resampled data sets ({boot['scheme']}), refitted as one vmapped "
-             f"computation in {boot['seconds']:.2f} s; {int(ok.sum())} converged",
-             f"  {'parameter':<18}{'value':>11}{'GN stderr':>12}{'2.5 %':>12}{'97.5 %':>12}{'boot. sd':>11}"]
-    sd = boot["values"][ok].std(axis=0, ddof=1) if ok.sum() > 1 else np.full(len(fit.names), math.nan)
-    for i, name in enumerate(fit.names):
-        if name in fixed:
-            continue
-        lines.append(f"  {name:<18}{_num(fit.values[i]):>11}{_num(fit.stderr[i]):>12}{_num(boot['low'][i]):>12}"
-                     f"{_num(boot['high'][i]):>12}{_num(sd[i]):>11}")
-    return lines
-
-
-def report(problem, joint, stepwise=None, *, fixed=None, timing=None, bootstrap=None):
-    """The readable report printed by `jaxpen fit` (a string)."""
-    fixed = fixed or {}
-    ds = problem.ds
-    counts = ", ".join(f"{g}: {int(np.sum(ds.group == g))}" for g in problem.groups)
-    n_ratio = int(np.sum(np.asarray(problem.data.is_ratio)))
+def report(res, *, baseline=None, bootstrap=None, timing=None):
+    """The readable report of a `FitResult` (a string); see `FitResult.report`."""
+    ds = res.data
+    counts = ", ".join(f"{g}: {int(np.sum(ds.group == g))}" for g in res.groups)
+    n_ref = int(np.sum(res._problem.has_ref))
+    title = {"joint": "Joint fit (optax L-BFGS, then Levenberg-Marquardt polish; forward-mode Jacobians)",
+             "stepwise": "Stepwise fit (the paper's procedure: Kv, Kz0 on omega = 0; chi per drop; "
+                         "C from chi = C nu)"}
     out = [
         f"jaxpen fit of {ds.path}",
-        f"  {ds.n} drops in {len(problem.groups)} group(s) ({counts}); spin law: {problem.law.name}",
-        f"  residuals: {ds.n - n_ratio} log depths, {n_ratio} log ratios delta/delta0; "
-        + ("weighted by sigma" if joint.weighted else "unweighted (no sigma column)"),
+        f"  {ds.n} drops in {len(res.groups)} group(s) ({counts}); spin law: {res.spin_law}"
+        + (" with spin decay" if res.decay else ""),
+        f"  {ds.n - n_ref} drops without and {n_ref} spinning drops with an omega = 0 reference; "
+        + ("weighted by sigma" if res.weighted else "unweighted (no sigma column)"),
+        f"  objective: {res.objective}: {OBJECTIVE_TEXT[res.objective]}",
         "",
-        "Joint fit (optax L-BFGS, then Levenberg-Marquardt polish; forward-mode Jacobians)",
-        *_table(joint, fixed),
-        *_correlation(joint, fixed),
-        *_stats(joint),
+        title[res.method], *_table(res), *_correlation(res), *_stats(res),
     ]
-    if stepwise is not None:
-        out += ["", "Stepwise fit (the paper's procedure: Kv, Kz0 on omega = 0; chi per drop; C from chi = C nu)",
-                *_table(stepwise, fixed), *_stats(stepwise), "",
-                "Joint against stepwise, on the same objective:",
-                f"  loss {_num(joint.loss)} (joint) vs {_num(stepwise.loss)} (stepwise)"
-                + ("" if not math.isfinite(stepwise.loss) else f": ratio {joint.loss / stepwise.loss:.3f}")]
+    if baseline is not None:
+        out += ["", title[baseline.method], *_table(baseline), *_stats(baseline), "",
+                f"{res.method} against {baseline.method}, on the same objective:",
+                f"  loss {num(res.loss)} ({res.method}) vs {num(baseline.loss)} ({baseline.method})"
+                + ("" if not math.isfinite(baseline.loss) else f": ratio {res.loss / baseline.loss:.3f}")]
     if bootstrap is not None:
-        out += ["", *_bootstrap_table(joint, bootstrap, fixed)]
-    notes = joint.warnings + ([f"stepwise: {w}" for w in stepwise.warnings] if stepwise else [])
+        out += ["", *bootstrap.table(res)]
+    notes = list(res.warnings) + ([f"{baseline.method}: {w}" for w in baseline.warnings] if baseline else [])
     out += ["", "Warnings:"] + ([f"  - {w}" for w in notes] or ["  none"])
-    excluded = joint.excluded + (stepwise.excluded if stepwise else [])
-    out += ["", "Excluded rows:"] + ([f"  - line {l}: {r}" for l, r in excluded] or ["  none (every row is in the fit)"])
+    excluded = list(res.excluded) + (list(baseline.excluded) if baseline else [])
+    out += ["", "Excluded rows:"] + ([f"  - {l}: {r}" for l, r in excluded] or ["  none (every row is in the fit)"])
     if timing:
         out += ["", "Time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timing.items())]
     return "\n".join(out)
 
 
-def _finite_or_none(x):
-    if isinstance(x, dict):
-        return {k: _finite_or_none(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite_or_none(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
-def write_fit_json(path, joint, stepwise=None, *, fixed=None, bootstrap=None):
-    """fit.json: the joint fit, with the stepwise one under "stepwise" (non-finite
-    numbers written as null, so the file is strict JSON)."""
-    out = joint.to_json()
-    out["fixed"] = dict(fixed or {})
-    if stepwise is not None:
-        out["stepwise"] = stepwise.to_json()
-    if bootstrap is not None:
-        out["bootstrap"] = {"B": bootstrap["B"], "scheme": bootstrap["scheme"],
-                            "converged": int(np.sum(bootstrap["converged"])),
-                            "percentile_2.5": dict(zip(joint.names, map(float, bootstrap["low"]))),
-                            "percentile_97.5": dict(zip(joint.names, map(float, bootstrap["high"])))}
-    with open(path, "w") as f:
-        json.dump(_finite_or_none(out), f, indent=2)
-
-
 def read_fit_json(path):
-    """The dict of a fit.json written by `jaxpen fit`, checked for the keys that
-    prediction needs."""
+    """The dict of a fit.json, checked for the keys that prediction and design need
+    (spin_law, groups with Kv and Kz0 values, shared, parameters, covariance)."""
     try:
         with open(path) as f:
             d = json.load(f)

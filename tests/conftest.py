@@ -1,6 +1,10 @@
+import csv
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+
+import jaxpen
 
 # A reference bed and sphere; tests set h and omega to reach chosen h~ and nu.
 D, RHO, RHO_G, PHI, G = 0.02, 8000.0, 2500.0, 0.6, 9.81
@@ -36,3 +40,48 @@ def scipy_depth_tilde(u0, Kv, Kz, rtol=1e-12, atol=1e-14):
 @pytest.fixture(scope="session")
 def kw():
     return dict(Kv=0.39, Kz0=7.2, C=0.08)
+
+
+# ---- a two-group fitting design (test_fit, test_scripts share its compiled kernels)
+TRUTH = {"A": (0.39, 7.2), "B": (0.68, 26.84)}
+C_TRUE = 0.06
+FAR = {"A": (2.5, 1.5), "B": (0.1, 90.0)}  # starting values far from the truth
+BEDS = {"A": (0.025, 8160.0, 2500.0, 0.6, [0.005, 0.02, 0.08, 0.3, 1.0], [(0.02, [3.0, 6.0, 9.0]),
+                                                                         (0.3, [4.0, 8.0, 10.0])]),
+        "B": (0.015, 7865.0, 2600.0, 0.554, [0.005, 0.01, 0.05, 0.2, 0.6], [(0.01, [50.0, 100.0, 200.0, 300.0])])}
+
+
+def columns(groups, noise=0.0, seed=0):
+    """Drops of the test design (omega = 0 heights, then spun configurations) as
+    columns, with depths from the model at the truth and lognormal noise."""
+    rows = []
+    for g in groups:
+        d, rho, rho_g, phi, hs, spins = BEDS[g]
+        rows += [(g, d, rho, rho_g, phi, h, 0.0) for h in hs]
+        rows += [(g, d, rho, rho_g, phi, h, w) for h, ws in spins for w in ws]
+    g, d, rho, rho_g, phi, h, w = (np.array(c) for c in zip(*rows))
+    Kv = np.array([TRUTH[x][0] for x in g])
+    Kz0 = np.array([TRUTH[x][1] for x in g])
+    delta = np.asarray(jaxpen.penetration_depth(d, rho, rho_g, phi, h, w, Kv=Kv, Kz0=Kz0, C=C_TRUE))
+    cols = dict(group=g, d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=w, delta=delta)
+    if noise:
+        cols["delta"] = delta * np.exp(noise * np.random.default_rng(seed).standard_normal(delta.shape))
+        cols["sigma"] = noise * cols["delta"]
+    return cols
+
+
+def write_csv(path, cols):
+    names = list(cols) + ["note"]
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(names)
+        for i in range(len(cols["d"])):
+            w.writerow([v[i] if isinstance(v[i], str) else repr(float(v[i])) for v in cols.values()] + [f"row{i}"])
+    return path
+
+
+
+@pytest.fixture(scope="session")
+def noisy_csv(tmp_path_factory):
+    """The two-group design with 1 % lognormal noise (seed 3), as a CSV."""
+    return write_csv(tmp_path_factory.mktemp("d") / "noisy.csv", columns(["A", "B"], noise=0.01, seed=3))

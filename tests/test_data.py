@@ -1,4 +1,5 @@
-"""CSV loader: validation messages, unit warnings, round trip, configuration ids.
+"""CSV loader and Dataset.from_columns: validation messages, unit warnings, round
+trip, configuration ids, the shipped example.
 
 No solver runs here: the loader is numpy only.
 """
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 
 from jaxpen._data import (
-    DataError, Dataset, UnitWarning, configuration_keys, load_csv, write_predictions,
+    DataError, Dataset, UnitWarning, configuration_keys, example_path, load_csv, load_example,
+    write_predictions,
 )
 
 SHIPPED = os.path.join(os.path.dirname(__file__), "..", "data", "spinning_sphere_reconstructed.csv")
@@ -233,3 +235,169 @@ def test_shipped_data_loads():
     keys = configuration_keys(ds)
     ref = set(keys[ds.columns["omega"] == 0])
     assert set(keys) == ref
+
+
+def test_example_is_the_shipped_file():
+    assert example_path().read_bytes() == open(SHIPPED, "rb").read()
+    ds = load_example()
+    assert ds.n == load_csv(SHIPPED).n and ds.row_label(0) == "line 2"
+
+
+# Dataset.from_columns: the same data as a file, given as columns.
+
+COLUMNS_CSV = ("group,d,rho,rho_g,phi,h,omega,delta,sigma,note\n"
+               "a,0.02,14920,2500,0.6,0.1,0,0.05,0.001,x\n"
+               "a,0.02,14920,2500,0.6,0.1,4,0.052,0.001,\n"
+               "b,0.03,7710,2500,0.6,0.2,0,0.06,0.002,z\n")
+
+
+def columns():
+    """COLUMNS_CSV as columns of mixed kinds: lists, arrays, ints, numpy scalars."""
+    return {
+        "group": ["a", "a", "b"],
+        "d": np.array([0.02, 0.02, 0.03]),
+        "rho": [14920, 14920, 7710],
+        "rho_g": np.full(3, 2500, dtype=np.int64),
+        "phi": [np.float64(0.6), 0.6, 0.6],
+        "h": (0.1, 0.1, 0.2),
+        "omega": np.array([0, 4, 0]),
+        "delta": [0.05, 0.052, 0.06],
+        "sigma": [0.001, 0.001, 0.002],
+        "note": ["x", "", "z"],
+    }
+
+
+class Frame:
+    """What from_columns may use of a pandas DataFrame: keys() and [name]."""
+
+    def __init__(self, cols):
+        self._cols = cols
+
+    def keys(self):
+        return list(self._cols)
+
+    def __getitem__(self, k):
+        return np.asarray(self._cols[k])
+
+
+def assert_same(ds, ref):
+    assert ds.header == ref.header and ds.n == ref.n
+    assert set(ds.columns) == set(ref.columns)
+    for k, v in ref.columns.items():
+        if v is None:
+            assert ds.columns[k] is None
+        else:
+            assert ds.columns[k].dtype == np.float64
+            np.testing.assert_array_equal(ds.columns[k], v)
+    np.testing.assert_array_equal(ds.group, ref.group)
+    assert ds.extra == ref.extra
+
+
+def test_from_columns_equals_load_csv(tmp_path):
+    ref = load_csv(write(tmp_path, COLUMNS_CSV))
+    cols = columns()
+    for given in (cols, Frame(cols)):
+        ds = Dataset.from_columns(given)
+        assert_same(ds, ref)
+        assert ds.path == "<columns>" and ds.text is None
+        assert [ds.row_label(i) for i in range(3)] == ["index 0", "index 1", "index 2"]
+        assert [ref.row_label(i) for i in range(3)] == ["line 2", "line 3", "line 4"]
+    sub = Dataset.from_columns(cols).subset([2])
+    assert sub.row_label(0) == "index 2" and sub.extra == {"note": ["z"]}  # labels name the original rows
+
+
+def test_from_columns_defaults_text_and_copies():
+    cols = {k: v for k, v in columns().items() if k in HEADER.split(",")}
+    cols["d"] = [" 0.02", "2e-2", "0.03"]  # text is parsed as in a file
+    ds = Dataset.from_columns(cols, name="mine")
+    np.testing.assert_array_equal(ds.columns["d"], [0.02, 0.02, 0.03])
+    np.testing.assert_array_equal(ds.columns["g"], [9.81] * 3)
+    assert ds.columns["sigma"] is None and list(ds.group) == ["all"] * 3 and ds.extra == {}
+    a = np.array([0.05, 0.052, 0.06])
+    ds = Dataset.from_columns({**cols, "delta": a})
+    a[0] = 1.0
+    assert ds.columns["delta"][0] == 0.05 and not ds.columns["delta"].flags.writeable
+
+
+def test_from_columns_unmeasured():
+    cols = {k: v for k, v in columns().items() if k != "delta"}
+    assert Dataset.from_columns(cols, measured=False).columns["delta"] is None
+    with pytest.raises(DataError, match="missing required column.*'delta'"):
+        Dataset.from_columns(cols)
+
+
+def with_value(col, value, row=2):
+    cols = columns()
+    cols[col] = list(cols[col])
+    cols[col][row] = value
+    return cols
+
+
+@pytest.mark.parametrize(
+    "cols, expect",
+    [
+        (with_value("d", "abc"), "index 2, column 'd': 'abc' is not a number"),
+        (with_value("d", None), "index 2, column 'd': None (NoneType) is not a number"),
+        (with_value("delta", ""), "index 2, column 'delta': empty value"),
+        (with_value("rho", float("nan")), "index 2, column 'rho': nan is not a finite number"),
+        (with_value("omega", np.inf), "index 2, column 'omega': inf is not a finite number"),
+        (with_value("sigma", -np.inf), "index 2, column 'sigma': -inf is not a finite number"),
+        (with_value("h", -0.1), "index 2, column 'h': -0.1 is not >= 0"),
+        (with_value("rho", -5), "index 2, column 'rho': -5 is not > 0"),
+        (with_value("d", 0), "index 2, column 'd': 0 is not > 0"),
+        (with_value("phi", 1.3), "index 2, column 'phi': 1.3 is not in (0, 1)"),
+        (with_value("phi", np.float64(0.0)), "index 2, column 'phi': 0.0 is not in (0, 1)"),
+        (with_value("omega", True), "index 2, column 'omega': True is a boolean, not a number"),
+        ({**columns(), "omega": np.array([False, True, False])}, "index 0, column 'omega': False is a boolean"),
+        (with_value("group", " "), "index 2, column 'group': empty group label"),
+        (with_value("group", 3), "index 2, column 'group': 3 (int) is not a text label"),
+        ({**columns(), "h": [0.1, 0.1]}, "index 2, column 'h': 2 values, column 'group' has 3"),
+        ({**columns(), "note": [1, 2, 3, 4]}, "index 3, column 'note': 4 values, column 'group' has 3"),
+        ({**columns(), "d": 0.02}, "column 'd': expected a 1-d column of values, got float of shape ()"),
+        ({**columns(), "d": np.ones((3, 1))}, "column 'd': expected a 1-d column of values"),
+        ({k: v for k, v in columns().items() if k != "rho"}, "missing required column(s) 'rho'"),
+        ({k: [] for k in columns()}, "<columns>: no rows"),
+        ({}, "missing required column(s) 'd', 'rho', 'rho_g', 'phi', 'h', 'omega', 'delta'"),
+        ({**columns(), 0: [1, 2, 3]}, "column name 0 is not text"),
+        ({**columns(), " d": [1, 2, 3]}, "column 'd': duplicate column name"),
+    ],
+)
+def test_from_columns_bad_input_names_index_and_column(cols, expect):
+    with pytest.raises(DataError) as e:
+        Dataset.from_columns(cols)
+    assert str(e.value).startswith("<columns>") and expect in str(e.value)
+
+
+def test_from_columns_spin_without_drop_height():
+    cols = with_value("h", 0.0, row=0)  # omega = 0 there: fine
+    assert Dataset.from_columns(cols).n == 3
+    with pytest.raises(DataError, match=r"index 1, column 'omega': omega = 4 rad/s with h = 0.*undefined"):
+        Dataset.from_columns(with_value("h", 0, row=1))
+
+
+def test_from_columns_names_and_types():
+    with pytest.raises(DataError, match=r"^run 7, index 0, column 'd'"):
+        Dataset.from_columns(with_value("d", -1.0, row=0), name="run 7")
+    with pytest.raises(TypeError, match="expected a mapping"):
+        Dataset.from_columns([columns()])
+
+
+def test_from_columns_unit_warning():
+    with pytest.warns(UnitWarning) as rec:
+        Dataset.from_columns(with_value("d", 20, row=1))
+    (w,) = [w for w in rec if issubclass(w.category, UnitWarning)]
+    assert "<columns>, index 1, column 'd': 20 (1 of 3 rows)" in str(w.message)
+    assert w.filename == __file__  # points at the caller, as load_csv's does
+
+
+def test_write_predictions_from_columns(tmp_path):
+    ds = Dataset.from_columns(columns())
+    pred = np.array([0.049, 0.05, 0.061])
+    out = tmp_path / "pred.csv"
+    write_predictions(out, ds, pred, ds.columns["delta"] - pred)
+    back = load_csv(out)
+    assert back.header == ds.header + ["delta_pred", "residual"]
+    assert list(back.group) == ["a", "a", "b"] and back.extra["note"] == ["x", "", "z"]
+    for k in ("d", "rho", "phi", "omega", "delta", "sigma"):
+        np.testing.assert_array_equal(back.columns[k], ds.columns[k])
+    np.testing.assert_array_equal([float(x) for x in back.extra["delta_pred"]], pred)

@@ -1,93 +1,122 @@
-"""Inverse fitting: recovery of known parameters, uncertainties, the stepwise
-baseline, the command line's outputs."""
+"""The fitting library: recovery of known parameters, the exact likelihood against an
+independent generalised least-squares fit, uncertainties, the stepwise baseline, the
+result object (report, JSON, prediction under jit/vmap), the command line."""
 
 import csv
 import json
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
+from scipy.special import lambertw
 
 import jaxpen
-from jaxpen import _fit
-from jaxpen._data import load_csv
+from conftest import C_TRUE, FAR, TRUTH, columns
+from jaxpen._objective import Evaluator, theta_of
 
-TRUTH = {"A": (0.39, 7.2), "B": (0.68, 26.84)}
-C_TRUE = 0.06
-FAR = {"A": (2.5, 1.5), "B": (0.1, 90.0)}  # starting values far from the truth
-
-
-def _design(groups):
-    rows = []
-    beds = {"A": (0.025, 8160.0, 2500.0, 0.6, [0.005, 0.02, 0.08, 0.3, 1.0], [(0.02, [3.0, 6.0, 9.0]), (0.3, [4.0, 8.0, 10.0])]),
-            "B": (0.015, 7865.0, 2600.0, 0.554, [0.005, 0.01, 0.05, 0.2, 0.6], [(0.01, [50.0, 100.0, 200.0, 300.0])])}
-    for g in groups:
-        d, rho, rho_g, phi, hs, spins = beds[g]
-        rows += [(g, d, rho, rho_g, phi, h, 0.0) for h in hs]
-        rows += [(g, d, rho, rho_g, phi, h, w) for h, ws in spins for w in ws]
-    return rows
-
-
-def _write(path, groups, noise=0.0, seed=0):
-    rows = _design(groups)
-    g, d, rho, rho_g, phi, h, w = (np.array(c) for c in zip(*rows))
-    Kv = np.array([TRUTH[x][0] for x in g])
-    Kz0 = np.array([TRUTH[x][1] for x in g])
-    delta = np.asarray(jaxpen.penetration_depth(d, rho, rho_g, phi, h, w, Kv=Kv, Kz0=Kz0, C=C_TRUE))
-    rng = np.random.default_rng(seed)
-    header = ["group", "d", "rho", "rho_g", "phi", "h", "omega", "delta", "note"]
-    if noise:
-        delta = delta * np.exp(noise * rng.standard_normal(delta.shape))
-        header.insert(8, "sigma")
-    with open(path, "w", newline="") as f:
-        wr = csv.writer(f)
-        wr.writerow(header)
-        for i in range(len(g)):
-            vals = [g[i], d[i], rho[i], rho_g[i], phi[i], h[i], w[i], repr(float(delta[i]))]
-            if noise:
-                vals.append(repr(float(noise * delta[i])))
-            wr.writerow(vals + [f"row{i}"])
-    return path
-
-
-def _truth_vector(problem):
+def truth(res):
     return np.array([TRUTH[n[n.index("[") + 1:-1]][0 if n.startswith("Kv") else 1] if "[" in n else C_TRUE
-                     for n in problem.names])
+                     for n in res.names])
 
 
-def _far_start(problem):
-    return (np.array([FAR[g][0] for g in problem.groups]), np.array([FAR[g][1] for g in problem.groups]),
-            np.array([0.9 * float(problem.data.hi[0])]))
+def far_start(groups):
+    cols = columns(groups)
+    nu_max = np.max(cols["omega"] * cols["d"] / np.sqrt(2 * 9.81 * cols["h"]))
+    out = {f"Kv[{g}]": FAR[g][0] for g in groups} | {f"Kz0[{g}]": FAR[g][1] for g in groups}
+    return out | {"C": 0.9 / nu_max}  # 0.9 of C's bound
 
 
 @pytest.fixture(scope="module")
-def noisy(tmp_path_factory):
-    path = _write(tmp_path_factory.mktemp("d") / "noisy.csv", ["A", "B"], noise=0.01, seed=3)
-    problem = _fit.prepare(load_csv(path))
-    return path, problem, _fit.fit_joint(problem, _far_start(problem))
+def noisy(noisy_csv):
+    return noisy_csv, jaxpen.fit(noisy_csv, start=far_start(["A", "B"]))
 
 
 @pytest.mark.parametrize("groups", [["A"], ["A", "B"]])
-def test_noise_free_data_are_recovered_from_far_start(tmp_path, groups):
-    problem = _fit.prepare(load_csv(_write(tmp_path / "exact.csv", groups)))
-    fit = _fit.fit_joint(problem, _far_start(problem))
-    assert fit.converged, fit.iterations
-    np.testing.assert_allclose(fit.values, _truth_vector(problem), rtol=1e-6)
-    assert fit.loss < 1e-16
+def test_noise_free_data_are_recovered_from_far_start(groups):
+    res = jaxpen.fit(columns(groups), start=far_start(groups))
+    assert res.converged, res.iterations
+    np.testing.assert_allclose(res.values, truth(res), rtol=1e-6)
+    assert res.loss < 1e-16
 
 
 def test_noisy_data_recovered_within_three_standard_errors(noisy):
-    _, problem, fit = noisy
-    assert fit.converged and fit.weighted
-    z = (fit.values - _truth_vector(problem)) / fit.stderr
-    assert np.all(np.abs(z) < 3), dict(zip(fit.names, z))
-    assert 0.3 < fit.reduced_chi2 < 3
-    np.testing.assert_allclose(np.diag(fit.corr), 1.0)
+    _, res = noisy
+    assert res.converged and res.weighted and res.objective == "depths"
+    z = (res.values - truth(res)) / res.stderr
+    assert np.all(np.abs(z) < 3), dict(zip(res.names, z))
+    assert 0.3 < res.reduced_chi2 < 3
+    np.testing.assert_allclose(np.diag(res.correlation), 1.0)
+    assert {n: p.value for n, p in res.params.items()} == dict(zip(res.names, res.values))
+
+
+# ---- the exact likelihood against an independent GLS fit ------------------------
+
+def _exact_depth(cols, Kv, Kz0, C):
+    """Closed-form depth [m] (Lambert W0, ../shared/PHYSICS.md), Kz = Kz0 (1 - C nu)."""
+    L = np.pi * cols["rho"] * cols["d"] / (6 * cols["rho_g"] * cols["phi"])
+    nu = cols["omega"] * cols["d"] / np.sqrt(2 * 9.81 * cols["h"])
+    Kz = Kz0 * (1 - C * nu)
+    r = 2 * Kv / Kz
+    xi = -(1 + r - r * Kv * 2 * cols["h"] / L) * np.exp(-(1 + r))
+    return L * (1 / Kz + (1 + lambertw(xi, 0).real) / (2 * Kv))
+
+
+def test_depth_objective_is_the_gls_fit_of_delta0_and_ratios(noisy):
+    """The README's claim: fitting every log depth with its own sigma is the
+    generalised least-squares fit of the delta0 points and the delta/delta0 ratios
+    with the covariance a shared reference induces. The oracle builds that GLS fit
+    from scratch (transform, covariance, whitening) on scipy and the closed form."""
+    path, res = noisy
+    cols = columns(["A", "B"], noise=0.01, seed=3)
+    n, s = len(cols["d"]), 0.01
+    still = cols["omega"] == 0
+    # T maps log depths to (log delta0 rows; log delta - log delta0 of the spun rows).
+    T = np.eye(n)
+    for i in np.flatnonzero(~still):
+        j = np.flatnonzero(still & (cols["group"] == cols["group"][i]) & (cols["h"] == cols["h"][i]))
+        assert j.size == 1
+        T[i, j[0]] = -1.0
+    W = np.linalg.cholesky(np.linalg.inv(T @ (s**2 * np.eye(n)) @ T.T)).T  # whitening: W^T W = Sigma^-1
+    y = T @ np.log(cols["delta"])
+    gi = (cols["group"] == "B").astype(int)
+
+    def resid(p):
+        Kv, Kz0 = np.exp(p[:2]), np.exp(p[2:4])
+        return W @ (T @ np.log(_exact_depth(cols, Kv[gi], Kz0[gi], p[4])) - y)
+
+    p0 = np.array([np.log(0.5), np.log(0.5), np.log(10.0), np.log(10.0), 0.03])
+    gls = least_squares(resid, p0, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    want = np.concatenate([np.exp(gls.x[:4]), gls.x[4:]])  # names: Kv[A], Kv[B], Kz0[A], Kz0[B], C
+    np.testing.assert_allclose(res.values, want, rtol=1e-7)
+    assert res.loss == pytest.approx(2 * gls.cost, rel=1e-7)
+
+
+def test_ratio_objective_is_the_papers_framing(noisy):
+    """The "ratios" objective fits each spun drop's log(delta/delta0) as independent:
+    its loss at the "depths" optimum is recomputed here from the closed form."""
+    path, res = noisy
+    ratios = jaxpen.fit(path, objective="ratios", start=dict(zip(res.names, res.values)))
+    assert ratios.converged and ratios.objective == "ratios"
+    cols = columns(["A", "B"], noise=0.01, seed=3)
+    still = cols["omega"] == 0
+    gi = (cols["group"] == "B").astype(int)
+    v = ratios.values
+    lp = np.log(_exact_depth(cols, v[:2][gi], v[2:4][gi], v[4]))
+    lm = np.log(cols["delta"])
+    ref = np.array([i if still[i] else np.flatnonzero(still & (cols["group"] == cols["group"][i])
+                                                        & (cols["h"] == cols["h"][i]))[0] for i in range(len(lm))])
+    r = np.where(still, lp - lm, (lp - lp[ref]) - (lm - lm[ref])) / np.where(still, 0.01, 0.01 * np.sqrt(2))
+    assert ratios.loss == pytest.approx(r @ r, rel=1e-7)
+    assert ratios.loss >= 0 and not np.allclose(ratios.values, res.values, rtol=1e-4)
 
 
 def test_standard_errors_match_finite_difference_hessian(noisy):
-    _, problem, fit = noisy
-    theta = _fit.theta_of(problem, fit.values)
-    ev = _fit._Evaluator(problem, np.ones(problem.ds.n), np.ones(len(theta), bool))
+    _, res = noisy
+    problem = res._problem
+    theta = theta_of(problem, res.values)
+    ev = Evaluator(problem, np.ones(problem.ds.n), np.ones(len(theta), bool))
     k, eps = len(theta), 1e-4
     H = np.empty((k, k))
     for i in range(k):
@@ -99,109 +128,176 @@ def test_standard_errors_match_finite_difference_hessian(noisy):
                 return ev.loss(t)
             H[i, j] = (f(1, 1) - f(1, -1) - f(-1, 1) + f(-1, -1)) / (4 * eps * eps)
     # loss = sum r^2 has Hessian ~ 2 J^T J, so cov = s^2 (J^T J)^-1 = 2 s^2 H^-1.
-    s2 = fit.loss / (fit.n_points - fit.n_params)
+    s2 = res.loss / (res.n_points - res.n_params)
     cov_theta = 2 * s2 * np.linalg.inv(H)
-    dnat = np.concatenate([fit.values[:4], [fit.values[4] * (1 - fit.values[4] / float(problem.data.hi[0]))]])
-    se_hessian = dnat * np.sqrt(np.diag(cov_theta))
-    np.testing.assert_allclose(fit.stderr, se_hessian, rtol=0.05)
+    v = res.values
+    dnat = np.concatenate([v[:4], [v[4] * (1 - v[4] / float(problem.data.hi[0]))]])
+    np.testing.assert_allclose(res.stderr, dnat * np.sqrt(np.diag(cov_theta)), rtol=0.05)
 
 
 def test_joint_loss_is_at_most_stepwise_loss(noisy):
-    _, problem, fit = noisy
-    step = _fit.fit_stepwise(problem)
+    path, res = noisy
+    step = jaxpen.fit_stepwise(path)
     assert step.method == "stepwise" and np.isfinite(step.loss)
-    assert fit.loss <= step.loss
-    assert len(step.extra["chi"]) == int(np.sum(problem.ds.columns["omega"] != 0))
+    assert res.loss <= step.loss
+    assert len(step.extra["chi"]) == 10  # every spun drop has a reference
+    assert "Stepwise fit" in res.report(baseline=step)
 
 
-def test_fixed_parameter_is_held(noisy):
-    _, problem, _ = noisy
-    fit = _fit.fit_joint(problem, fixed={"Kv[B]": 0.7})
-    assert fit.value("Kv[B]") == pytest.approx(0.7, rel=1e-14) and np.isnan(fit.stderr[problem.names.index("Kv[B]")])
-    with pytest.raises(ValueError, match="cannot fix"):
-        _fit.fit_joint(problem, fixed={"Kv[Z]": 0.7})
+def test_fixed_parameters_and_bad_starts(noisy):
+    path, _ = noisy
+    res = jaxpen.fit(path, fix={"Kv[B]": 0.7})
+    p = res.params["Kv[B]"]
+    assert p.value == pytest.approx(0.7, rel=1e-14) and p.stderr is None and not p.vary
+    assert np.isnan(res.covariance[res.names.index("Kv[B]")]).all() and res.n_params == 4
+    with pytest.raises(ValueError, match=r"unknown parameter 'Kv\[Z\]'"):
+        jaxpen.fit(path, fix={"Kv[Z]": 0.7})
+    with pytest.raises(ValueError, match=r"C = 0.5 is outside its allowed range \(0, 0.0984"):
+        jaxpen.fit(path, start={"C": 0.5})
+    with pytest.raises(ValueError, match="objective must be one of"):
+        jaxpen.fit(path, objective="ratio")
+
+
+def test_report_without_sigma_gives_the_relative_scatter():
+    cols = columns(["A"], noise=0.02, seed=5)
+    del cols["sigma"]
+    res = jaxpen.fit(cols)
+    text = str(res)
+    scatter = np.sqrt(res.loss / (res.n_points - res.n_params))
+    assert f"residual scatter = {100 * scatter:.3g} % RMS" in text and "reduced chi^2" not in text
+    assert "objective: depths" in text and "unweighted" in text
+    assert 0.01 < scatter < 0.04  # 2 % noise
+
+
+# ---- the result object ------------------------------------------------------------
+
+def test_json_round_trip(noisy, tmp_path):
+    _, res = noisy
+    res.to_json(tmp_path / "fit.json")
+    back = jaxpen.FitResult.from_json(tmp_path / "fit.json")
+    assert back.names == res.names and back.fixed == res.fixed and back.objective == res.objective
+    for key in ("values", "stderr", "covariance", "residuals", "predicted", "predicted_stderr"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(res, key))
+    assert back.report() == res.report()
+    np.testing.assert_array_equal(back.data.columns["delta"], res.data.columns["delta"])
+    (tmp_path / "bad.json").write_text('{"spin_law": "linear"}')
+    with pytest.raises(ValueError, match="bad.json: not a complete jaxpen fit.json"):
+        jaxpen.FitResult.from_json(tmp_path / "bad.json")
+
+
+def test_predict_matches_the_fit_and_composes_with_jit_and_vmap(noisy):
+    _, res = noisy
+    pred = res.predict()
+    np.testing.assert_allclose(pred.depth, res.predicted, rtol=1e-12)
+    # The fit's errors come from its theta-space Jacobian, predict's from the
+    # natural parameters: the same delta method, two computations.
+    np.testing.assert_allclose(pred.stderr, res.predicted_stderr, rtol=1e-8)
+    c = res.data.columns
+    drop = dict(d=c["d"][0], rho=c["rho"][0], rho_g=c["rho_g"][0], phi=c["phi"][0], omega=0.0, group="A")
+    h = jnp.array([0.01, 0.1, 0.5])
+    eager = res.predict({**drop, "h": h})
+    jitted = jax.jit(lambda hh: res.predict({**drop, "h": hh}).depth)(h)
+    mapped = jax.vmap(lambda hh: res.predict({**drop, "h": hh}).stderr)(h)
+    np.testing.assert_allclose(jitted, eager.depth, rtol=1e-12)
+    np.testing.assert_allclose(mapped, eager.stderr, rtol=1e-10)
+    with pytest.raises(ValueError, match=r"group\(s\) 'Z' are not groups of this fit"):
+        res.predict({**drop, "h": 0.1, "group": "Z"})
+    with pytest.raises(ValueError, match="give a 'group' column"):
+        res.predict({k: v for k, v in drop.items() if k != "group"} | {"h": 0.1})
+    with pytest.raises(jaxpen.DataError, match=r"index 1, column 'h'"):
+        res.predict({**drop, "h": np.array([0.1, -0.1])})
+    with pytest.raises(Exception, match="h \\(drop height"):
+        jax.jit(lambda hh: res.predict({**drop, "h": hh}).depth)(jnp.array([0.1, -0.1])).block_until_ready()
 
 
 def test_cli_fit_and_predict_keep_every_row(noisy, tmp_path, capsys):
     from jaxpen._cli import main
 
-    path, problem, _ = noisy
+    path, res = noisy
     out = tmp_path / "out"
     assert main(["fit", str(path), "--out", str(out), "--no-figures"]) == 0
     text = capsys.readouterr().out
-    assert "Joint fit" in text and "Stepwise fit" in text and "Excluded rows" in text
+    assert "Joint fit" in text and "Stepwise fit" in text and "Excluded rows" in text and "objective: depths" in text
     fit = json.loads((out / "fit.json").read_text())
     assert fit["method"] == "joint" and fit["spin_law"] == "linear" and fit["converged"] is True
     assert set(fit["groups"]) == {"A", "B"} and set(fit["groups"]["A"]) == {"Kv", "Kz0"}
-    assert set(fit["shared"]["C"]) == {"value", "stderr"} and fit["n_points"] == problem.ds.n
+    assert set(fit["shared"]["C"]) == {"value", "stderr"} and fit["n_points"] == res.n_points
     for key in ("loss", "iterations", "reduced_chi2", "aic", "bic"):
         assert key in fit and key in fit["stepwise"]
+    np.testing.assert_allclose(fit["values"], res.values, rtol=1e-8)
     with open(out / "predictions.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == problem.ds.n and rows[3]["note"] == "row3" and "delta_pred" in rows[0]
+    assert len(rows) == res.n_points and rows[3]["note"] == "row3" and "delta_pred" in rows[0]
     assert main(["predict", str(path), "--params", str(out / "fit.json"), "--out", str(tmp_path / "p.csv")]) == 0
     with open(tmp_path / "p.csv") as f:
         pred = list(csv.DictReader(f))
-    assert len(pred) == problem.ds.n
-    np.testing.assert_allclose([float(r["delta_pred"]) for r in pred], [float(r["delta_pred"]) for r in rows], rtol=1e-12)
-    # Prediction errors: the fit's (theta space, from the fit's Jacobian) and
-    # predict's (natural parameters, a separate Jacobian) are the same delta method.
-    se_fit = np.array([float(r["delta_stderr"]) for r in rows])
-    se_pred = np.array([float(r["delta_stderr"]) for r in pred])
-    assert np.all(se_fit > 0)
-    np.testing.assert_allclose(se_pred, se_fit, rtol=1e-8)
+    assert len(pred) == res.n_points
+    for key in ("delta_pred", "delta_stderr"):
+        np.testing.assert_allclose([float(r[key]) for r in pred], [float(r[key]) for r in rows], rtol=1e-8)
+    assert main(["fit", str(path), "--out", str(out), "--no-figures", "--objective", "ratios"]) == 0
+    assert json.loads((out / "fit.json").read_text())["objective"] == "ratios"
 
+
+# ---- bootstrap and compare ----------------------------------------------------------
 
 def test_bootstrap_intervals_cover_the_truth(noisy):
-    _, problem, fit = noisy
-    boot = _fit.bootstrap(problem, fit, _fit.resample(problem, fit, 100, seed=0))
-    assert boot["converged"].all()
-    truth = _truth_vector(problem)
-    assert np.all((boot["low"] <= truth) & (truth <= boot["high"])), (boot["low"], truth, boot["high"])
-    assert np.all(boot["low"] < fit.values) and np.all(fit.values < boot["high"])
+    _, res = noisy
+    boot = res.bootstrap(100, seed=0)
+    assert boot.converged.all() and boot.values.shape == (100, 5)
+    t = truth(res)
+    assert np.all((boot.low <= t) & (t <= boot.high)), (boot.low, t, boot.high)
+    assert np.all(boot.low < res.values) and np.all(res.values < boot.high)
+    # the parametric bootstrap's spread and the Gauss-Newton errors agree
+    np.testing.assert_allclose(boot.sd, res.stderr, rtol=0.3)
+    assert "Bootstrap: 100 resampled data sets (parametric)" in res.report(bootstrap=boot)
 
 
 def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy):
-    _, problem, fit = noisy
+    from jaxpen._bootstrap import bootstrap
+
+    _, res = noisy
     for scheme in ("parametric", "bayesian"):
-        samples = _fit.resample(problem, fit, 3, seed=1, scheme=scheme)
-        vm = _fit.bootstrap(problem, fit, samples)["values"]
-        loop = _fit.bootstrap(problem, fit, samples, vmapped=False)["values"]
+        vm = bootstrap(res._problem, res, 3, seed=1, scheme=scheme).values
+        loop = bootstrap(res._problem, res, 3, seed=1, scheme=scheme, vmapped=False).values
         np.testing.assert_allclose(vm, loop, rtol=1e-6)
 
 
 def test_resampling_schemes(noisy):
-    _, problem, fit = noisy
+    from jaxpen._bootstrap import resample
+
+    _, res = noisy
+    problem = res._problem
     n = problem.ds.n
-    w = _fit.resample(problem, fit, 5, scheme="cases").weights
+    w = resample(problem, res, 5, scheme="cases").weights
     assert w.shape == (5, n) and np.all(w.sum(axis=1) == n) and np.all(w == np.round(w))
-    b = _fit.resample(problem, fit, 5, scheme="bayesian").weights
+    b = resample(problem, res, 5, scheme="bayesian").weights
     assert np.all(b > 0) and np.allclose(b.sum(axis=1), n)
-    p = _fit.resample(problem, fit, 2000, scheme="parametric")
-    ratio = np.asarray(problem.data.is_ratio)
-    # New measurements scatter around the model with the stated relative errors,
-    # and each ratio row's reference is the new omega = 0 measurement.
-    z = (p.log_meas - np.log(fit.predicted)) / problem.rel
+    p = resample(problem, res, 2000, scheme="parametric")
+    # New measurements scatter around the model with the stated relative errors
+    # times sqrt(reduced chi^2), the scale of the Gauss-Newton errors, and each
+    # spun row's reference is the new omega = 0 measurement.
+    z = (p.log_meas - np.log(res.predicted)) / (problem.rel * np.sqrt(res.reduced_chi2))
     assert abs(z.std() - 1) < 0.05 and abs(z.mean()) < 0.05
-    ref_rows = problem.ref_matrix[ratio].argmax(axis=1)
-    np.testing.assert_allclose(p.log_ref[:, ratio], p.log_meas[:, ref_rows])
+    ref_rows = problem.ref_matrix[problem.has_ref].argmax(axis=1)
+    np.testing.assert_allclose(p.log_ref[:, problem.has_ref], p.log_meas[:, ref_rows])
     with pytest.raises(ValueError, match="scheme"):
-        _fit.resample(problem, fit, 5, scheme="jackknife")
+        res.bootstrap(5, scheme="jackknife")
 
 
 def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path):
-    from jaxpen import _compare
-
-    path, problem, fit = noisy
-    rows = _compare.run(problem.ds, tmp_path, folds=2, figures=False)
+    path, res = noisy
+    comp = jaxpen.compare(path, folds=2)
+    rows = comp.rows
     assert [r["model"] for r in rows] == ["linear", "linear + decay", "saturating", "saturating + decay",
                                           "rational", "rational + decay"]
     linear = rows[0]
-    # The data were made with the linear law: its joint fit is the one above, and
-    # no law with more parameters beats it by more than their AIC penalty allows.
-    assert linear["loss"] == pytest.approx(fit.loss, rel=1e-9) and linear["k"] == fit.n_params
+    # The data were made with the linear law: its fit is the one above, and no law
+    # with more parameters beats it by more than their AIC penalty allows.
+    assert linear["loss"] == pytest.approx(res.loss, rel=1e-9) and linear["k"] == res.n_params
     assert all(r["aic"] >= linear["aic"] - 2 * (r["k"] - linear["k"]) - 1e-6 for r in rows)
     assert all(np.isfinite(r["cv_rmse"]) and r["cv_rmse"] > 0 for r in rows)
-    text = (tmp_path / "compare.txt").read_text()
+    assert comp.best is comp.fits[min(rows, key=lambda r: r["aic"])["model"]]
+    text = str(comp)
     assert "CV-RMS(2-fold)" in text and "Lowest AIC" in text
+    comp.to_json(tmp_path / "compare.json")
     assert len(json.loads((tmp_path / "compare.json").read_text())) == 6

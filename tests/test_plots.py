@@ -1,13 +1,15 @@
-"""make_figures writes the five PNGs, at >= 150 dpi, for a small synthetic fit."""
+"""A fit's figures: matplotlib Figures, saved as the five PNGs at >= 150 dpi, for a
+small synthetic fit."""
 
 import numpy as np
 import pytest
 from PIL import Image
 from scipy.special import lambertw
 
-from jaxpen import _fit
-from jaxpen._data import load_csv
-from jaxpen._plots import FILES, make_figures
+from matplotlib.figure import Figure
+
+import jaxpen
+from jaxpen._plots import FILES
 
 # (group, d, rho, rho_g, phi, Kv, Kz0), drops (h [m], omega [rad/s])
 _GROUPS = {
@@ -29,7 +31,7 @@ def _exact_depth(d, rho, rho_g, phi, h, omega, Kv, Kz0, g=9.81):
 
 
 def tiny_fit(path):
-    """Write a 12-row, two-group CSV at `path`; return (problem, joint fit, stepwise fit)."""
+    """Write a 12-row, two-group CSV at `path`; return (joint fit, stepwise fit)."""
     rng = np.random.default_rng(0)
     lines = ["group,d,rho,rho_g,phi,h,omega,delta,sigma"]
     for g, ((d, rho, rho_g, phi, Kv, Kz0), drops) in _GROUPS.items():
@@ -37,10 +39,7 @@ def tiny_fit(path):
             delta = _exact_depth(d, rho, rho_g, phi, h, omega, Kv, Kz0) * (1 + 0.01 * rng.standard_normal())
             lines.append(f"{g},{d},{rho},{rho_g},{phi},{h},{omega},{delta:.6g},{0.01 * delta:.3g}")
     path.write_text("\n".join(lines) + "\n")
-    problem = _fit.prepare(load_csv(path))
-    joint = _fit.fit_joint(problem)
-    stepwise = _fit.fit_stepwise(problem)
-    return problem, joint, stepwise
+    return jaxpen.fit(path), jaxpen.fit_stepwise(path)
 
 
 @pytest.fixture(scope="module")
@@ -48,9 +47,11 @@ def fitted(tmp_path_factory):
     return tiny_fit(tmp_path_factory.mktemp("data") / "tiny.csv")
 
 
-def test_make_figures_writes_five_pngs(fitted, tmp_path):
-    problem, joint, stepwise = fitted
-    paths = make_figures(problem, joint, stepwise, tmp_path / "figs")
+def test_figures_are_figures_and_save_as_five_pngs(fitted, tmp_path):
+    joint, stepwise = fitted
+    figs = joint.figures(baseline=stepwise)
+    assert list(figs) == list(FILES) and all(isinstance(f, Figure) for f in figs.values())
+    paths = joint.save_figures(tmp_path / "figs", baseline=stepwise)
     assert sorted(p.split("/")[-1] for p in paths) == sorted(FILES)
     for p in paths:
         with Image.open(p) as im:
@@ -61,5 +62,5 @@ def test_make_figures_writes_five_pngs(fitted, tmp_path):
             assert len(im.convert("RGB").getcolors(maxcolors=1 << 20) or ()) > 50, p
         assert (tmp_path / "figs" / p.split("/")[-1]).stat().st_size > 20_000, p
     # without a stepwise fit, Fig. 5 shows the joint law only and nothing breaks
-    again = make_figures(problem, joint, None, tmp_path / "figs2")
+    again = joint.save_figures(tmp_path / "figs2")
     assert len(again) == 5

@@ -1,0 +1,168 @@
+"""Bootstrap: resampled data sets refitted as one vmapped computation."""
+
+import time
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._api import CHUNK
+from ._objective import _kernel, natural_values, theta_of
+from ._optimize import theta_start
+
+SCHEMES = ("parametric", "bayesian", "cases")
+
+
+class Resamples(NamedTuple):
+    """B resampled data sets, as arrays (B, N): weights of the squared residuals,
+    log measured depths and log measured references."""
+
+    weights: np.ndarray
+    log_meas: np.ndarray
+    log_ref: np.ndarray
+
+
+def resample(problem, result, B, *, seed=0, scheme="parametric"):
+    """B resampled data sets (seeded).
+
+    "parametric" (default): new measurements drawn from the fitted model,
+    log delta* = log delta_model + e, e ~ N(0, (s sigma / delta)^2) with s^2 the
+    reduced chi^2 (sigma = delta without a sigma column: s is then the relative
+    scatter), the noise scale the Gauss-Newton errors assume; the references delta0 are
+    recomputed from the new omega = 0 drops, so the error a shared reference passes
+    to all its ratios is resampled too. "bayesian": Rubin's Bayesian bootstrap,
+    n x Dirichlet(1, ..., 1) weights on the measured drops (no drop ever leaves the
+    fit). "cases": classical case resampling, counts of n draws with replacement.
+    The two weighting schemes keep each reference's error fixed, so they
+    understate the error of parameters set by a few shared references.
+    """
+    rng = np.random.default_rng(seed)
+    n = problem.ds.n
+    ones = np.ones((B, n))
+    log_meas = np.broadcast_to(np.asarray(problem.data.log_meas), (B, n))
+    log_ref = np.broadcast_to(np.asarray(problem.data.log_ref), (B, n))
+    if scheme == "parametric":
+        new = np.log(result.predicted) + result.residual_scatter * problem.rel * rng.standard_normal((B, n))
+        return Resamples(ones, new, new @ problem.ref_matrix.T)
+    if scheme == "bayesian":
+        return Resamples(n * rng.dirichlet(np.ones(n), size=B), log_meas, log_ref)
+    if scheme == "cases":
+        return Resamples(rng.multinomial(n, np.full(n, 1.0 / n), size=B).astype(float), log_meas, log_ref)
+    raise ValueError(f"bootstrap scheme must be one of {SCHEMES}, got {scheme!r}")
+
+
+def _refit(theta0, free, data, sample, law, G, decay, n_iter):
+    """Levenberg-Marquardt from theta0 (the full-data optimum) on one resampled
+    data set `sample` (weights, log_meas, log_ref), with a fixed number of steps
+    so that B resamples run as one vmapped computation. Each step costs one kernel
+    call: the trial point's residuals and Jacobian are kept if the loss falls.
+    Steps are capped at 1 in theta (log parameters), and a parameter a resample
+    leaves undetermined gets the absolute damping only. Returns (theta, |grad|)."""
+    weights, log_meas, log_ref = sample
+    data = data._replace(log_meas=log_meas, log_ref=log_ref)
+    fixed = (~free).astype(theta0.dtype)
+
+    def evaluate(theta):
+        r, J, _, _, _ = _kernel(theta, data, weights, law, G, decay)
+        return r, J * free, jnp.sum(r**2)
+
+    def step(carry, _):
+        theta, r, J, f, lam = carry
+        A = J.T @ J
+        damp = lam * (jnp.diag(jnp.diag(A)) + 1e-12 * jnp.trace(A) * jnp.eye(A.shape[0]))
+        delta = jnp.linalg.solve(A + damp + jnp.diag(fixed), -J.T @ r) * free
+        delta = delta / jnp.maximum(1.0, jnp.linalg.norm(delta))
+        trial = theta + delta
+        r_t, J_t, f_t = evaluate(trial)
+        better = jnp.isfinite(f_t) & (f_t < f)
+        keep = lambda new, old: jnp.where(better, new, old)
+        return (keep(trial, theta), keep(r_t, r), keep(J_t, J), keep(f_t, f),
+                jnp.where(better, lam / 4.0, lam * 4.0)), None
+
+    r, J, f = evaluate(theta0)
+    (theta, r, J, f, _), _ = jax.lax.scan(step, (theta0, r, J, f, jnp.asarray(1e-3)), None, length=n_iter)
+    return theta, jnp.linalg.norm(2.0 * J.T @ r)
+
+
+_refit_one = jax.jit(_refit, static_argnames=("law", "G", "decay", "n_iter"))
+
+
+@partial(jax.jit, static_argnames=("law", "G", "decay", "n_iter"))
+def _refit_many(theta0, free, data, samples, law, G, decay, n_iter):
+    # vmapped in groups of resamples of about CHUNK drops in all: larger vmapped
+    # solver batches run slower per drop on a CPU (measured, see benchmarks/).
+    per = max(1, CHUNK // data.group.shape[0])
+    return jax.lax.map(lambda s: _refit(theta0, free, data, s, law, G, decay, n_iter), samples, batch_size=per)
+
+
+class Bootstrap(NamedTuple):
+    """Refits of B resampled data sets (`FitResult.bootstrap`).
+
+    names: parameter names (P,); values: (B, P) refitted natural parameters;
+    converged: (B,) bool; low, high: (P,) 2.5 and 97.5 percentiles of the
+    converged refits; sd: (P,) their standard deviation; scheme: the resampling;
+    seconds: wall time of the refits; fixed: names not refitted."""
+
+    names: tuple
+    values: np.ndarray
+    converged: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    sd: np.ndarray
+    scheme: str
+    seconds: float
+    fixed: tuple
+
+    @property
+    def B(self):
+        return int(self.values.shape[0])
+
+    def table(self, result):
+        """The report's bootstrap section beside `result`'s Gauss-Newton errors (lines)."""
+        from ._report import num
+
+        lines = [f"Bootstrap: {self.B} resampled data sets ({self.scheme}), refitted as one vmapped "
+                 f"computation in {self.seconds:.2f} s; {int(self.converged.sum())} converged",
+                 f"  {'parameter':<18}{'value':>11}{'GN stderr':>12}{'2.5 %':>12}{'97.5 %':>12}{'boot. sd':>11}"]
+        for i, name in enumerate(self.names):
+            if name not in self.fixed:
+                p = result.params[name]
+                lines.append(f"  {name:<18}{num(p.value):>11}{num(p.stderr):>12}{num(self.low[i]):>12}"
+                             f"{num(self.high[i]):>12}{num(self.sd[i]):>11}")
+        return lines
+
+    def to_dict(self):
+        return {"B": self.B, "scheme": self.scheme, "converged": int(np.sum(self.converged)),
+                "seconds": self.seconds, "percentile_2.5": dict(zip(self.names, map(float, self.low))),
+                "percentile_97.5": dict(zip(self.names, map(float, self.high))),
+                "sd": dict(zip(self.names, map(float, self.sd)))}
+
+
+def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vmapped=True):
+    """Refit B resampled data sets (`resample`) starting from `result`, as one
+    vmapped computation (or, with vmapped=False, a Python loop of the same refit,
+    for comparison). Returns a `Bootstrap`."""
+    samples = resample(problem, result, B, seed=seed, scheme=scheme)
+    t0 = time.monotonic()
+    G = len(problem.groups)
+    theta_hat = theta_of(problem, result.values)
+    _, free = theta_start(problem, None, result.fixed)
+    args = (jnp.asarray(theta_hat), jnp.asarray(free), problem.data)
+    static = dict(law=problem.law, G=G, decay=problem.decay, n_iter=n_iter)
+    samples = tuple(jnp.asarray(a) for a in samples)
+    if vmapped:
+        thetas, gnorm = _refit_many(*args, samples, **static)
+    else:
+        out = [_refit_one(*args, tuple(a[b] for a in samples), **static) for b in range(B)]
+        thetas, gnorm = jnp.stack([o[0] for o in out]), jnp.stack([o[1] for o in out])
+    values = np.stack([natural_values(problem, t) for t in np.asarray(thetas)])
+    gnorm = np.asarray(gnorm)
+    # |grad| ~ 1e-5 (1 + loss) is the floor the ODE tolerance leaves in a refit.
+    ok = np.isfinite(gnorm) & (gnorm <= 1e-5 * (1.0 + result.loss)) & np.all(np.isfinite(values), axis=1)
+    nan = np.full(values.shape[1], np.nan)
+    low, high = (np.percentile(values[ok], q, axis=0) if ok.any() else nan for q in (2.5, 97.5))
+    sd = values[ok].std(axis=0, ddof=1) if ok.sum() > 1 else nan
+    return Bootstrap(tuple(problem.names), values, ok, low, high, sd, scheme, time.monotonic() - t0,
+                     tuple(result.fixed))

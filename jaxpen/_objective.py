@@ -1,0 +1,252 @@
+"""The fit's objective: a data set prepared for a spin law, the parameter maps,
+and one compiled kernel giving the weighted residuals and their Jacobian.
+
+Two objectives (the README derives why the first is the exact likelihood):
+
+    "depths" (default): one residual per drop, r = [log d_pred - log d_meas] / s,
+        s = sigma / delta (1 without a sigma column). The omega = 0 depths and the
+        ratios delta/delta0 are an invertible linear map of the log depths, so a
+        generalised least-squares fit of every delta0 and delta/delta0 with the
+        covariance a shared reference induces is this fit.
+    "ratios" (the paper's framing): a spinning drop with an omega = 0 reference in
+        its configuration enters as r = [log(d_pred / d0_pred) - log(d_meas / d0_meas)] / s,
+        the ratios treated as independent (s combines the drop's and the
+        reference's relative errors in quadrature); other drops as above.
+
+d0 is the omega = 0 depth of the same configuration (d, rho, rho_g, phi, h,
+group): the model's for d0_pred, the geometric mean of the measured omega = 0 rows
+for d0_meas. loss = sum r^2.
+
+Parameters are fitted as unconstrained theta: log Kv, log Kz0 per group, and each
+spin parameter mapped onto the interval its law allows (a logistic map, or exp for
+a half line), so every iterate is a valid model: no clipping, no NaN.
+"""
+
+from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._api import penetration
+from ._data import Dataset, configuration_keys
+from ._spin import get_spin_law
+
+OBJECTIVES = ("depths", "ratios")
+
+
+class FitData(NamedTuple):
+    """Arrays of one data set, shaped for the residuals (N drops).
+
+    x: drop inputs (N,). group: (N,) group index. ref: (N,) index of an omega = 0
+    drop of the same configuration (a ratio row's model reference; the row itself
+    elsewhere). log_meas, log_ref: (N,) log measured depth and log measured
+    reference depth (0 where none). is_ratio: (N,) bool, rows that enter as ratios
+    (none for the "depths" objective). weight: (N,) 1/s.
+    lo, hi: bounds of the spin parameters.
+    """
+
+    x: dict
+    group: jnp.ndarray
+    ref: jnp.ndarray
+    log_meas: jnp.ndarray
+    log_ref: jnp.ndarray
+    is_ratio: jnp.ndarray
+    weight: jnp.ndarray
+    lo: jnp.ndarray
+    hi: jnp.ndarray
+
+
+@dataclass
+class Problem:
+    """A data set prepared for a spin law and an objective: the arrays, the labels,
+    the layout of theta, and the reference structure (whatever the objective)."""
+
+    ds: Dataset
+    law: object
+    groups: list
+    data: FitData
+    nu: np.ndarray  # (N,) omega d / v_i
+    names: list  # parameter names in theta order, e.g. "Kv[dem]", "C"
+    spin_free: bool  # False when no drop spins: the spin parameters are then not fitted
+    decay: bool  # spin decay: one more shared parameter, tau, after the law's
+    objective: str
+    has_ref: np.ndarray  # (N,) bool: a spinning drop with omega = 0 rows in its configuration
+    log_ref: np.ndarray  # (N,) log of the geometric mean of those rows' depths (0 where none)
+    ref_matrix: np.ndarray  # (N, N): log_ref = ref_matrix @ log_meas
+    rel: np.ndarray  # (N,) relative measurement error sigma / delta (1 without sigma)
+
+    @property
+    def weighted(self):
+        return self.ds.columns["sigma"] is not None
+
+    @property
+    def log_ratio_sigma(self):
+        """(N,) standard deviation of log(delta / delta0) from the stated relative
+        errors: the drop's and its reference's (a mean of logs), in quadrature."""
+        return np.sqrt(self.rel**2 + self.ref_matrix**2 @ self.rel**2)
+
+
+def prepare(ds, spin_law="linear", decay=False, objective="depths"):
+    """Build the `Problem` for a `Dataset`, a spin law, whether the spin decays
+    (then the dimensionless torque stress tau >= 0 is fitted too) and an objective."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    law = get_spin_law(spin_law)
+    c = ds.columns
+    groups = sorted(set(ds.group.tolist()))
+    gidx = np.array([groups.index(g) for g in ds.group])
+    spins = c["omega"] != 0
+    nu = np.where(c["h"] > 0, np.abs(c["omega"]) * c["d"] / np.sqrt(2 * c["g"] * np.where(c["h"] > 0, c["h"], 1.0)), 0.0)
+    bounds = law.bounds(float(nu.max()) if spins.any() else 1.0)
+    if decay:
+        bounds = {**bounds, "tau": (0.0, float("inf"))}
+    spin_names = list(law.params) + (["tau"] if decay else [])
+    lo = np.array([bounds[p][0] for p in spin_names], float)
+    hi = np.array([bounds[p][1] for p in spin_names], float)
+
+    weighted = c["sigma"] is not None
+    rel = c["sigma"] / c["delta"] if weighted else np.ones(ds.n)
+    log_meas = np.log(c["delta"])
+    keys = configuration_keys(ds)
+    log_ref = np.zeros(ds.n)
+    has_ref = np.zeros(ds.n, bool)
+    ref_matrix = np.zeros((ds.n, ds.n))
+    ref_index = np.arange(ds.n)
+    for k in np.unique(keys[spins]):
+        ref = (keys == k) & ~spins
+        if ref.any():
+            rows = (keys == k) & spins
+            ref_matrix[np.ix_(rows, ref)] = 1.0 / ref.sum()
+            ref_index[rows] = np.flatnonzero(ref)[0]  # the model's delta0 is the same for all of them
+            log_ref[rows] = log_meas[ref].mean()
+            has_ref[rows] = True
+    is_ratio = has_ref if objective == "ratios" else np.zeros(ds.n, bool)
+    x = {k: jnp.asarray(c[k]) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    names = [f"Kv[{g}]" for g in groups] + [f"Kz0[{g}]" for g in groups] + spin_names
+    problem = Problem(ds, law, groups, None, nu, names, bool(spins.any()), decay, objective, has_ref, log_ref,
+                      ref_matrix, rel)
+    s = np.where(is_ratio, problem.log_ratio_sigma, rel) if weighted else np.ones(ds.n)
+    problem.data = FitData(x, jnp.asarray(gidx), jnp.asarray(ref_index), jnp.asarray(log_meas),
+                           jnp.asarray(np.where(is_ratio, log_ref, 0.0)), jnp.asarray(is_ratio),
+                           jnp.asarray(1.0 / s), jnp.asarray(lo), jnp.asarray(hi))
+    return problem
+
+
+
+THETA_MAX = 40.0  # |theta| bound: parameters within e^-40..e^40 (or that close to a bound)
+
+
+def _to_natural(theta, n_groups, lo, hi):
+    """theta -> (Kv[G], Kz0[G], spin[P]) with Kv, Kz0 > 0 and lo < spin < hi."""
+    Kv = jnp.exp(theta[:n_groups])
+    Kz0 = jnp.exp(theta[n_groups:2 * n_groups])
+    t = theta[2 * n_groups:]
+    finite = jnp.isfinite(hi)
+    spin = jnp.where(finite, lo + jnp.where(finite, hi - lo, 1.0) * jax.nn.sigmoid(t), lo + jnp.exp(t))
+    return Kv, Kz0, spin
+
+
+def _to_theta(Kv, Kz0, spin, lo, hi):
+    """Inverse of `_to_natural` (clipped to |theta| <= THETA_MAX)."""
+    lo, hi, spin = (np.asarray(a, float) for a in (lo, hi, spin))
+    finite = np.isfinite(hi)
+    frac = np.clip((spin - lo) / np.where(finite, hi - lo, 1.0), 0.0, 1.0)  # a bound: +-inf, then clipped
+    with np.errstate(divide="ignore"):
+        t = np.where(finite, np.log(frac) - np.log1p(-frac), np.log(np.maximum(spin - lo, 1e-300)))
+    return np.clip(np.concatenate([np.log(Kv), np.log(Kz0), t]), -THETA_MAX, THETA_MAX)
+
+
+def natural_values(problem, theta):
+    """Flat natural parameter values in `problem.names` order."""
+    Kv, Kz0, spin = _to_natural(jnp.asarray(theta), len(problem.groups), problem.data.lo, problem.data.hi)
+    return np.concatenate([np.asarray(Kv), np.asarray(Kz0), np.asarray(spin)])
+
+
+def theta_of(problem, values):
+    """theta for flat natural parameter values in `problem.names` order."""
+    G = len(problem.groups)
+    v = np.asarray(values, float)
+    return _to_theta(v[:G], v[G:2 * G], v[2 * G:], problem.data.lo, problem.data.hi)
+
+
+# ---- residuals --------------------------------------------------------------------
+
+def _model(Kv, Kz0, spin, x, group, law, decay):
+    """`penetration` (unchecked) of drops x with per-group Kv[G], Kz0[G] and the
+    shared spin parameters spin[P] (the law's, then tau when the spin decays)."""
+    kw = {p: spin[i] for i, p in enumerate(law.params)}
+    if decay:
+        kw["tau"] = spin[-1]
+    return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
+                       Kv=Kv[group], Kz0=Kz0[group], spin_law=law, check=False, **kw)
+
+
+def _residuals_natural(Kv, Kz0, spin, data, law, decay):
+    """Weighted residuals (N,), solver status (N,) and model depths [m] (N,)."""
+    out = _model(Kv, Kz0, spin, data.x, data.group, law, decay)
+    lp = jnp.log(out.depth)
+    r = jnp.where(data.is_ratio, lp - lp[data.ref] - (data.log_meas - data.log_ref), lp - data.log_meas)
+    return r * data.weight, out.status, out.depth
+
+
+@partial(jax.jit, static_argnames=("law", "G", "decay"))
+def _kernel(theta, data, rows, law, G, decay):
+    """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
+    through the ODE solve, d log(depth) / d theta (N, P) for prediction errors, the
+    model depths [m] (N,) and the solver status (N,).
+    Every stage of a fit calls this one compiled function."""
+
+    def res(t):
+        Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
+        r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay)
+        logd = jnp.log(depth)
+        r = r * jnp.sqrt(rows)  # rows: weights of the squared residuals (0 leaves a drop out)
+        return (r, logd), (r, status, depth)  # aux: primal values, no second trace
+
+    (J, J_logd), (r, status, depth) = jax.jacfwd(res, has_aux=True)(theta)
+    return r, J, J_logd, depth, status
+
+
+class Evaluator:
+    """Host-side view of `_kernel` for one (problem, rows, free) triple: loss,
+    gradient and Jacobian restricted to the free parameters, cached per theta."""
+
+    def __init__(self, problem, rows, free):
+        self.args = (problem.data, jnp.asarray(rows, float))
+        self.static = dict(law=problem.law, G=len(problem.groups), decay=problem.decay)
+        self.free = np.asarray(free)
+        self.calls = 0
+        self._key = None
+
+    def __call__(self, theta):
+        key = np.asarray(theta).tobytes()
+        if key != self._key:
+            self.calls += 1
+            out = _kernel(jnp.asarray(theta), *self.args, **self.static)
+            r, J, J_logd, self.depth, self.status = (np.asarray(a) for a in out)
+            self._key, self.r, self.J, self.J_logd = key, r, J[:, self.free], J_logd[:, self.free]
+        return self
+
+    def loss(self, theta):
+        r = self(theta).r
+        return float(r @ r) if np.all(np.isfinite(r)) else np.inf
+
+    def grad(self, theta):
+        e = self(theta)
+        return 2.0 * e.J.T @ e.r
+
+
+@partial(jax.jit, static_argnames=("law", "decay", "G"))
+def depth_and_jacobian(values, x, gidx, law, decay, G):
+    """Model depths [m] (N,), their Jacobian in the natural parameters (N, P) and the
+    solver status (N,) for drops x (dict of (N,) arrays) in groups gidx (N,)."""
+
+    def depth(v):
+        out = _model(v[:G], v[G:2 * G], v[2 * G:], x, gidx, law, decay)
+        return out.depth, (out.depth, out.status)
+
+    J, (d, status) = jax.jacfwd(depth, has_aux=True)(values)
+    return d, J, status

@@ -1,0 +1,138 @@
+"""The optimiser: optax L-BFGS from generic starting values, then a
+Levenberg-Marquardt polish, both on the one compiled forward-mode kernel."""
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._objective import THETA_MAX, Evaluator, theta_of
+
+_LBFGS = optax.scale_by_lbfgs()  # memory 10
+_lbfgs_update = jax.jit(_LBFGS.update)  # module level: compiled once per process, not per fit
+
+
+def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
+    """optax's L-BFGS direction (scale_by_lbfgs, memory 10) with a backtracking
+    Armijo line search on the host. The line search reuses the one compiled kernel
+    instead of tracing the solver again inside optax's zoom search, which would
+    triple the compile time. Stops when the loss falls by less than ftol
+    (relative) in a step. Returns (theta, iterations)."""
+    free = ev.free
+    theta = np.array(theta0, float)
+    x = jnp.asarray(theta[free])
+    state = _LBFGS.init(x)
+    update = _lbfgs_update
+    f, last = ev.loss(theta), time.monotonic()
+    it = 0
+    for it in range(1, max_iter + 1):
+        g = ev.grad(theta)
+        direction, state = update(jnp.asarray(g), state, x)
+        direction = -np.asarray(direction)
+        slope = float(g @ direction)
+        if slope >= 0:  # not a descent direction (stale curvature): steepest descent
+            direction, slope = -g, -float(g @ g)
+        step = 1.0
+        while True:
+            trial = theta.copy()
+            trial[free] = np.clip(trial[free] + step * direction, -THETA_MAX, THETA_MAX)
+            f_new = ev.loss(trial)
+            if f_new <= f + 1e-4 * step * slope or step < 1e-12:
+                break
+            step *= 0.5
+        theta, x = trial, jnp.asarray(trial[free])
+        done = f - f_new <= ftol * max(f, 1e-300)
+        f = f_new
+        if progress and time.monotonic() - last > 1.0:
+            print(f"  L-BFGS iteration {it}: loss {f:.6g}", flush=True)
+            last = time.monotonic()
+        if done:
+            break
+    return theta, it
+
+
+def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12):
+    """Levenberg-Marquardt on the forward-mode Jacobian (Marquardt's diagonal
+    scaling). Returns (theta, iterations, converged)."""
+    free = ev.free
+    theta = np.array(theta0, float)
+    lam = 1e-3
+    for it in range(1, max_iter + 1):
+        e = ev(theta)
+        r, J = e.r, e.J
+        f = float(r @ r)
+        A, g = J.T @ J, J.T @ r
+        D = np.diag(np.maximum(np.diag(A), 1e-300))
+        while True:
+            delta = np.linalg.solve(A + lam * D, -g)
+            trial = theta.copy()
+            trial[free] = np.clip(trial[free] + delta, -THETA_MAX, THETA_MAX)
+            if ev.loss(trial) < f or lam > 1e16:
+                break
+            lam *= 4.0
+        small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
+        if ev.loss(trial) < f:
+            theta, lam = trial, max(lam / 4.0, 1e-12)
+        if small or lam > 1e16:
+            return theta, it, True
+    return theta, max_iter, False
+
+
+def minimize(problem, theta0, rows, free, *, lbfgs=True, progress=False):
+    """Minimise sum r^2 over the free entries of theta: optax L-BFGS from theta0,
+    then a Levenberg-Marquardt polish. Returns (theta, iterations by stage,
+    |grad| at the end, converged, evaluator at the optimum)."""
+    ev = Evaluator(problem, rows, free)
+    theta, n_lbfgs = _lbfgs(ev, theta0, progress=progress) if lbfgs else (np.asarray(theta0, float), 0)
+    theta, n_lm, ok = _levenberg_marquardt(ev, theta)
+    gnorm = float(np.linalg.norm(ev.grad(theta)))
+    # Converged: LM's step fell below xtol and the gradient vanishes (relative to
+    # the loss); a flat, undetermined direction fails the second test.
+    ok = ok and gnorm <= 1e-6 * (1.0 + ev.loss(theta))
+    its = {"lbfgs": n_lbfgs, "levenberg_marquardt": n_lm, "kernel_calls": ev.calls}
+    return theta, its, gnorm, ok, ev(theta)
+
+
+def default_start(problem):
+    """Generic starting values in `problem.names` order, far from typical answers:
+    Kv = 1, Kz0 = 10 in every group, spin parameters in the middle of their range
+    (or 0.1 above the bound on a half line)."""
+    G = len(problem.groups)
+    lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)
+    mid = np.where(np.isfinite(hi), 0.5 * (lo + np.where(np.isfinite(hi), hi, 0.0)), lo + 0.1)
+    return np.concatenate([np.ones(G), np.full(G, 10.0), mid])
+
+
+def ranges(problem):
+    """{name: (lo, hi)}: the open interval each parameter must lie in."""
+    G = len(problem.groups)
+    out = {n: (0.0, np.inf) for n in problem.names[:2 * G]}
+    out.update(zip(problem.names[2 * G:], zip(map(float, problem.data.lo), map(float, problem.data.hi))))
+    return out
+
+
+def theta_start(problem, start=None, fixed=None):
+    """(theta0, free mask) from starting values and fixed values, each a dict
+    {parameter name: value} (starting values not given come from `default_start`).
+    Raises ValueError naming the parameter and its range for a value outside it.
+    The spin parameters are not free when no drop spins."""
+    values = dict(zip(problem.names, default_start(problem)))
+    allowed = ranges(problem)
+    for kind, given in (("start", start), ("fix", fixed)):
+        for name, v in (given or {}).items():
+            if name not in values:
+                raise ValueError(f"{kind}: unknown parameter {name!r}; the parameters are {problem.names}")
+            lo, hi = allowed[name]
+            # a start on a bound is moved just inside it (theta is clipped); a fixed
+            # value must be a valid model (e.g. C nu < 1 for every drop)
+            if not (lo < float(v) < hi if kind == "fix" else lo <= float(v) <= hi):
+                raise ValueError(f"{kind}: {name} = {float(v):g} is outside its allowed range ({lo:g}, {hi:g})"
+                                 + (" (the linear law needs C nu < 1 for every drop)" if name == "C"
+                                    and problem.law.name == "linear" else ""))
+            values[name] = float(v)
+    free = np.array([n not in (fixed or {}) for n in problem.names])
+    if not problem.spin_free:
+        free[2 * len(problem.groups):] = False
+    return theta_of(problem, [values[n] for n in problem.names]), free

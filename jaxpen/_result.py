@@ -1,0 +1,421 @@
+"""The fitting library: `fit`, `fit_stepwise` and the `FitResult` they return.
+
+A `FitResult` holds what was fitted (data, spin law, decay, objective, fixed
+parameters) and what came out (values, covariance, statistics, residuals). The
+report, the figures, fit.json, prediction and the bootstrap all read it; the
+command line is a thin layer over it.
+"""
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import partial
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._api import MESSAGES
+from ._data import DataError, Dataset, load_csv
+from ._objective import depth_and_jacobian, natural_values, prepare
+from ._optimize import minimize, theta_start
+from ._spin import get_spin_law
+from ._stats import statistics
+from ._stepwise import stepwise
+
+FORMAT = "jaxpen-fit"  # fit.json "format"; "version" counts changes of its layout
+VERSION = 1
+_INPUTS = ("d", "rho", "rho_g", "phi", "h", "omega", "g")
+
+
+class Param(NamedTuple):
+    """One parameter of a fit. value: Kv, Kz0 are dimensionless, spin parameters as
+    their law defines them (C, chi_max dimensionless; tau dimensionless). stderr:
+    standard error, None where the parameter was fixed or is not determined.
+    vary: False for a fixed parameter."""
+
+    name: str
+    value: float
+    stderr: float | None
+    vary: bool
+
+    def __repr__(self):
+        err = "fixed" if not self.vary else ("undetermined" if self.stderr is None else f"+- {self.stderr:.3g}")
+        return f"<Param {self.name} = {self.value:.6g} {err}>"
+
+
+class Prediction(NamedTuple):
+    """Model depths for a batch of drops (arrays of the batch shape).
+
+    depth: final depth [m]; stderr: its delta-method standard error [m] from the
+    fit's covariance; status: 0 where valid, else 1 + the index of the failed check
+    in `jaxpen.MESSAGES`."""
+
+    depth: jnp.ndarray
+    stderr: jnp.ndarray
+    status: jnp.ndarray
+
+
+@partial(jax.jit, static_argnames=("law", "decay", "G"))
+def _predict(values, cov, x, gidx, law, decay, G):
+    depth, J, status = depth_and_jacobian(values, x, gidx, law, decay, G)
+    var = jnp.einsum("...p,pq,...q->...", J, cov, J)
+    return depth, jnp.sqrt(jnp.maximum(var, 0.0)), status
+
+
+def as_dataset(data, *, spin_law="linear", measured=True):
+    """A `Dataset` from a Dataset, a CSV path, or a mapping of column -> array-like."""
+    if isinstance(data, Dataset):
+        return data
+    if isinstance(data, (str, os.PathLike)):
+        return load_csv(data, spin_law=spin_law, measured=measured)
+    if isinstance(data, Mapping) or hasattr(data, "keys"):
+        return Dataset.from_columns(data, measured=measured)
+    raise TypeError(f"data must be a Dataset, a CSV path or a mapping of columns, got {type(data).__name__}")
+
+
+def _none_if_nan(x):
+    return None if not math.isfinite(x) else float(x)
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    """The result of `jaxpen.fit` or `jaxpen.fit_stepwise`.
+
+    Parameters and uncertainties:
+        params: {name: `Param`} in fit order, e.g. "Kv[lab]", "Kz0[lab]", "C".
+        names, values, stderr: the same as a tuple and arrays (P,) (stderr NaN
+            where fixed or undetermined).
+        covariance, correlation: (P, P) Gauss-Newton covariance of the natural
+            parameters, s^2 (J^T J)^-1 with s^2 = loss / (n - k), and correlations
+            (NaN rows and columns for fixed parameters).
+    Fit statistics:
+        loss: sum of squared weighted residuals. n_points, n_params: residuals and
+        free parameters. reduced_chi2: loss / (n - k), meaningful with a sigma
+        column; residual_scatter: sqrt(loss / (n - k)), the relative RMS scatter of
+        the depths without one. aic, bic: from the Gaussian likelihood.
+        converged: the optimiser converged (LM step below tolerance and
+        |grad loss| <= 1e-6 (1 + loss)); iterations, grad_norm: how it got there.
+    Per drop (N,): residuals (weighted), predicted depth [m], predicted_stderr [m].
+    Provenance: method ("joint" or "stepwise"), objective ("depths" or "ratios"),
+        spin_law, decay, fixed {name: value}, data (the `Dataset`), warnings,
+        excluded ((row label, reason) of rows a method could not use).
+    """
+
+    method: str
+    objective: str
+    spin_law: str
+    decay: bool
+    data: Dataset
+    names: tuple
+    values: np.ndarray
+    stderr: np.ndarray
+    covariance: np.ndarray
+    correlation: np.ndarray
+    fixed: dict
+    loss: float
+    n_points: int
+    n_params: int
+    reduced_chi2: float
+    aic: float
+    bic: float
+    converged: bool
+    iterations: dict
+    grad_norm: float
+    residuals: np.ndarray
+    predicted: np.ndarray
+    predicted_stderr: np.ndarray
+    warnings: tuple = ()
+    excluded: tuple = ()
+    extra: dict = field(default_factory=dict, repr=False)  # stepwise: per-drop chi
+
+    # ---- views ------------------------------------------------------------------
+
+    @property
+    def params(self):
+        return {n: Param(n, float(v), _none_if_nan(float(s)), n not in self.fixed)
+                for n, v, s in zip(self.names, self.values, self.stderr)}
+
+    @property
+    def groups(self):
+        return sorted(set(self.data.group.tolist()))
+
+    @property
+    def weighted(self):
+        return self.data.columns["sigma"] is not None
+
+    @property
+    def residual_scatter(self):
+        return math.sqrt(self.loss / max(self.n_points - self.n_params, 1))
+
+    def value(self, name):
+        """The fitted value of one parameter (a float)."""
+        return float(self.values[self.names.index(name)])
+
+    @property
+    def _problem(self):
+        # Rebuilt from the data on demand (numpy only, cheap) and kept: the
+        # figures, the bootstrap and compare need the arrays of the fit.
+        p = self.__dict__.get("_problem_cache")
+        if p is None:
+            p = prepare(self.data, self.spin_law, self.decay, self.objective)
+            object.__setattr__(self, "_problem_cache", p)
+        return p
+
+    # ---- outputs ----------------------------------------------------------------
+
+    def report(self, *, baseline=None, bootstrap=None, timing=None):
+        """The readable text report (a str). baseline: another `FitResult` (e.g. the
+        stepwise fit) shown beside this one; bootstrap: a `Bootstrap` of this fit;
+        timing: {stage: seconds}."""
+        from ._report import report
+
+        return report(self, baseline=baseline, bootstrap=bootstrap, timing=timing)
+
+    def __str__(self):
+        return self.report()
+
+    def __repr__(self):
+        vals = ", ".join(f"{n}={v:.4g}" for n, v in zip(self.names, self.values))
+        return f"<FitResult {self.method}/{self.objective} {self.spin_law}: {vals}; loss={self.loss:.4g}>"
+
+    def figures(self, *, baseline=None):
+        """The fit's figures as matplotlib `Figure` objects, {file name: Figure}:
+        the paper's Figs. 3-6 redrawn for these data, and the residuals. baseline:
+        the stepwise `FitResult`, whose per-drop chi Fig. 5 shows."""
+        from ._plots import make_figures
+
+        return make_figures(self, baseline)
+
+    def save_figures(self, outdir, *, baseline=None, dpi=200):
+        """Write every figure as PNG into `outdir` (created); returns the paths."""
+        from ._plots import save
+
+        return save(self.figures(baseline=baseline), outdir, dpi=dpi)
+
+    def bootstrap(self, B=200, *, scheme="parametric", seed=0):
+        """Refit B resampled data sets as one vmapped computation; returns a
+        `Bootstrap` (percentile intervals, refitted values). scheme: "parametric"
+        (new depths from the fit with the stated errors), "bayesian" (Dirichlet
+        weights) or "cases" (resampling with replacement)."""
+        from ._bootstrap import bootstrap
+
+        if self.method != "joint":
+            raise ValueError("the bootstrap refits the joint fit; call it on the result of jaxpen.fit")
+        return bootstrap(self._problem, self, int(B), scheme=scheme, seed=seed)
+
+    # ---- prediction -------------------------------------------------------------
+
+    def predict(self, data=None):
+        """Depths [m] and delta-method standard errors [m] of drops under this fit.
+
+        data: None (the fitted drops), a `Dataset`, a CSV path, or a mapping with
+        columns d [m], rho [kg/m^3], rho_g [kg/m^3], phi, h [m], omega [rad/s],
+        optionally g [m/s^2] (default 9.81) and group (labels of this fit's groups;
+        default the only group). Values broadcast numpy-style. Returns a
+        `Prediction`. Concrete input is validated like a data file (`DataError`
+        naming the column and index); traced input (under `jax.jit` or `jax.vmap`)
+        is not, and a bad drop raises through `equinox.error_if`.
+        """
+        labels = None
+        if data is None:
+            data = self.data
+        if isinstance(data, (str, os.PathLike)):
+            data = load_csv(data, spin_law=self.spin_law, measured=False)
+        if isinstance(data, Dataset):
+            x = {k: data.columns[k] for k in _INPUTS}
+            labels = data.group if "group" in data.header else None
+            shape = (data.n,)
+        else:
+            cols = dict(data.items()) if hasattr(data, "items") else {k: data[k] for k in data.keys()}
+            labels = cols.pop("group", None)
+            cols.setdefault("g", 9.81)
+            missing = [k for k in _INPUTS if k not in cols]
+            if missing:
+                raise DataError(f"<columns>: missing column(s) {', '.join(map(repr, missing))}")
+            traced = any(isinstance(v, jax.core.Tracer) for v in cols.values())
+            arrays = (jnp.broadcast_arrays if traced else np.broadcast_arrays)(*(cols[k] for k in _INPUTS))
+            shape = arrays[0].shape
+            if not traced:  # validate as a data set, then use its float64 arrays
+                flat = {k: np.ravel(a) for k, a in zip(_INPUTS, arrays)}
+                if labels is not None:
+                    flat["group"] = np.broadcast_to(np.asarray(labels, dtype=str), shape).ravel()
+                ds = Dataset.from_columns(flat, measured=False)
+                arrays = [ds.columns[k] for k in _INPUTS]
+            x = dict(zip(_INPUTS, arrays))
+        groups = self.groups
+        if labels is None:
+            if len(groups) > 1:
+                raise ValueError(f"predict: give a 'group' column; this fit has groups {', '.join(groups)}")
+            gidx = np.zeros(shape, int)
+        else:
+            labels = np.broadcast_to(np.asarray(labels, dtype=str), shape)
+            unknown = sorted(set(labels.ravel().tolist()) - set(groups))
+            if unknown:
+                raise ValueError(f"predict: group(s) {', '.join(map(repr, unknown))} are not groups of this fit "
+                                 f"({', '.join(groups)})")
+            gidx = np.vectorize(groups.index, otypes=[int])(labels) if labels.size else np.zeros(shape, int)
+        cov = np.nan_to_num(self.covariance)  # fixed parameters: no variance
+        out = Prediction(*_predict(jnp.asarray(self.values), jnp.asarray(cov), x, jnp.asarray(gidx),
+                                   get_spin_law(self.spin_law), self.decay, len(groups)))
+        return _checked(out, data if isinstance(data, Dataset) else None)
+
+    # ---- fit.json -----------------------------------------------------------------
+
+    def to_dict(self):
+        """The fit.json layout (see README): strict JSON types, None for non-finite."""
+        G = len(self.groups)
+        pick = lambda n: {"value": self.value(n), "stderr": self.params[n].stderr}
+        out = {
+            "format": FORMAT, "version": VERSION,
+            "method": self.method, "objective": self.objective, "spin_law": self.spin_law, "decay": self.decay,
+            "groups": {g: {"Kv": pick(f"Kv[{g}]"), "Kz0": pick(f"Kz0[{g}]")} for g in self.groups},
+            "shared": {n: pick(n) for n in self.names[2 * G:]},
+            "fixed": dict(self.fixed),
+            "parameters": list(self.names),
+            "values": self.values.tolist(), "stderr": self.stderr.tolist(),
+            "covariance": self.covariance.tolist(), "correlation": self.correlation.tolist(),
+            "loss": self.loss, "n_points": self.n_points, "n_params": self.n_params,
+            "reduced_chi2": self.reduced_chi2, "residual_scatter": self.residual_scatter,
+            "aic": self.aic, "bic": self.bic, "converged": self.converged,
+            "iterations": sum(self.iterations.values()), "iterations_by_stage": dict(self.iterations),
+            "grad_norm": self.grad_norm,
+            "residuals": np.asarray(self.residuals).tolist(), "predicted": np.asarray(self.predicted).tolist(),
+            "predicted_stderr": np.asarray(self.predicted_stderr).tolist(),
+            "warnings": list(self.warnings),
+            "excluded": [{"row": l, "reason": r} for l, r in self.excluded],
+            "extra": {k: np.asarray(v).tolist() for k, v in self.extra.items()},
+            "data": self.data.to_dict(),
+        }
+        return _finite_or_none(out)
+
+    def to_json(self, path, **sections):
+        """Write fit.json at `path`. sections: more top-level entries, e.g.
+        stepwise=result.to_dict() or bootstrap=boot.to_dict() (as `jaxpen fit`)."""
+        out = self.to_dict()
+        out.update(_finite_or_none(sections))
+        with open(path, "w") as f:
+            json.dump(out, f, indent=1)
+
+    @classmethod
+    def from_json(cls, path):
+        """The `FitResult` a `to_json` file holds (its data set included)."""
+        try:
+            with open(path) as f:
+                d = json.load(f)
+            if not isinstance(d, dict) or d.get("format") != FORMAT:
+                raise ValueError(f"no \"format\": \"{FORMAT}\" entry")
+            if d.get("version") != VERSION:
+                raise ValueError(f"layout version {d.get('version')!r}, this jaxpen reads {VERSION}")
+            arr = lambda k: np.array(d[k], dtype=float)  # None -> nan
+            return cls(
+                method=d["method"], objective=d["objective"], spin_law=d["spin_law"], decay=bool(d["decay"]),
+                data=Dataset.from_dict(d["data"]), names=tuple(d["parameters"]), values=arr("values"),
+                stderr=arr("stderr"), covariance=arr("covariance"), correlation=arr("correlation"),
+                fixed={k: float(v) for k, v in d["fixed"].items()}, loss=_float(d["loss"]),
+                n_points=int(d["n_points"]), n_params=int(d["n_params"]), reduced_chi2=_float(d["reduced_chi2"]),
+                aic=_float(d["aic"]), bic=_float(d["bic"]), converged=bool(d["converged"]),
+                iterations=dict(d["iterations_by_stage"]), grad_norm=_float(d["grad_norm"]),
+                residuals=arr("residuals"), predicted=arr("predicted"), predicted_stderr=arr("predicted_stderr"),
+                warnings=tuple(d["warnings"]), excluded=tuple((e["row"], e["reason"]) for e in d["excluded"]),
+                extra={k: np.asarray(v) for k, v in d["extra"].items()},
+            )
+        except OSError as e:
+            raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
+        except (ValueError, KeyError, TypeError, AttributeError, DataError) as e:
+            raise ValueError(f"{path}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None
+
+
+def _float(x):
+    return math.nan if x is None else float(x)
+
+
+def _finite_or_none(x):
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_none(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _checked(out, ds):
+    """Raise for drops the solver could not predict (concrete input), or make the
+    values raise at run time (traced input)."""
+    status = out.status
+    if isinstance(status, jax.core.Tracer):
+        bad = status > 0
+        first = jnp.ravel(status)[jnp.argmax(jnp.ravel(bad))]
+        guard = lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), MESSAGES)
+        return out._replace(depth=guard(out.depth), stderr=guard(out.stderr))
+    s = np.asarray(status)
+    if s.any():
+        i = int(np.flatnonzero(s.ravel() > 0)[0])
+        where = ds.row_label(i) if ds is not None else f"index {np.unravel_index(i, s.shape)}"
+        raise ValueError(f"predict: {where}: {MESSAGES[int(s.ravel()[i]) - 1]} "
+                         f"({int((s > 0).sum())} of {s.size} drops cannot be predicted)")
+    return Prediction(*(np.asarray(a) for a in out))
+
+
+# ---- fitting ----------------------------------------------------------------------
+
+def _joint(problem, *, start=None, fix=None, rows=None, lbfgs=True, progress=False):
+    """Fit every free parameter of `problem` at once; returns a `FitResult`.
+    rows: optional weights (N,) of the squared residuals (0/1 for cross-validation)."""
+    fix = dict(fix or {})
+    theta0, free = theta_start(problem, start, fix)
+    rows = np.ones(problem.ds.n) if rows is None else np.asarray(rows, float)
+    theta, its, gnorm, ok, ev = minimize(problem, theta0, rows, free, lbfgs=lbfgs, progress=progress)
+    st = statistics(problem, ev, theta)
+    notes = st.pop("warnings")
+    if fix:
+        notes.insert(0, "fixed (not fitted): " + ", ".join(f"{k} = {v:g}" for k, v in fix.items()))
+    res = FitResult(method="joint", objective=problem.objective, spin_law=problem.law.name, decay=problem.decay,
+                    data=problem.ds, names=tuple(problem.names), values=natural_values(problem, theta), fixed=fix,
+                    converged=ok, iterations=its, grad_norm=gnorm, warnings=tuple(notes), **st)
+    object.__setattr__(res, "_problem_cache", problem)
+    return res
+
+
+def fit(data, *, spin_law="linear", decay=False, fix=None, start=None, objective="depths", progress=False):
+    """Fit Kv, Kz0 (one pair per group) and the spin law's parameters (shared by all
+    groups) jointly to every drop of a data set.
+
+    data: a `Dataset`, a CSV path, or a mapping of columns (see `Dataset.from_columns`).
+    spin_law: "linear" (chi = C nu, the paper's), "saturating" or "rational".
+    decay: also fit the dimensionless torque stress tau of spin decay.
+    fix: {name: value} held constant, e.g. {"Kv[dem]": 0.68}.
+    start: {name: value} starting values (default: Kv = 1, Kz0 = 10, spin
+        parameters mid-range), e.g. {"C": 0.05}.
+    objective: "depths" (default; one log-depth residual per drop: the exact
+        likelihood of every delta0 and delta/delta0 point) or "ratios" (spinning
+        drops as delta/delta0 ratios treated as independent: the paper's framing).
+    progress: print the optimiser's progress.
+
+    The optimiser is optax's L-BFGS, then a Levenberg-Marquardt polish, on the
+    forward-mode Jacobian through the ODE solve. Returns a `FitResult`.
+    """
+    ds = as_dataset(data, spin_law=spin_law)
+    return _joint(prepare(ds, spin_law, decay, objective), start=start, fix=fix, progress=progress)
+
+
+def fit_stepwise(data, *, fix=None, objective="depths"):
+    """The paper's stepwise procedure (linear spin law): Kv, Kz0 per group on the
+    omega = 0 drops; chi for each spinning drop by a root solve of the ODE; C as the
+    slope of chi = C nu through the origin. Its loss is evaluated on `objective`,
+    so it compares with `fit`'s. Returns a `FitResult` with method "stepwise"
+    (its C stderr is that of the slope regression, as in the paper)."""
+    ds = as_dataset(data)
+    problem = prepare(ds, "linear", False, objective)
+    fix = dict(fix or {})
+    st = stepwise(problem, fixed=fix)
+    res = FitResult(method="stepwise", objective=objective, spin_law="linear", decay=False, data=ds,
+                    names=tuple(problem.names), fixed=fix, warnings=tuple(st.pop("warnings")),
+                    excluded=tuple(st.pop("excluded")), **st)
+    object.__setattr__(res, "_problem_cache", problem)
+    return res

@@ -1,0 +1,92 @@
+"""The paper's stepwise fitting procedure (the baseline the joint fit replaces)."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._api import penetration
+from ._objective import Evaluator, natural_values, theta_of
+from ._optimize import minimize, theta_start
+from ._stats import information, statistics
+
+
+@jax.jit
+def _chi_for_depth(target, Kv, Kz0, x):
+    """chi such that the ODE depth with Kz = Kz0 (1 - chi) equals target [m] (N,),
+    by bisection on log(Kz / Kz0) in [-14, 7] (depth falls monotonically with Kz).
+    Also returns whether the root lies inside the bracket."""
+
+    def depth(logk):
+        return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], 0.0, g=x["g"], Kv=Kv,
+                           Kz0=Kz0 * jnp.exp(logk), C=0.0, check=False).depth
+
+    def body(_, b):
+        lo, hi = b
+        mid = 0.5 * (lo + hi)
+        deeper = depth(mid) > target
+        return jnp.where(deeper, mid, lo), jnp.where(deeper, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, 60, body, (jnp.full_like(target, -14.0), jnp.full_like(target, 7.0)))
+    logk = 0.5 * (lo + hi)
+    return 1.0 - jnp.exp(logk), (logk > -13.9) & (logk < 6.9)
+
+
+def stepwise(problem, *, fixed=None, progress=False):
+    """The paper's procedure, for the linear law: (1) Kv, Kz0 per group on the
+    omega = 0 drops; (2) chi for each spinning drop with an omega = 0 reference by a
+    root solve of the ODE depth, at the measured ratio times the model's reference;
+    (3) C by least squares of chi = C nu through the origin. Its loss is evaluated
+    on the problem's objective, so it compares with the joint fit's.
+    Returns the `FitResult` fields as a dict."""
+    if problem.law.name != "linear":
+        raise ValueError("the stepwise procedure is the paper's, for the linear spin law only")
+    if not problem.has_ref.any():
+        raise ValueError("the stepwise procedure needs spinning drops with omega = 0 drops in their configuration")
+    G, n = len(problem.groups), problem.ds.n
+    c = problem.ds.columns
+    still = c["omega"] == 0
+    theta0, free = theta_start(problem, None, fixed)
+    free[2 * G:] = False
+    theta, its, gnorm, ok, ev1 = minimize(problem, theta0, still.astype(float), free, progress=progress)
+    se1 = statistics(problem, ev1, theta)["stderr"]
+    values = natural_values(problem, theta)
+    Kv, Kz0 = values[:G], values[G:2 * G]
+
+    use = problem.has_ref
+    gidx = np.asarray(problem.data.group)
+    depth0 = ev1.depth[np.asarray(problem.data.ref)]
+    target = depth0 * np.exp(np.log(c["delta"]) - problem.log_ref)
+    chi, inside = (np.asarray(a) for a in _chi_for_depth(jnp.asarray(target[use]), jnp.asarray(Kv[gidx[use]]),
+                                                         jnp.asarray(Kz0[gidx[use]]),
+                                                         {k: v[use] for k, v in problem.data.x.items()}))
+    rows = np.flatnonzero(use)
+    excluded = [(problem.ds.row_label(i), "stepwise step 2: no chi in range reproduces this depth")
+                for i in rows[~inside]]
+    rows, chi = rows[inside], chi[inside]
+    nu = problem.nu[rows]
+    C = float(np.sum(chi * nu) / np.sum(nu**2)) if rows.size else 0.0
+    dof = max(rows.size - 1, 1)
+    se_C = math.sqrt(np.sum((chi - C * nu) ** 2) / dof / np.sum(nu**2)) if rows.size else math.nan
+    values = np.concatenate([Kv, Kz0, [C]])
+    se = np.concatenate([se1[:2 * G], [se_C]])
+
+    notes = []
+    k = int(free.sum()) + 1
+    if C < float(problem.data.hi[0]):
+        e = Evaluator(problem, np.ones(n), np.ones(len(values), bool))(theta_of(problem, values))
+        r, loss, predicted = e.r, float(e.r @ e.r), e.depth
+    else:
+        r = predicted = np.full(n, np.nan)
+        loss = math.inf
+        notes.append(f"the stepwise C = {C:.4g} gives C nu >= 1 (no stopping point) for the largest nu = "
+                     f"{1 / float(problem.data.hi[0]):.4g}: its loss is infinite")
+    cov = np.diag(se**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    return dict(values=values, stderr=se, covariance=cov, correlation=corr, loss=loss, n_points=n, n_params=k,
+                converged=ok, iterations=its, grad_norm=gnorm, reduced_chi2=loss / max(n - k, 1), residuals=r,
+                predicted=predicted, predicted_stderr=np.full(n, np.nan), warnings=notes, excluded=excluded,
+                extra={"nu": nu, "chi": chi, "chi_group": gidx[rows]},
+                **information(loss, n, k, problem.weighted))

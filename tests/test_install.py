@@ -1,0 +1,99 @@
+"""The package as a user gets it: a wheel built from the repository, installed into
+a fresh venv, imported from a directory outside the clone.
+
+No network: pip runs with --no-index, --no-deps and --no-build-isolation, so the
+build uses this environment's setuptools (>= 70.1, from the `test` extra) and the
+installed package uses this environment's dependencies. A few seconds: one wheel
+build, one venv, which the module's tests share.
+"""
+
+import csv
+import os
+import site
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from importlib.metadata import PackageNotFoundError, version
+from importlib.util import find_spec
+from pathlib import Path
+from shutil import copytree, ignore_patterns
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+CSV = REPO / "data" / "spinning_sphere_reconstructed.csv"
+OFFLINE = ["--no-index", "--no-deps", "--no-build-isolation", "--disable-pip-version-check", "-q"]
+
+
+def run(cmd, cwd=None):
+    """Run cmd (a list) with PYTHONPATH unset, so nothing points at the clone; the
+    completed process (text output). A failure fails the test with its output."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.fail(f"{' '.join(map(str, cmd))} exited {p.returncode}\n{p.stdout}\n{p.stderr}")
+    return p
+
+
+def can_build_wheels():
+    """setuptools builds wheels itself from 70.1 on; before, it needs `wheel`."""
+    try:
+        major, minor = (int(p) for p in version("setuptools").split(".")[:2])
+    except (PackageNotFoundError, ValueError):
+        return False
+    return (major, minor) >= (70, 1) or find_spec("wheel") is not None
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    """Path of a wheel built from a copy of the repository's working tree."""
+    if not can_build_wheels():
+        pytest.fail("building a wheel needs setuptools >= 70.1 here: pip install -e '.[test]'")
+    tmp = tmp_path_factory.mktemp("wheel")
+    # A copy: building in place writes build/ and *.egg-info into the clone, and a
+    # stale build/ can put files into the wheel that the tree no longer has.
+    # symlinks=True so the build, not the copy, is what follows the link to data/.
+    src = copytree(REPO, tmp / "src", symlinks=True, ignore=ignore_patterns(
+        ".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache"))
+    run([sys.executable, "-m", "pip", "wheel", *OFFLINE, "-w", tmp, src])
+    (whl,) = tmp.glob("jaxpen-*.whl")
+    return whl
+
+
+@pytest.fixture(scope="module")
+def installed_python(wheel, tmp_path_factory):
+    """Path of the python of a fresh venv with only the wheel installed, its
+    dependencies taken from this environment; its `jaxpen` command is beside it
+    (``installed_python.parent / "jaxpen"``). Run it with `run(..., cwd=tmp_path)`
+    so that the clone is not on its path."""
+    venv = tmp_path_factory.mktemp("venv")
+    run([sys.executable, "-m", "venv", "--without-pip", venv])
+    python = venv / "bin" / "python"
+    run([sys.executable, "-m", "pip", "--python", python, "install", *OFFLINE, wheel])
+    purelib = sysconfig.get_path("purelib", vars={"base": str(venv), "platbase": str(venv)})
+    # Plain path lines, not site.addsitedir: that would also run this environment's
+    # .pth files, among them the editable install's finder, which would then
+    # import the clone's jaxpen instead of the wheel's.
+    Path(purelib, "dependencies.pth").write_text("".join(p + "\n" for p in site.getsitepackages()))
+    yield python
+
+
+def data_rows(path):
+    """Number of data rows of a CSV file (blank lines skipped, as load_csv does)."""
+    with open(path, newline="", encoding="utf-8-sig") as f:
+        return sum(1 for fields in csv.reader(f) if any(s.strip() for s in fields)) - 1
+
+
+def test_wheel_contains_the_data(wheel):
+    with zipfile.ZipFile(wheel) as z:
+        assert z.read("jaxpen/spinning_sphere_reconstructed.csv") == CSV.read_bytes()
+
+
+def test_installed_package_loads_the_example(installed_python, tmp_path):
+    code = "import jaxpen; ds = jaxpen.load_example(); print(jaxpen.__file__, jaxpen.example_path(), ds.n)"
+    module, data, n = run([installed_python, "-c", code], cwd=tmp_path).stdout.split()
+    venv = installed_python.parent.parent.resolve()
+    assert Path(module).resolve().is_relative_to(venv)  # the wheel's jaxpen, not the clone's
+    assert Path(data).resolve().is_relative_to(venv)
+    assert int(n) == data_rows(CSV)

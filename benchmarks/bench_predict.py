@@ -115,7 +115,7 @@ def main():
     if a.quick:
         a.n, a.n_scipy, a.n_large = 2000, 50, 50_000
     print(f"jaxpen benchmark: n={a.n}, scipy subset={a.n_scipy}, n_large={a.n_large}, seed={a.seed}, "
-          f"jax devices: {jax.device_count()} ({jax.devices()[0].platform}), CHUNK={jaxpen._api.CHUNK}")
+          f"jax devices: {jax.device_count()} ({jax.devices()[0].platform})")
 
     x, s = draw_drops(a.n, a.seed)
     print(f"drops: C*nu max = {C * np.max((x['omega'] * x['d'] / np.sqrt(2 * G * x['h']))):.3f} "

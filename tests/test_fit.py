@@ -135,6 +135,31 @@ def test_standard_errors_match_finite_difference_hessian(noisy):
     np.testing.assert_allclose(res.stderr, dnat * np.sqrt(np.diag(cov_theta)), rtol=0.05)
 
 
+def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
+    """L-BFGS stops on a relative loss change; the LM polish then reaches the
+    quadratic convergence L-BFGS lacks: a far smaller gradient, few steps."""
+    from jaxpen._optimize import _lbfgs, _levenberg_marquardt, theta_start
+
+    _, res = noisy
+    problem = res._problem
+    theta0, free = theta_start(problem, far_start(["A", "B"]))
+    ev = Evaluator(problem, np.ones(problem.ds.n), free)
+    theta, _ = _lbfgs(ev, theta0)
+    g_lbfgs = np.linalg.norm(ev.grad(theta))
+    polished, steps, ok = _levenberg_marquardt(ev, theta)
+    assert ok and steps <= 10
+    assert np.linalg.norm(ev.grad(polished)) < 1e-3 * g_lbfgs
+    np.testing.assert_allclose(jaxpen.fit(problem.ds, start=far_start(["A", "B"])).values, res.values, rtol=1e-9)
+
+
+def test_bad_columns_are_refused_by_fit_naming_column_and_index():
+    cols = columns(["A"])
+    cols["h"] = cols["h"].copy()
+    cols["h"][2] = -0.01
+    with pytest.raises(jaxpen.DataError, match=r"<columns>, index 2, column 'h': -0.01 is not >= 0"):
+        jaxpen.fit(cols)
+
+
 def test_joint_loss_is_at_most_stepwise_loss(noisy):
     path, res = noisy
     step = jaxpen.fit_stepwise(path)

@@ -26,10 +26,11 @@ CSV = REPO / "data" / "spinning_sphere_reconstructed.csv"
 OFFLINE = ["--no-index", "--no-deps", "--no-build-isolation", "--disable-pip-version-check", "-q"]
 
 
-def run(cmd, cwd=None):
-    """Run cmd (a list) with PYTHONPATH unset, so nothing points at the clone; the
-    completed process (text output). A failure fails the test with its output."""
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+def run(cmd, cwd=None, **env_extra):
+    """Run cmd (a list) with PYTHONPATH unset, so nothing points at the clone, and
+    env_extra added to the environment; the completed process (text output). A
+    failure fails the test with its output."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | env_extra
     p = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True)
     if p.returncode != 0:
         pytest.fail(f"{' '.join(map(str, cmd))} exited {p.returncode}\n{p.stdout}\n{p.stderr}")
@@ -97,3 +98,11 @@ def test_installed_package_loads_the_example(installed_python, tmp_path):
     assert Path(module).resolve().is_relative_to(venv)  # the wheel's jaxpen, not the clone's
     assert Path(data).resolve().is_relative_to(venv)
     assert int(n) == data_rows(CSV)
+
+
+def test_installed_command_fits_the_shipped_data_from_any_directory(installed_python, tmp_path):
+    out = run([installed_python.parent / "jaxpen", "fit", "--out", "out", "--no-figures"], cwd=tmp_path,
+              JAXPEN_CACHE=str(tmp_path / "cache")).stdout
+    assert "Joint fit" in out and "converged = True" in out
+    assert data_rows(tmp_path / "out" / "predictions.csv") == data_rows(CSV)
+    assert (tmp_path / "out" / "fit.json").stat().st_size > 0

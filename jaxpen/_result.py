@@ -254,10 +254,12 @@ class FitResult:
             gidx = np.zeros(shape, int)
         else:
             labels = np.broadcast_to(np.asarray(labels, dtype=str), shape)
-            unknown = sorted(set(labels.ravel().tolist()) - set(groups))
-            if unknown:
-                raise ValueError(f"predict: group(s) {', '.join(map(repr, unknown))} are not groups of this fit "
-                                 f"({', '.join(groups)})")
+            unknown = ~np.isin(labels, groups)
+            if unknown.any():
+                i = int(np.flatnonzero(unknown.ravel())[0])
+                where = f"{data.path}, {data.row_label(i)}, column 'group': " if isinstance(data, Dataset) else ""
+                raise ValueError(f"predict: {where}group(s) {', '.join(map(repr, sorted(set(labels[unknown]))))} "
+                                 f"are not groups of this fit ({', '.join(groups)})")
             gidx = np.vectorize(groups.index, otypes=[int])(labels) if labels.size else np.zeros(shape, int)
         cov = np.nan_to_num(self.covariance)  # fixed parameters: no variance
         out = Prediction(*_predict(jnp.asarray(self.values), jnp.asarray(cov), x, jnp.asarray(gidx),

@@ -258,7 +258,7 @@ class FitResult:
             if unknown.any():
                 i = int(np.flatnonzero(unknown.ravel())[0])
                 where = f"{data.path}, {data.row_label(i)}, column 'group': " if isinstance(data, Dataset) else ""
-                raise ValueError(f"predict: {where}group(s) {', '.join(map(repr, sorted(set(labels[unknown]))))} "
+                raise ValueError(f"predict: {where}group(s) {', '.join(map(repr, sorted(set(labels[unknown].tolist()))))} "
                                  f"are not groups of this fit ({', '.join(groups)})")
             gidx = np.vectorize(groups.index, otypes=[int])(labels) if labels.size else np.zeros(shape, int)
         cov = np.nan_to_num(self.covariance)  # fixed parameters: no variance

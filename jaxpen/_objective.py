@@ -99,7 +99,8 @@ def prepare(ds, spin_law="linear", decay=False, objective="depths"):
     groups = sorted(set(ds.group.tolist()))
     gidx = np.array([groups.index(g) for g in ds.group])
     spins = c["omega"] != 0
-    nu = np.where(c["h"] > 0, np.abs(c["omega"]) * c["d"] / np.sqrt(2 * c["g"] * np.where(c["h"] > 0, c["h"], 1.0)), 0.0)
+    v_i = np.sqrt(2 * c["g"] * np.where(c["h"] > 0, c["h"], 1.0))
+    nu = np.where(c["h"] > 0, np.abs(c["omega"]) * c["d"] / v_i, 0.0)
     bounds = law.bounds(float(nu.max()) if spins.any() else 1.0)
     if decay:
         bounds = {**bounds, "tau": (0.0, float("inf"))}

@@ -314,7 +314,6 @@ def _fig3(problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0):
 
 
 def _fig4(problem, joint, gidx, is_ratio, ratio_meas, f4, depth, grad):
-    c = problem.ds.columns
     nu = problem.nu
     err = ratio_meas * problem.log_ratio_sigma if problem.weighted else None
     nu_all = nu[is_ratio]

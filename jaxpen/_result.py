@@ -245,7 +245,7 @@ class FitResult:
                 if labels is not None:
                     flat["group"] = np.broadcast_to(np.asarray(labels, dtype=str), shape).ravel()
                 ds = Dataset.from_columns(flat, measured=False)
-                arrays = [ds.columns[k] for k in _INPUTS]
+                arrays = [ds.columns[k].reshape(shape) for k in _INPUTS]
             x = dict(zip(_INPUTS, arrays))
         groups = self.groups
         if labels is None:
@@ -258,8 +258,8 @@ class FitResult:
             if unknown.any():
                 i = int(np.flatnonzero(unknown.ravel())[0])
                 where = f"{data.path}, {data.row_label(i)}, column 'group': " if isinstance(data, Dataset) else ""
-                raise ValueError(f"predict: {where}group(s) {', '.join(map(repr, sorted(set(labels[unknown].tolist()))))} "
-                                 f"are not groups of this fit ({', '.join(groups)})")
+                bad = ", ".join(map(repr, sorted(set(labels[unknown].tolist()))))
+                raise ValueError(f"predict: {where}group(s) {bad} are not groups of this fit ({', '.join(groups)})")
             gidx = np.vectorize(groups.index, otypes=[int])(labels) if labels.size else np.zeros(shape, int)
         cov = np.nan_to_num(self.covariance)  # fixed parameters: no variance
         out = Prediction(*_predict(jnp.asarray(self.values), jnp.asarray(cov), x, jnp.asarray(gidx),

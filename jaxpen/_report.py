@@ -25,9 +25,10 @@ def _table(res):
         if not p.vary:
             tail = f"{'fixed':>12}"
         elif p.stderr is None:
-            tail = f"{'undetermined':>12}"
+            tail = f"{'undetermined':>13}"
         else:
-            tail = f"{num(p.stderr):>12}{num(abs(p.stderr / p.value) if p.value else math.nan, '{:.1%}'):>10}"
+            rel = 100 * abs(p.stderr / p.value) if p.value else math.nan
+            tail = f"{num(p.stderr):>12}{num(rel, '{:.3g}%' if rel < 1e4 else '>1e4%'):>10}"
         lines.append(f"  {p.name:<{w}}{num(p.value):>12}{tail}")
     return lines
 
@@ -57,7 +58,8 @@ def _stats(res):
                  "so chi^2 has no scale and the standard errors come from the residual variance)"]
     return scale + [
         f"  AIC = {num(res.aic)}   BIC = {num(res.bic)}   points = {res.n_points}   fitted parameters = {res.n_params}",
-        f"  converged = {res.converged}   iterations: {its}   |grad loss| = {res.grad_norm:.2e}",
+        f"  converged = {res.converged}   identified = {res.identified}   iterations: {its}"
+        f"   |grad loss| = {res.grad_norm:.2e}",
     ]
 
 

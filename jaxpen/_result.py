@@ -52,8 +52,9 @@ class Prediction(NamedTuple):
     """Model depths for a batch of drops (arrays of the batch shape).
 
     depth: final depth [m]; stderr: its delta-method standard error [m] from the
-    fit's covariance; status: 0 where valid, else 1 + the index of the failed check
-    in `jaxpen.MESSAGES`."""
+    fit's covariance, NaN where the depth depends on a parameter the data do not
+    determine (`FitResult.identified` is then False); status: 0 where valid, else 1 +
+    the index of the failed check in `jaxpen.MESSAGES`."""
 
     depth: jnp.ndarray
     stderr: jnp.ndarray
@@ -63,8 +64,11 @@ class Prediction(NamedTuple):
 @partial(jax.jit, static_argnames=("law", "decay", "G"))
 def _predict(values, cov, x, gidx, law, decay, G):
     depth, J, status = depth_and_jacobian(values, x, gidx, law, decay, G)
-    var = jnp.einsum("...p,pq,...q->...", J, cov, J)
-    return depth, jnp.sqrt(jnp.maximum(var, 0.0)), status
+    # as _stats.delta_method: a NaN variance marks a parameter the data do not determine
+    undetermined = jnp.isnan(jnp.diag(cov))
+    var = jnp.einsum("...p,pq,...q->...", J, jnp.nan_to_num(cov), J)
+    se = jnp.where(jnp.any((J != 0) & undetermined, axis=-1), jnp.nan, jnp.sqrt(jnp.maximum(var, 0.0)))
+    return depth, se, status
 
 
 def as_dataset(data, *, spin_law="linear", measured=True):
@@ -92,7 +96,7 @@ class FitResult:
             where fixed or undetermined).
         covariance, correlation: (P, P) Gauss-Newton covariance of the natural
             parameters, s^2 (J^T J)^-1 with s^2 = loss / (n - k), and correlations
-            (NaN rows and columns for fixed parameters).
+            (zero rows and columns for fixed parameters, NaN for undetermined ones).
     Fit statistics:
         loss: sum of squared weighted residuals. n_points, n_params: residuals and
         free parameters. reduced_chi2: loss / (n - k), meaningful with a sigma
@@ -100,6 +104,9 @@ class FitResult:
         the depths without one. aic, bic: from the Gaussian likelihood.
         converged: the optimiser converged (LM step below tolerance and
         |grad loss| <= 1e-6 (1 + loss)); iterations, grad_norm: how it got there.
+        identified: every free parameter is determined by the data (no null
+        direction of the Jacobian, more drops than free parameters); where not,
+        `warnings` names the combination and those stderr are None.
     Per drop (N,): residuals (weighted), predicted depth [m], predicted_stderr [m].
     Provenance: method ("joint" or "stepwise"), objective ("depths" or "ratios"),
         spin_law, decay, fixed {name: value}, data (the `Dataset`), warnings,
@@ -124,6 +131,7 @@ class FitResult:
     aic: float
     bic: float
     converged: bool
+    identified: bool
     iterations: dict
     grad_norm: float
     residuals: np.ndarray
@@ -261,8 +269,7 @@ class FitResult:
                 bad = ", ".join(map(repr, sorted(set(labels[unknown].tolist()))))
                 raise ValueError(f"predict: {where}group(s) {bad} are not groups of this fit ({', '.join(groups)})")
             gidx = np.vectorize(groups.index, otypes=[int])(labels) if labels.size else np.zeros(shape, int)
-        cov = np.nan_to_num(self.covariance)  # fixed parameters: no variance
-        out = Prediction(*_predict(jnp.asarray(self.values), jnp.asarray(cov), x, jnp.asarray(gidx),
+        out = Prediction(*_predict(jnp.asarray(self.values), jnp.asarray(self.covariance), x, jnp.asarray(gidx),
                                    get_spin_law(self.spin_law), self.decay, len(groups)))
         return _checked(out, data if isinstance(data, Dataset) else None)
 
@@ -283,7 +290,7 @@ class FitResult:
             "covariance": self.covariance.tolist(), "correlation": self.correlation.tolist(),
             "loss": self.loss, "n_points": self.n_points, "n_params": self.n_params,
             "reduced_chi2": self.reduced_chi2, "residual_scatter": self.residual_scatter,
-            "aic": self.aic, "bic": self.bic, "converged": self.converged,
+            "aic": self.aic, "bic": self.bic, "converged": self.converged, "identified": self.identified,
             "iterations": sum(self.iterations.values()), "iterations_by_stage": dict(self.iterations),
             "grad_norm": self.grad_norm,
             "residuals": np.asarray(self.residuals).tolist(), "predicted": np.asarray(self.predicted).tolist(),
@@ -321,6 +328,7 @@ class FitResult:
                 fixed={k: float(v) for k, v in d["fixed"].items()}, loss=_float(d["loss"]),
                 n_points=int(d["n_points"]), n_params=int(d["n_params"]), reduced_chi2=_float(d["reduced_chi2"]),
                 aic=_float(d["aic"]), bic=_float(d["bic"]), converged=bool(d["converged"]),
+                identified=bool(d["identified"]),
                 iterations=dict(d["iterations_by_stage"]), grad_norm=_float(d["grad_norm"]),
                 residuals=arr("residuals"), predicted=arr("predicted"), predicted_stderr=arr("predicted_stderr"),
                 warnings=tuple(d["warnings"]), excluded=tuple((e["row"], e["reason"]) for e in d["excluded"]),
@@ -372,6 +380,7 @@ def _joint(problem, *, start=None, fix=None, rows=None, lbfgs=True, progress=Fal
     fix = dict(fix or {})
     theta0, free = theta_start(problem, start, fix)
     rows = np.ones(problem.ds.n) if rows is None else np.asarray(rows, float)
+    _check_determined(problem, free, int(np.sum(rows > 0)))
     theta, its, gnorm, ok, ev = minimize(problem, theta0, rows, free, lbfgs=lbfgs, progress=progress)
     st = statistics(problem, ev, theta)
     notes = st.pop("warnings")
@@ -382,6 +391,23 @@ def _joint(problem, *, start=None, fix=None, rows=None, lbfgs=True, progress=Fal
                     converged=ok, iterations=its, grad_norm=gnorm, warnings=tuple(notes), **st)
     object.__setattr__(res, "_problem_cache", problem)
     return res
+
+
+def _check_determined(problem, free, n):
+    """Refuse a fit with fewer drops than free parameters, saying which to fix."""
+    k = int(free.sum())
+    if n >= k:
+        return
+    c, G = problem.ds.columns, len(problem.groups)
+    heights = {g: np.unique(c["h"][(problem.ds.group == g) & (c["omega"] == 0)]).size for g in problem.groups}
+    # Kv of the groups with the fewest omega = 0 heights first, then the spin law's
+    order = [f"Kv[{g}]" for g in sorted(problem.groups, key=heights.get)] + problem.names[2 * G:] \
+        + [f"Kz0[{g}]" for g in problem.groups]
+    suggest = [nm for nm in order if free[problem.names.index(nm)]][:k - n]
+    raise ValueError(f"{n} drop(s) for {k} free parameters ({', '.join(nm for nm, f in zip(problem.names, free) if f)})"
+                     f": the fit is underdetermined. Fix {k - n} of them, e.g. "
+                     + " ".join(f"--fix '{nm}=VALUE'" for nm in suggest)
+                     + " (fix={" + ", ".join(f"'{nm}': VALUE" for nm in suggest) + "} in Python)")
 
 
 def fit(data, *, spin_law="linear", decay=False, fix=None, start=None, objective="depths", progress=False):

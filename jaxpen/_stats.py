@@ -7,30 +7,67 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._objective import _to_natural, natural_values
+from ._objective import THETA_MAX, _to_natural, natural_values
 
-COND_MAX = 1e12  # cond(J^T J) above which the covariance is reported as unreliable
+RANK_TOL = 1e-6  # singular value of the column-scaled Jacobian, relative to the largest, below
+                 # which a direction of the parameters is not determined (cond(J^T J) > 1e12)
+MIX = 0.1  # a parameter whose share of such a direction exceeds this is not determined
 
 
 def delta_method(jac, cov):
     """Standard error of each output from its parameter gradient (rows of jac, (N, P))
-    and the parameter covariance (P, P): sqrt(g_i C g_i^T), shape (N,)."""
-    return np.sqrt(np.maximum(np.einsum("ip,pq,iq->i", jac, cov, jac), 0.0))
+    and the parameter covariance (P, P): sqrt(g_i C g_i^T), shape (N,). A parameter
+    with a NaN variance is not determined: an output that depends on it gets NaN."""
+    undetermined = np.isnan(np.diag(cov))
+    se = np.sqrt(np.maximum(np.einsum("ip,pq,iq->i", jac, np.nan_to_num(cov), jac), 0.0))
+    return np.where(np.any((jac != 0) & undetermined, axis=-1), np.nan, se)
 
 
 def information(loss, n, k, weighted):
     """AIC and BIC from the Gaussian log-likelihood (up to a constant): with sigma
-    given, -2 log L = chi^2; without, sigma is estimated and -2 log L = n log(RSS/n)."""
-    m2ll = loss if weighted else n * math.log(max(loss, 1e-300) / n)
+    given, -2 log L = chi^2; without, sigma is estimated and -2 log L = n log(RSS/n),
+    undefined (NaN) when the residuals vanish to the solver's precision."""
+    if not weighted and loss <= n * 1e-20:
+        return {"aic": math.nan, "bic": math.nan}
+    m2ll = loss if weighted else n * math.log(loss / n)
     return {"aic": m2ll + 2 * k, "bic": m2ll + k * math.log(n)}
 
 
+def _null_space(J):
+    """(scaled covariance factor, null directions) of a Jacobian J (N, k): the
+    columns are scaled to unit norm (so the test is free of units); directions with
+    singular values below RANK_TOL of the largest, and all beyond N, are null.
+    Returns (V_r / S_r / scale, V_null) with V_null rows (m, k) in scaled coordinates."""
+    scale = np.linalg.norm(J, axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    _, S, Vt = np.linalg.svd(J / scale, full_matrices=True)
+    rank = int(np.sum(S > RANK_TOL * S[0])) if S.size and S[0] > 0 else 0
+    factor = Vt[:rank].T / S[:rank] / scale[:, None]  # cov = factor factor^T (times s^2)
+    return factor, Vt[rank:]
+
+
+def _heights_note(problem, names):
+    """Why a group's Kv and Kz0 are not separable: its omega = 0 drop heights."""
+    c = problem.ds.columns
+    notes = []
+    for g in problem.groups:
+        if f"Kv[{g}]" in names and f"Kz0[{g}]" in names:
+            h = c["h"][(problem.ds.group == g) & (c["omega"] == 0)]
+            if np.unique(h).size <= 1:
+                notes.append(f"group {g} has {'no' if h.size == 0 else 'only one'} omega = 0 drop height")
+    return f" ({'; '.join(notes)})" if notes else ""
+
+
 def statistics(problem, ev, theta):
-    """Fit statistics at theta from the evaluator `ev` (its rows and free mask):
-    the covariance of the natural parameters (Gauss-Newton s^2 (J^T J)^-1 with
-    s^2 = loss / (n - k), mapped by the delta method; NaN rows and columns for
-    parameters that are not free), standard errors, correlations, loss, counts,
-    information criteria, weighted residuals, prediction errors [m] and warnings."""
+    """Fit statistics at theta from the evaluator `ev` (its rows and free mask).
+
+    The covariance of the natural parameters is Gauss-Newton, s^2 (J^T J)^-1 with
+    s^2 = loss / (n - k), on the directions the data determine, mapped by the delta
+    method: zero rows and columns for fixed parameters, NaN for parameters the data
+    do not determine (a null direction of J, or no residual degree of freedom), whose
+    stderr is NaN. Returns it with standard errors, correlations, loss, counts,
+    information criteria, weighted residuals, prediction errors [m], `identified`
+    and warnings."""
     e = ev(theta)
     free, G = ev.free, len(problem.groups)
     dnat = np.asarray(jax.jacfwd(lambda t: jnp.concatenate(_to_natural(t, G, problem.data.lo, problem.data.hi)))(
@@ -38,37 +75,57 @@ def statistics(problem, ev, theta):
     dnat = np.diag(dnat)[free]  # the map theta -> natural is elementwise
     n, k = int(np.sum(np.asarray(ev.args[1]) > 0)), int(free.sum())
     rss = float(e.r @ e.r)
-    dof = max(n - k, 1)
+    names = [nm for nm, f in zip(problem.names, free) if f]
     notes = []
-    JTJ = e.J.T @ e.J
-    cond = np.linalg.cond(JTJ) if k else 1.0
-    if not np.isfinite(cond) or cond > COND_MAX:
-        notes.append(f"the covariance is singular or ill-conditioned (cond(J^T J) = {cond:.2e}): "
-                     "some parameters are not determined by these data and their standard errors are not reliable")
-    cov_t = np.linalg.pinv(JTJ) * rss / dof
-    cov = np.full((len(theta), len(theta)), np.nan)
+    factor, null = _null_space(e.J)
+    s2 = rss / (n - k) if n > k else math.nan
+    cov_t = factor @ factor.T * s2
+    undetermined = np.any(np.abs(null) > MIX, axis=0) | (n <= k) | _runaway(problem, theta)[free]
+    for v in null:
+        combo = [nm for nm, x in zip(names, v) if abs(x) > MIX]
+        notes.append(f"not determined by these data: {' and '.join(combo) if len(combo) < 3 else ', '.join(combo)}"
+                     + (" (only their combination is)" if len(combo) > 1 else "") + _heights_note(problem, combo)
+                     + "; their standard errors are undetermined: fix one, or add drops that separate them")
+    if n == k:
+        notes.append(f"{n} drops for {k} free parameters: no residual degree of freedom, so no standard error")
+    cov_t[undetermined] = np.nan
+    cov_t[:, undetermined] = np.nan
+    cov = np.zeros((len(theta), len(theta)))
     cov[np.ix_(free, free)] = dnat[:, None] * cov_t * dnat[None, :]
-    se = np.sqrt(np.diag(cov))
+    se = np.where(free, np.sqrt(np.diag(cov)), np.nan)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
+    info = information(rss, n, k, problem.weighted)
+    if not problem.weighted and not np.isfinite(info["aic"]):
+        notes.append("the residuals vanish (to the solver's precision): without a sigma column the likelihood, "
+                     "and so AIC and BIC, are undefined")
     return dict(covariance=cov, stderr=se, correlation=corr, loss=rss, n_points=n, n_params=k,
-                reduced_chi2=rss / dof, residuals=e.r, predicted=e.depth,
-                predicted_stderr=e.depth * delta_method(e.J_logd, cov_t),
-                warnings=notes + bound_notes(problem, theta, free),
-                **information(rss, n, k, problem.weighted))
+                reduced_chi2=rss / (n - k) if n > k else math.nan, residuals=e.r, predicted=e.depth,
+                predicted_stderr=e.depth * delta_method(e.J_logd, cov_t), identified=not undetermined.any(),
+                warnings=notes + bound_notes(problem, theta, free), **info)
+
+
+def _runaway(problem, theta):
+    """(P,) bool: Kv or Kz0 driven to the end of the parametrisation (|log K| near
+    THETA_MAX, i.e. K below 1e-15 or above 1e15): no data determine such a value."""
+    G = len(problem.groups)
+    return (np.arange(len(theta)) < 2 * G) & (np.abs(theta) > THETA_MAX - 5)
 
 
 def bound_notes(problem, theta, free):
-    """A warning for each free spin parameter pushed to the edge of its range."""
+    """A warning for each free parameter pushed to the edge of its range."""
     G = len(problem.groups)
-    notes = []
+    values = natural_values(problem, theta)
+    notes = [f"{problem.names[j]} = {values[j]:.3g} runs off to {'zero' if theta[j] < 0 else 'infinity'}: the "
+             "data push it out of any physical range (is a group's Kv and Kz0 separable with its drops?), so its "
+             "standard error is undetermined" for j in np.flatnonzero(_runaway(problem, theta) & free)]
     why = {"linear": " (the linear law needs C nu < 1 for every drop)"}.get(problem.law.name, "")
     for i, name in enumerate(problem.names[2 * G:]):
         j = 2 * G + i
         at_edge = abs(theta[j]) > 10 if np.isfinite(float(problem.data.hi[i])) else theta[j] < -15
         if free[j] and at_edge:
             lo, hi = float(problem.data.lo[i]), float(problem.data.hi[i])
-            notes.append(f"{name} = {natural_values(problem, theta)[j]:.3g} sits at the edge of its allowed range "
+            notes.append(f"{name} = {values[j]:.3g} sits at the edge of its allowed range "
                          f"({lo:.4g}, {hi:.4g}){why}: the data push it to its bound"
                          + (" (no measurable spin decay)" if name == "tau" else "")
                          + ", and the standard error of a parameter at a bound is not meaningful")

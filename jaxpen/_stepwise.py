@@ -50,7 +50,7 @@ def stepwise(problem, *, fixed=None, progress=False):
     theta0, free = theta_start(problem, None, fixed)
     free[2 * G:] = False
     theta, its, gnorm, ok, ev1 = minimize(problem, theta0, still.astype(float), free, progress=progress)
-    se1 = statistics(problem, ev1, theta)["stderr"]
+    st1 = statistics(problem, ev1, theta)
     values = natural_values(problem, theta)
     Kv, Kz0 = values[:G], values[G:2 * G]
 
@@ -70,7 +70,7 @@ def stepwise(problem, *, fixed=None, progress=False):
     dof = max(rows.size - 1, 1)
     se_C = math.sqrt(np.sum((chi - C * nu) ** 2) / dof / np.sum(nu**2)) if rows.size else math.nan
     values = np.concatenate([Kv, Kz0, [C]])
-    se = np.concatenate([se1[:2 * G], [se_C]])
+    se = np.concatenate([st1["stderr"][:2 * G], [se_C]])
 
     notes = []
     k = int(free.sum()) + 1
@@ -82,11 +82,11 @@ def stepwise(problem, *, fixed=None, progress=False):
         loss = math.inf
         notes.append(f"the stepwise C = {C:.4g} gives C nu >= 1 (no stopping point) for the largest nu = "
                      f"{1 / float(problem.data.hi[0]):.4g}: its loss is infinite")
-    cov = np.diag(se**2)
+    cov = np.diag(np.where([nm in (fixed or {}) for nm in problem.names], 0.0, se**2))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     return dict(values=values, stderr=se, covariance=cov, correlation=corr, loss=loss, n_points=n, n_params=k,
-                converged=ok, iterations=its, grad_norm=gnorm, reduced_chi2=loss / max(n - k, 1), residuals=r,
+                converged=ok, identified=st1["identified"] and rows.size > 1, iterations=its, grad_norm=gnorm, reduced_chi2=loss / max(n - k, 1), residuals=r,
                 predicted=predicted, predicted_stderr=np.full(n, np.nan), warnings=notes, excluded=excluded,
                 extra={"nu": nu, "chi": chi, "chi_group": gidx[rows]},
                 **information(loss, n, k, problem.weighted))

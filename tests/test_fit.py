@@ -174,13 +174,59 @@ def test_fixed_parameters_and_bad_starts(noisy):
     res = jaxpen.fit(path, fix={"Kv[B]": 0.7})
     p = res.params["Kv[B]"]
     assert p.value == pytest.approx(0.7, rel=1e-14) and p.stderr is None and not p.vary
-    assert np.isnan(res.covariance[res.names.index("Kv[B]")]).all() and res.n_params == 4
+    assert not res.covariance[res.names.index("Kv[B]")].any() and res.n_params == 4  # no variance
+    assert np.isnan(res.stderr[res.names.index("Kv[B]")]) and res.identified
     with pytest.raises(ValueError, match=r"unknown parameter 'Kv\[Z\]'"):
         jaxpen.fit(path, fix={"Kv[Z]": 0.7})
     with pytest.raises(ValueError, match=r"C = 0.5 is outside its allowed range \(0, 0.0984"):
         jaxpen.fit(path, start={"C": 0.5})
     with pytest.raises(ValueError, match="objective must be one of"):
         jaxpen.fit(path, objective="ratio")
+
+
+# ---- underdetermined and degenerate data --------------------------------------------
+
+def _subset(cols, keep):
+    return {k: v[keep] for k, v in cols.items()}
+
+
+def test_fewer_drops_than_parameters_is_refused_naming_what_to_fix():
+    cols = columns(["A"])
+    one = _subset(cols, [0])  # one omega = 0 drop: Kv and Kz0 (no spin, so C is not fitted)
+    with pytest.raises(ValueError, match=r"1 drop\(s\) for 2 free parameters \(Kv\[A\], Kz0\[A\]\): the fit is "
+                                         r"underdetermined\. Fix 1 of them, e.g. --fix 'Kv\[A\]=VALUE'"):
+        jaxpen.fit(one)
+    jaxpen.fit(one, fix={"Kv[A]": 0.39})  # determined once Kv is fixed
+
+
+def test_a_group_with_one_height_has_undetermined_kv_and_kz0():
+    """Group B has a single omega = 0 drop height and no spin: only one combination
+    of its Kv and Kz0 is determined. Their stderr are undetermined (never 0), the
+    report and the warnings say which combination and why, group A is unaffected."""
+    cols = columns(["A", "B"], noise=0.01, seed=4)
+    b = np.flatnonzero(cols["group"] == "B")
+    keep = np.concatenate([np.flatnonzero(cols["group"] == "A"), b[[0, 0]]])  # B: one height, twice
+    res = jaxpen.fit(_subset(cols, keep))
+    assert not res.identified
+    for name in ("Kv[B]", "Kz0[B]"):
+        assert res.params[name].stderr is None and np.isnan(res.covariance[res.names.index(name)]).all()
+    assert all(res.params[n].stderr > 0 for n in ("Kv[A]", "Kz0[A]", "C"))
+    note = next(w for w in res.warnings if w.startswith("not determined"))
+    assert "Kv[B] and Kz0[B]" in note and "group B has only one omega = 0 drop height" in note
+    assert "undetermined" in res.report()
+    pred = res.predict()
+    assert np.all(np.isnan(pred.stderr[cols["group"][keep] == "B"]))  # depends on the undetermined pair
+    assert np.all(np.isfinite(pred.stderr[cols["group"][keep] == "A"]))
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d["shared"]["C"]["stderr"] > 0 and d["groups"]["B"]["Kv"]["stderr"] is None and d["identified"] is False
+
+
+def test_exact_fit_without_sigma_has_no_finite_aic():
+    cols = columns(["A"])  # noise-free, no sigma column
+    res = jaxpen.fit(cols)
+    assert res.converged and res.identified and res.loss < 1e-16
+    assert np.isnan(res.aic) and np.isnan(res.bic)
+    assert "AIC = -   BIC = -" in res.report() and any("AIC and BIC, are undefined" in w for w in res.warnings)
 
 
 def test_report_without_sigma_gives_the_relative_scatter():

@@ -6,6 +6,9 @@ import sys
 import time
 from pathlib import Path
 
+from ._io import atomic_open, write_text
+
+
 def _use_compilation_cache():
     # A second run of the command line loads compiled solvers from disk.
     import jax
@@ -61,11 +64,12 @@ def _compare(a):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     text = str(comp)
-    (out / "compare.txt").write_text(text + "\n")
+    write_text(out / "compare.txt", text + "\n")
     comp.to_json(out / "compare.json")
     written = [out / "compare.txt", out / "compare.json"]
     if not a.no_figures:
-        comp.figure().savefig(out / "compare_laws.png", dpi=200)
+        with atomic_open(out / "compare_laws.png", "wb") as f:
+            comp.figure().savefig(f, format="png", dpi=200)
         written.append(out / "compare_laws.png")
     print(text)
     print("\nwrote " + ", ".join(map(str, written)))
@@ -99,7 +103,7 @@ def _fit(a):
     timing = {"joint fit": t_joint - t0, "stepwise fit and bootstrap": t_fits - t_joint,
               "outputs": time.monotonic() - t_fits}
     text = joint.report(baseline=stepwise, bootstrap=boot, timing=timing)
-    (out / "report.txt").write_text(text + "\n")
+    write_text(out / "report.txt", text + "\n")
     print(text)
     print(f"\nwrote {out / 'fit.json'}, {out / 'predictions.csv'}, {out / 'report.txt'}"
           + "".join(f", {Path(f).name}" for f in figures))
@@ -190,6 +194,12 @@ def main(argv=None):
     except (ValueError, TypeError) as e:  # bad input or bad spin-law parameters: a message, not a traceback
         print(f"jaxpen {a.cmd}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # an output that cannot be written (a full disk, no permission)
+        print(f"jaxpen {a.cmd}: error: cannot write {e.filename or 'an output'}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # every file is written atomically: what exists is complete
+        print(f"jaxpen {a.cmd}: interrupted; the output files already written are complete", file=sys.stderr)
+        return 130
     return 0
 
 

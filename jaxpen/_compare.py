@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._data import configuration_keys
+from ._io import atomic_open
 from ._objective import Evaluator, prepare, theta_of
 from ._result import _joint, as_dataset
 from ._spin import SPIN_LAWS
@@ -58,7 +59,7 @@ class Comparison:
                           "", _verdict(self.rows)])
 
     def to_json(self, path):
-        with open(path, "w") as f:
+        with atomic_open(path) as f:
             json.dump(self.rows, f, indent=2)
 
     def figure(self):

@@ -30,6 +30,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ._io import atomic_open
+
 REQUIRED = ("d", "rho", "rho_g", "phi", "h", "omega", "delta")
 OPTIONAL_NUMERIC = ("sigma", "g")
 DEFAULT_G = 9.81  # m/s^2
@@ -445,7 +447,7 @@ def write_predictions(path, ds, predicted, residual, extra_columns=None):
         text.update(ds.extra)
         if "group" in ds.header:
             text["group"] = [str(s) for s in ds.group]
-    with open(path, "w", newline="", encoding="utf-8") as f:
+    with atomic_open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(list(ds.header) + list(new))
         for i in range(ds.n):

@@ -31,6 +31,7 @@ from matplotlib.patches import Patch
 
 from ._api import CHUNK
 from ._data import configuration_keys
+from ._io import atomic_open
 from ._objective import depth_and_jacobian
 from ._stats import delta_method
 
@@ -263,7 +264,8 @@ def save(figures, outdir, dpi=DPI):
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, fig in figures.items():
-        fig.savefig(outdir / name, dpi=dpi)
+        with atomic_open(outdir / name, "wb") as f:
+            fig.savefig(f, format="png", dpi=dpi)
         paths.append(str(outdir / name))
     return paths
 

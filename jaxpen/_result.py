@@ -21,6 +21,7 @@ import numpy as np
 
 from ._api import MESSAGES
 from ._data import DataError, Dataset, load_csv
+from ._io import atomic_open
 from ._objective import depth_and_jacobian, natural_values, prepare
 from ._optimize import minimize, theta_start
 from ._spin import get_spin_law
@@ -307,7 +308,7 @@ class FitResult:
         stepwise=result.to_dict() or bootstrap=boot.to_dict() (as `jaxpen fit`)."""
         out = self.to_dict()
         out.update(_finite_or_none(sections))
-        with open(path, "w") as f:
+        with atomic_open(path) as f:
             json.dump(out, f, indent=1)
 
     @classmethod

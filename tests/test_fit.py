@@ -372,3 +372,57 @@ def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path):
     assert "CV-RMS(2-fold)" in text and "Lowest AIC" in text
     comp.to_json(tmp_path / "compare.json")
     assert len(json.loads((tmp_path / "compare.json").read_text())) == 6
+
+
+# ---- outputs are never half-written ---------------------------------------------------
+
+def test_a_failed_write_leaves_the_previous_file_intact(noisy, tmp_path, monkeypatch):
+    import jaxpen._result
+
+    _, res = noisy
+    path = tmp_path / "fit.json"
+    res.to_json(path)
+    before = path.read_bytes()
+
+    def dump_half(obj, f, **kw):  # the disk fills up half-way
+        f.write(json.dumps(obj)[:100])
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(jaxpen._result.json, "dump", dump_half)
+    with pytest.raises(OSError):
+        res.to_json(path)
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["fit.json"]
+    (tmp_path / "cut.json").write_bytes(before[: len(before) // 2])
+    with pytest.raises(ValueError, match="cut.json: not a complete jaxpen fit.json"):
+        jaxpen.FitResult.from_json(tmp_path / "cut.json")
+
+
+def test_cli_interrupted_mid_write_keeps_complete_files(noisy, tmp_path, capsys, monkeypatch):
+    import jaxpen._data
+    from jaxpen._cli import main
+
+    path, _ = noisy
+    out = tmp_path / "out"
+    assert main(["fit", str(path), "--out", str(out), "--no-figures"]) == 0
+    old = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    class Interrupting:  # Ctrl-C while predictions.csv is being written
+        def __init__(self, f, **kw):
+            self.rows = 0
+
+        def writerow(self, row):
+            self.rows += 1
+            if self.rows > 3:
+                raise KeyboardInterrupt
+
+    monkeypatch.setattr(jaxpen._data.csv, "writer", Interrupting)
+    capsys.readouterr()
+    assert main(["fit", str(path), "--out", str(out), "--no-figures", "--objective", "ratios"]) == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err
+    assert sorted(p.name for p in out.iterdir()) == sorted(old)  # no partial file left
+    assert (out / "predictions.csv").read_bytes() == old["predictions.csv"]
+    assert jaxpen.FitResult.from_json(out / "fit.json").objective == "ratios"  # written before: complete
+    (out / "cut.json").write_text(old["fit.json"].decode()[:500])
+    assert main(["predict", str(path), "--params", str(out / "cut.json")]) == 2
+    assert "not a complete jaxpen fit.json" in capsys.readouterr().err

@@ -1,0 +1,39 @@
+"""Output files that are never half-written."""
+
+import os
+import tempfile
+from contextlib import contextmanager, suppress
+from pathlib import Path
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextmanager
+def atomic_open(path, mode="w", **kwargs):
+    """Open a temporary file beside `path` for writing (mode "w" or "wb", kwargs as
+    for `open`). When the block ends normally the file is flushed to disk and renamed
+    onto `path` in one step (os.replace); when it raises (a full disk, Ctrl-C), the
+    temporary file is removed and `path`, new or old, is left as it was."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; an output is not
+        with os.fdopen(fd, mode, **kwargs) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path, text):
+    """Write `text` (UTF-8) to `path` atomically."""
+    with atomic_open(path, "w", encoding="utf-8") as f:
+        f.write(text)

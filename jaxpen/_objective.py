@@ -175,14 +175,14 @@ def theta_of(problem, values):
 
 # ---- residuals --------------------------------------------------------------------
 
-def _model(Kv, Kz0, spin, x, group, law, decay):
+def _model(Kv, Kz0, spin, x, group, law, decay, method="ode"):
     """`penetration` (unchecked) of drops x with per-group Kv[G], Kz0[G] and the
     shared spin parameters spin[P] (the law's, then tau when the spin decays)."""
     kw = {p: spin[i] for i, p in enumerate(law.params)}
     if decay:
         kw["tau"] = spin[-1]
     return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
-                       Kv=Kv[group], Kz0=Kz0[group], spin_law=law, check=False, **kw)
+                       Kv=Kv[group], Kz0=Kz0[group], spin_law=law, method=method, check=False, **kw)
 
 
 def _residuals_natural(Kv, Kz0, spin, data, law, decay):
@@ -240,13 +240,15 @@ class Evaluator:
         return 2.0 * e.J.T @ e.r
 
 
-@partial(jax.jit, static_argnames=("law", "decay", "G"))
-def depth_and_jacobian(values, x, gidx, law, decay, G):
+@partial(jax.jit, static_argnames=("law", "decay", "G", "method"))
+def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     """Model depths [m] (N,), their Jacobian in the natural parameters (N, P) and the
-    solver status (N,) for drops x (dict of (N,) arrays) in groups gidx (N,)."""
+    solver status (N,) for drops x (dict of (N,) arrays) in groups gidx (N,).
+    method: "ode", or "exact" (the closed form, the same model to ~1e-11, for
+    pictures and searches; not with spin decay)."""
 
     def depth(v):
-        out = _model(v[:G], v[G:2 * G], v[2 * G:], x, gidx, law, decay)
+        out = _model(v[:G], v[G:2 * G], v[2 * G:], x, gidx, law, decay, method)
         return out.depth, (out.depth, out.status)
 
     J, (d, status) = jax.jacfwd(depth, has_aux=True)(values)

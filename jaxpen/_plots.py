@@ -11,10 +11,11 @@ made without pyplot, so nothing global changes and a notebook shows them);
     residuals.png                      weighted residuals of the joint fit against nu and H~0
 
 Every model curve of every figure, with its gradient in the fitted parameters for
-the +-2 standard-error bands, comes from ONE forward-mode ODE call on a flat batch
-(padded to a multiple of the solver's chunk size), because JAX compiles a solver per
-array shape. Points the solver flags (status != 0, e.g. a spin law with |chi| >= 1
-and so no stopping point) are not drawn.
+the +-2 standard-error bands, comes from ONE forward-mode call on a flat batch
+(padded to a multiple of the solver's chunk size), because JAX compiles per array
+shape: the closed-form depth (Lambert W0, the ODE's model to ~1e-11, much cheaper to
+compile), or the ODE with spin decay. Points flagged invalid (status != 0, e.g. a
+spin law with |chi| >= 1 and so no stopping point) are not drawn.
 """
 
 import math
@@ -103,9 +104,12 @@ class _Batch:
         m = -(-n // CHUNK) * CHUNK
         x = {k: np.concatenate([v, np.full(m - n, v[0])]) for k, v in x.items()}
         gidx = jnp.asarray(x.pop("group").astype(int))
+        # The closed form is the ODE's model to ~1e-11 and far cheaper to trace and
+        # compile; a picture needs no more. Spin decay has no closed form.
+        method = "ode" if problem.decay else "exact"
         depth, J, status = (np.asarray(a)[:n] for a in depth_and_jacobian(
             jnp.asarray(fit.values), {k: jnp.asarray(v) for k, v in x.items()}, gidx, problem.law, problem.decay,
-            len(problem.groups)))
+            len(problem.groups), method))
         ok = (status == 0) & np.isfinite(depth)
         return np.where(ok, depth, np.nan), J
 

@@ -18,9 +18,10 @@ def _chi_for_depth(target, Kv, Kz0, x):
     by bisection on log(Kz / Kz0) in [-14, 7] (depth falls monotonically with Kz).
     Also returns whether the root lies inside the bracket."""
 
+    # The closed form: the ODE's model to ~1e-11, and only a search needs it here.
     def depth(logk):
         return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], 0.0, g=x["g"], Kv=Kv,
-                           Kz0=Kz0 * jnp.exp(logk), C=0.0, check=False).depth
+                           Kz0=Kz0 * jnp.exp(logk), C=0.0, method="exact", check=False).depth
 
     def body(_, b):
         lo, hi = b

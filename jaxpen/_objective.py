@@ -23,7 +23,7 @@ a half line), so every iterate is a valid model: no clipping, no NaN.
 """
 
 from dataclasses import dataclass
-from functools import partial
+from functools import lru_cache, partial
 from typing import NamedTuple
 
 import jax
@@ -32,7 +32,7 @@ import numpy as np
 
 from ._api import penetration
 from ._data import Dataset, configuration_keys
-from ._spin import get_spin_law
+from ._spin import SPIN_LAWS, SpinLaw, get_spin_law
 
 OBJECTIVES = ("depths", "ratios")
 
@@ -45,7 +45,8 @@ class FitData(NamedTuple):
     elsewhere). log_meas, log_ref: (N,) log measured depth and log measured
     reference depth (0 where none). is_ratio: (N,) bool, rows that enter as ratios
     (none for the "depths" objective). weight: (N,) 1/s.
-    lo, hi: bounds of the spin parameters.
+    lo, hi: bounds of the spin parameters. law: () index of the spin law among
+    the laws that share one compiled kernel (see `_shared_layout`; 0 otherwise).
     """
 
     x: dict
@@ -57,6 +58,7 @@ class FitData(NamedTuple):
     weight: jnp.ndarray
     lo: jnp.ndarray
     hi: jnp.ndarray
+    law: jnp.ndarray = 0
 
 
 @dataclass
@@ -175,10 +177,13 @@ def theta_of(problem, values):
 
 # ---- residuals --------------------------------------------------------------------
 
-def _model(Kv, Kz0, spin, x, group, law, decay, method="ode"):
+def _model(Kv, Kz0, spin, x, group, law, decay, method="ode", law_index=0):
     """`penetration` (unchecked) of drops x with per-group Kv[G], Kz0[G] and the
-    shared spin parameters spin[P] (the law's, then tau when the spin decays)."""
-    kw = {p: spin[i] for i, p in enumerate(law.params)}
+    shared spin parameters spin[P] (the law's, then tau when the spin decays);
+    law_index: the data of a shared-kernel law (see `_shared_layout`)."""
+    kw = {p: spin[i] for i, p in enumerate(law.params) if p != "law"}
+    if "law" in law.params:
+        kw["law"] = law_index
     if decay:
         kw["tau"] = spin[-1]
     return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"],
@@ -187,7 +192,7 @@ def _model(Kv, Kz0, spin, x, group, law, decay, method="ode"):
 
 def _residuals_natural(Kv, Kz0, spin, data, law, decay):
     """Weighted residuals (N,), solver status (N,) and model depths [m] (N,)."""
-    out = _model(Kv, Kz0, spin, data.x, data.group, law, decay)
+    out = _model(Kv, Kz0, spin, data.x, data.group, law, decay, law_index=data.law)
     lp = jnp.log(out.depth)
     r = jnp.where(data.is_ratio, lp - lp[data.ref] - (data.log_meas - data.log_ref), lp - data.log_meas)
     return r * data.weight, out.status, out.depth
@@ -211,13 +216,52 @@ def _kernel(theta, data, rows, law, G, decay):
     return r, J, J_logd, depth, status
 
 
+SHARED_PARAMS = ("C", "chi_max")  # laws with parameters among these share one kernel
+
+
+@lru_cache
+def _switch_law(laws):
+    """One `SpinLaw` standing for every law of the tuple `laws`: its parameter "law"
+    (data, not a static argument) picks the law by index, so fits with any of them
+    compile one kernel. Each law's chi reads only its own parameters."""
+
+    def chi(nu, p):
+        return jax.lax.switch(jnp.asarray(p["law"]).astype(jnp.int32), [law.chi for law in laws], nu, p)
+
+    return SpinLaw("|".join(law.name for law in laws), SHARED_PARAMS + ("law",), chi, None)
+
+
+def _shared_layout(problem):
+    """(law, data, positions) of the kernel that `problem` shares with the other
+    laws whose parameters are among SHARED_PARAMS: the spin parameters padded to
+    that layout (an absent one at mid-range of (0, 1), where it has no effect), and
+    where each of the problem's parameters sits in it. None for another law."""
+    laws = tuple(law for law in SPIN_LAWS.values() if set(law.params) <= set(SHARED_PARAMS))
+    if problem.law not in laws:
+        return None
+    G = len(problem.groups)
+    names = list(SHARED_PARAMS) + (["tau"] if problem.decay else [])
+    spin = problem.names[2 * G:]
+    pos = np.concatenate([np.arange(2 * G), [2 * G + names.index(n) for n in spin]])
+    lo, hi = np.zeros(len(names)), np.ones(len(names))
+    lo[[names.index(n) for n in spin]] = np.asarray(problem.data.lo)
+    hi[[names.index(n) for n in spin]] = np.asarray(problem.data.hi)
+    data = problem.data._replace(lo=jnp.asarray(lo), hi=jnp.asarray(hi), law=jnp.asarray(laws.index(problem.law)))
+    return _switch_law(laws), data, pos
+
+
 class Evaluator:
     """Host-side view of `_kernel` for one (problem, rows, free) triple: loss,
-    gradient and Jacobian restricted to the free parameters, cached per theta."""
+    gradient and Jacobian restricted to the free parameters, cached per theta.
+    Laws that differ only in chi(nu) share one compiled kernel (`_shared_layout`):
+    `jaxpen.compare` then compiles two (without and with spin decay), not six."""
 
     def __init__(self, problem, rows, free):
-        self.args = (problem.data, jnp.asarray(rows, float))
-        self.static = dict(law=problem.law, G=len(problem.groups), decay=problem.decay)
+        shared = _shared_layout(problem)
+        law, data, self._pos = shared if shared else (problem.law, problem.data, np.arange(len(problem.names)))
+        self._size = 2 * len(problem.groups) + len(data.lo)
+        self.args = (data, jnp.asarray(rows, float))
+        self.static = dict(law=law, G=len(problem.groups), decay=problem.decay)
         self.free = np.asarray(free)
         self.calls = 0
         self._key = None
@@ -226,9 +270,12 @@ class Evaluator:
         key = np.asarray(theta).tobytes()
         if key != self._key:
             self.calls += 1
-            out = _kernel(jnp.asarray(theta), *self.args, **self.static)
+            full = np.zeros(self._size)
+            full[self._pos] = theta
+            out = _kernel(jnp.asarray(full), *self.args, **self.static)
             r, J, J_logd, self.depth, self.status = (np.asarray(a) for a in out)
-            self._key, self.r, self.J, self.J_logd = key, r, J[:, self.free], J_logd[:, self.free]
+            cols = self._pos[self.free]
+            self._key, self.r, self.J, self.J_logd = key, r, J[:, cols], J_logd[:, cols]
         return self
 
     def loss(self, theta):

@@ -152,6 +152,23 @@ def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
     np.testing.assert_allclose(jaxpen.fit(problem.ds, start=far_start(["A", "B"])).values, res.values, rtol=1e-9)
 
 
+def test_laws_sharing_one_kernel_give_the_static_laws_numbers(noisy):
+    """The fit kernel takes the law as data for laws whose parameters are among
+    C, chi_max (one compile for all of them): residuals and Jacobian equal those of
+    the kernel compiled for the law itself."""
+    from jaxpen._objective import _kernel, prepare
+
+    path, _ = noisy
+    problem = prepare(jaxpen.load_csv(path), "saturating")
+    theta = theta_of(problem, [0.4, 0.7, 7.0, 26.0, 0.08, 0.6])
+    ev = Evaluator(problem, np.ones(problem.ds.n), np.ones(len(theta), bool))(theta)
+    assert ev.static["law"] is not problem.law  # the shared law
+    r, J, J_logd, depth, _ = _kernel(jnp.asarray(theta), problem.data, jnp.ones(problem.ds.n), law=problem.law,
+                                     G=2, decay=False)
+    for got, want in ((ev.r, r), (ev.J, J), (ev.J_logd, J_logd), (ev.depth, depth)):
+        np.testing.assert_allclose(got, np.asarray(want), rtol=1e-13, atol=1e-300)
+
+
 def test_bad_columns_are_refused_by_fit_naming_column_and_index():
     cols = columns(["A"])
     cols["h"] = cols["h"].copy()

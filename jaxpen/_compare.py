@@ -79,7 +79,11 @@ def compare(data, *, fix=None, folds=5, seed=0, objective="depths", progress=Fal
             name = law + (" + decay" if decay else "")
             if progress:
                 print(f"  fitting {name} and its {folds} cross-validation folds ...", flush=True)
-            res = _joint(prepare(ds, law, decay, objective), fix=fix)
+            # Start from the nested model's optimum (linear inside the others, each
+            # law inside its decay variant): the same optimum in far fewer steps.
+            inner = fits.get(law if decay else "linear")
+            start = None if inner is None else {p.name: p.value for p in inner.params.values() if p.vary}
+            res = _joint(prepare(ds, law, decay, objective), start=start, fix=fix)
             fits[name] = res
             rows.append({"model": name, "k": res.n_params, "loss": res.loss, "reduced_chi2": res.reduced_chi2,
                          "aic": res.aic, "bic": res.bic, "cv_rmse": _cv_error(res, folds, seed),

@@ -23,7 +23,7 @@ def _table(res):
     lines = [f"  {'parameter':<{w}}{'value':>12}{'stderr':>12}{'rel. err':>10}"]
     for p in res.params.values():
         if not p.vary:
-            tail = f"{'fixed':>12}"
+            tail = f"{'fixed' if p.name in res.fixed else 'not fitted':>13}"
         elif p.stderr is None:
             tail = f"{'undetermined':>13}"
         else:

@@ -36,8 +36,9 @@ _INPUTS = ("d", "rho", "rho_g", "phi", "h", "omega", "g")
 class Param(NamedTuple):
     """One parameter of a fit. value: Kv, Kz0 are dimensionless, spin parameters as
     their law defines them (C, chi_max dimensionless; tau dimensionless). stderr:
-    standard error, None where the parameter was fixed or is not determined.
-    vary: False for a fixed parameter."""
+    standard error, None where the parameter was not fitted or is not determined.
+    vary: False for a parameter not fitted (fixed, or a spin parameter of data
+    without spin)."""
 
     name: str
     value: float
@@ -45,7 +46,7 @@ class Param(NamedTuple):
     vary: bool
 
     def __repr__(self):
-        err = "fixed" if not self.vary else ("undetermined" if self.stderr is None else f"+- {self.stderr:.3g}")
+        err = "not fitted" if not self.vary else ("undetermined" if self.stderr is None else f"+- {self.stderr:.3g}")
         return f"<Param {self.name} = {self.value:.6g} {err}>"
 
 
@@ -110,7 +111,9 @@ class FitResult:
         `warnings` names the combination and those stderr are None.
     Per drop (N,): residuals (weighted), predicted depth [m], predicted_stderr [m].
     Provenance: method ("joint" or "stepwise"), objective ("depths" or "ratios"),
-        spin_law, decay, fixed {name: value}, data (the `Dataset`), warnings,
+        spin_law, decay, fixed {name: value}, vary (P,) whether each parameter was
+        fitted (not fixed, and not a spin parameter of data without spin), data
+        (the `Dataset`), warnings,
         excluded ((row label, reason) of rows a method could not use).
     """
 
@@ -125,6 +128,7 @@ class FitResult:
     covariance: np.ndarray
     correlation: np.ndarray
     fixed: dict
+    vary: tuple
     loss: float
     n_points: int
     n_params: int
@@ -146,8 +150,8 @@ class FitResult:
 
     @property
     def params(self):
-        return {n: Param(n, float(v), _none_if_nan(float(s)), n not in self.fixed)
-                for n, v, s in zip(self.names, self.values, self.stderr)}
+        return {n: Param(n, float(v), _none_if_nan(float(s)), bool(f))
+                for n, v, s, f in zip(self.names, self.values, self.stderr, self.vary)}
 
     @property
     def groups(self):
@@ -285,7 +289,7 @@ class FitResult:
             "method": self.method, "objective": self.objective, "spin_law": self.spin_law, "decay": self.decay,
             "groups": {g: {"Kv": pick(f"Kv[{g}]"), "Kz0": pick(f"Kz0[{g}]")} for g in self.groups},
             "shared": {n: pick(n) for n in self.names[2 * G:]},
-            "fixed": dict(self.fixed),
+            "fixed": dict(self.fixed), "vary": [bool(v) for v in self.vary],
             "parameters": list(self.names),
             "values": self.values.tolist(), "stderr": self.stderr.tolist(),
             "covariance": self.covariance.tolist(), "correlation": self.correlation.tolist(),
@@ -326,7 +330,8 @@ class FitResult:
                 method=d["method"], objective=d["objective"], spin_law=d["spin_law"], decay=bool(d["decay"]),
                 data=Dataset.from_dict(d["data"]), names=tuple(d["parameters"]), values=arr("values"),
                 stderr=arr("stderr"), covariance=arr("covariance"), correlation=arr("correlation"),
-                fixed={k: float(v) for k, v in d["fixed"].items()}, loss=_float(d["loss"]),
+                fixed={k: float(v) for k, v in d["fixed"].items()}, vary=tuple(map(bool, d["vary"])),
+                loss=_float(d["loss"]),
                 n_points=int(d["n_points"]), n_params=int(d["n_params"]), reduced_chi2=_float(d["reduced_chi2"]),
                 aic=_float(d["aic"]), bic=_float(d["bic"]), converged=bool(d["converged"]),
                 identified=bool(d["identified"]),
@@ -387,8 +392,11 @@ def _joint(problem, *, start=None, fix=None, rows=None, lbfgs=True, progress=Fal
     notes = st.pop("warnings")
     if fix:
         notes.insert(0, "fixed (not fitted): " + ", ".join(f"{k} = {v:g}" for k, v in fix.items()))
+    if not problem.spin_free:
+        notes.insert(0, "no drop spins: the spin law's parameters are not fitted")
     res = FitResult(method="joint", objective=problem.objective, spin_law=problem.law.name, decay=problem.decay,
                     data=problem.ds, names=tuple(problem.names), values=natural_values(problem, theta), fixed=fix,
+                    vary=tuple(map(bool, free)),
                     converged=ok, iterations=its, grad_norm=gnorm, warnings=tuple(notes), **st)
     object.__setattr__(res, "_problem_cache", problem)
     return res
@@ -444,7 +452,8 @@ def fit_stepwise(data, *, fix=None, objective="depths"):
     fix = dict(fix or {})
     st = stepwise(problem, fixed=fix)
     res = FitResult(method="stepwise", objective=objective, spin_law="linear", decay=False, data=ds,
-                    names=tuple(problem.names), fixed=fix, warnings=tuple(st.pop("warnings")),
+                    names=tuple(problem.names), fixed=fix, vary=tuple(n not in fix for n in problem.names),
+                    warnings=tuple(st.pop("warnings")),
                     excluded=tuple(st.pop("excluded")), **st)
     object.__setattr__(res, "_problem_cache", problem)
     return res

@@ -23,6 +23,7 @@ import contextlib
 import csv
 import functools
 import importlib.resources
+import io
 import math
 import numbers
 import warnings
@@ -243,22 +244,33 @@ def _label(source, row, v):
 def _read_rows(path):
     """Header and (line number, fields) of each non-blank data row."""
     try:
-        # utf-8-sig: spreadsheet exports often start with a byte-order mark
-        with open(path, newline="", encoding="utf-8-sig") as f:
-            reader = csv.reader(f)
-            try:
-                header = next(reader)
-            except StopIteration:
-                raise DataError(f"{_where(path)}: empty file (no header row)") from None
-            rows, start = [], reader.line_num + 1
-            for fields in reader:
-                if any(s.strip() for s in fields):
-                    rows.append((start, fields))
-                start = reader.line_num + 1  # a quoted field may span lines
+        with open(path, "rb") as f:
+            raw = f.read()
     except OSError as e:
         raise DataError(f"{_where(path)}: cannot read file ({e.strerror or e})") from None
-    except (csv.Error, UnicodeDecodeError) as e:
-        raise DataError(f"{_where(path)}: not a readable CSV file ({e})") from None
+    try:
+        text = raw.decode("utf-8-sig")  # -sig: spreadsheet exports often start with a byte-order mark
+    except UnicodeDecodeError as e:
+        line, line_start = raw.count(b"\n", 0, e.start) + 1, raw.rfind(b"\n", 0, e.start) + 1
+        raise DataError(f"{_where(path, f'line {line}')}: byte {raw[e.start]:#04x} (byte "
+                        f"{e.start - line_start + 1} of the line) is not UTF-8; save the file as UTF-8") from None
+    # strict: a quote that opens a field and is never closed is an error, not a
+    # field that silently swallows every later row
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    start = 1
+    try:
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise DataError(f"{_where(path)}: empty file (no header row)") from None
+        rows, start = [], reader.line_num + 1
+        for fields in reader:
+            if any(s.strip() for s in fields):
+                rows.append((start, fields))
+            start = reader.line_num + 1  # a quoted field may span lines
+    except csv.Error as e:
+        hint = ": a quote opened in this row is never closed" if "end of data" in str(e) else ""
+        raise DataError(f"{_where(path, f'line {start}')}: not readable as CSV ({e}){hint}") from None
     return header, rows
 
 

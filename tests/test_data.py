@@ -92,6 +92,19 @@ def test_wrong_field_count(tmp_path):
     assert "line 3" in msg and "8 fields" in msg
 
 
+def test_unclosed_quote_is_refused_not_swallowing_rows(tmp_path):
+    # without a strict reader the quote would take every later row into one field
+    msg = error(good(tmp_path, rows=[ROW + ",a", ROW + ',"note', ROW + ",b", ROW + ",c"], header=HEADER + ",note"))
+    assert "line 3" in msg and "never closed" in msg
+
+
+def test_non_utf8_byte_names_its_line(tmp_path):
+    p = tmp_path / "latin1.csv"
+    p.write_bytes((HEADER + ",note\n" + ROW + ",ok\n" + ROW + ",caf\xe9\n").encode("latin-1"))
+    msg = error(p)
+    assert "latin1.csv, line 3" in msg and "0xe9" in msg and "not UTF-8" in msg
+
+
 def row_with(col, value, header=HEADER, row=ROW):
     names = header.split(",")
     vals = row.split(",")

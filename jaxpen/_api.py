@@ -58,11 +58,12 @@ class Penetration(NamedTuple):
     status: jnp.ndarray
 
 
-def _one_drop(x, law, method, tol):
-    """One drop: x holds scalars (tau only when the spin decays)."""
-    p = {k: x[k] for k in law.params}
-    raw = scale(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], x["g"])
-    status = jnp.zeros((), jnp.int32)
+def _input_status(x, law):
+    """Status of the inputs of drops x (arrays of one shape, tau only when the spin
+    decays), before any solve: 0, or the code of the first failed input check or of
+    a law without stopping point. Also returns the inputs with bad values replaced
+    by benign ones (so no NaN reaches a gradient), their scaling and Kz(nu)."""
+    status = jnp.zeros(jnp.shape(x["d"]), jnp.int32)
     for key, message, fails in reversed(_INPUT_CHECKS):
         if key not in x:
             continue
@@ -71,8 +72,15 @@ def _one_drop(x, law, method, tol):
     bad_inputs = status > 0
     xs = {k: jnp.where(bad_inputs, _BENIGN[k], x[k]) for k in _BENIGN if k in x}
     s = scale(xs["d"], xs["rho"], xs["rho_g"], xs["phi"], xs["h"], xs["omega"], xs["g"])
-    Kz = kz_of_nu(xs["Kz0"], s.nu, law, p)
-    status = jnp.where(~(Kz > 0) & ~bad_inputs, _CODE[NO_STOP], status)
+    Kz = kz_of_nu(xs["Kz0"], s.nu, law, {k: x[k] for k in law.params})
+    return jnp.where(~(Kz > 0) & ~bad_inputs, _CODE[NO_STOP], status), xs, s, Kz
+
+
+def _one_drop(x, law, method, tol):
+    """One drop: x holds scalars (tau only when the spin decays)."""
+    p = {k: x[k] for k in law.params}
+    raw = scale(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], x["g"])
+    status, xs, s, Kz = _input_status(x, law)
     # Benign values again where the law has no stopping point.
     ok_in = status == 0
     Kz_s, nu_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, jnp.abs(s.nu), 0.0)
@@ -143,7 +151,9 @@ def _raise_or_flag(out, where):
         idx = np.argwhere(s > 0)[0]
         code = int(s[tuple(idx)])
         loc = f" at index {tuple(int(i) for i in idx)}" if s.ndim else ""
-        vals = ", ".join(f"{k}={float(np.asarray(v)[tuple(idx)] if np.ndim(v) else v):.6g}" for k, v in where.items())
+        # values under jax.grad are tracers although the status is concrete: name those only
+        vals = ", ".join(f"{k}={float(np.asarray(v)[tuple(idx)] if np.ndim(v) else v):.6g}" if not _is_traced(v)
+                         else f"{k}=(traced)" for k, v in where.items())
         raise ValueError(
             f"{MESSAGES[code - 1]}{loc}: {vals}"
             + (f" ({int((s > 0).sum())} of {s.size} drops are invalid)" if s.size > 1 else "")
@@ -198,6 +208,14 @@ def penetration(
     flat = {k: a.reshape(-1) for k, a in zip(named, arrays)}
     if flat["d"].shape[0] == 0:
         raise ValueError("penetration: empty batch")
+    if check and any(_is_traced(a) for a in flat.values()):
+        # Guard the inputs too: under jit(grad) only values the backward pass needs
+        # survive, and the solver needs these (a guard on the depth alone is
+        # dropped there, and a bad drop's gradient would silently be 0).
+        status = _input_status(flat, law)[0]
+        first = status[jnp.argmax(status > 0)]
+        flat = {k: eqx.branched_error_if(v, jnp.any(status > 0), jnp.maximum(first - 1, 0), MESSAGES)
+                for k, v in flat.items()}
     out = _evaluate(flat, law, method, Tolerances(float(rtol), float(atol), int(max_steps)))
     out = jax.tree.map(lambda a: a.reshape(shape), out)
     return _raise_or_flag(out, named) if check else out

@@ -56,6 +56,17 @@ def test_bad_input_under_jit_and_vmap_raises(method):
         jax.block_until_ready(g(np.array([1.0, 1000.0])))
 
 
+def test_bad_input_under_grad_raises_naming_the_problem():
+    f = lambda phi: jaxpen.penetration_depth(0.02, 14920.0, 2500.0, phi, 0.1, 5.0, **KW)
+    with pytest.raises(Exception, match=r"phi \(packing fraction\) must be in \(0, 1\)"):
+        jax.grad(f)(1.5)
+    # jit of grad: the depth is not returned, so its guard alone would be dropped
+    # and the gradient silently 0; the inputs are guarded too
+    with pytest.raises(Exception, match=r"phi \(packing fraction\)"):
+        jax.block_until_ready(jax.jit(jax.grad(f))(1.5))
+    assert np.isfinite(jax.jit(jax.grad(f))(0.6))
+
+
 def test_unchecked_status_masks_bad_drops():
     out = jaxpen.penetration(0.02, 14920.0, 2500.0, 0.6, np.array([0.1, -1.0]), 0.0, check=False, **KW)
     assert list(np.asarray(out.status)) == [0, 5] and np.isnan(out.depth[1]) and np.isfinite(out.depth[0])

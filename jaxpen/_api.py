@@ -93,8 +93,10 @@ def _one_drop(x, law, method, tol):
     elif method == "ode":
         if "tau" in x:
             # d nu / dt~ = -tau / v~_i (see decay_model); nu = 0 whenever v~_i = 0.
-            v = jnp.sqrt(2.0 * s.h_tilde)
-            rate = jnp.where(v > 0, xs["tau"] / jnp.where(v > 0, v, 1.0), 0.0)
+            # sqrt of a safe argument: d sqrt/dh is infinite at h = 0, and reverse mode
+            # would multiply that by the zero cotangent of the unused branch (NaN)
+            moving = s.h_tilde > 0
+            rate = jnp.where(moving, xs["tau"] / jnp.sqrt(2.0 * jnp.where(moving, s.h_tilde, 1.0)), 0.0)
             Kz0_s = jnp.where(ok_in, xs["Kz0"], 1.0)
             dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, rate, law, p, tol=tol)
         else:

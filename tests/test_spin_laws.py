@@ -107,3 +107,14 @@ def test_decay_gradients_match_finite_differences():
         fd.append((float(f(*hi, rtol=1e-13, atol=1e-13)) - float(f(*lo, rtol=1e-13, atol=1e-13))) / (2 * step))
     np.testing.assert_allclose(g, fd, rtol=1e-6)
     assert np.all(g[:2] < 0) and g[4] < 0 and g[5] > 0  # drag, torque reduce depth; height adds
+
+
+def test_decay_h_gradient_at_rest_in_both_modes():
+    """Without spin the decay is idle, so at h = 0 the h-derivative with tau is the
+    constant-spin model's analytic limit, in reverse mode too (no 0 * inf)."""
+    f = lambda h, tau: jaxpen.penetration_depth(0.02, 8000.0, 2500.0, 0.6, h, 0.0, Kv=0.4, Kz0=7.0, C=0.05, tau=tau)
+    want = jax.grad(lambda h: jaxpen.penetration_depth(0.02, 8000.0, 2500.0, 0.6, h, 0.0, Kv=0.4, Kz0=7.0,
+                                                       C=0.05))(0.0)
+    assert np.isfinite(want)
+    np.testing.assert_allclose(jax.grad(f)(0.0, 0.5), want, rtol=1e-9)
+    np.testing.assert_allclose(jax.jacfwd(f)(0.0, 0.5), want, rtol=1e-9)

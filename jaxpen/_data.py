@@ -251,9 +251,12 @@ def _read_rows(path):
     try:
         text = raw.decode("utf-8-sig")  # -sig: spreadsheet exports often start with a byte-order mark
     except UnicodeDecodeError as e:
-        line, line_start = raw.count(b"\n", 0, e.start) + 1, raw.rfind(b"\n", 0, e.start) + 1
-        raise DataError(f"{_where(path, f'line {line}')}: byte {raw[e.start]:#04x} (byte "
-                        f"{e.start - line_start + 1} of the line) is not UTF-8; save the file as UTF-8") from None
+        pos = e.start + (3 if raw.startswith(b"\xef\xbb\xbf") else 0)  # -sig counts after the mark
+        head = raw[:pos]
+        line = head.replace(b"\r\n", b"\n").replace(b"\r", b"\n").count(b"\n") + 1  # CR, LF or CRLF ends
+        line_start = max(head.rfind(b"\n"), head.rfind(b"\r")) + 1
+        raise DataError(f"{_where(path, f'line {line}')}: byte {raw[pos]:#04x} (byte "
+                        f"{pos - line_start + 1} of the line) is not UTF-8; save the file as UTF-8") from None
     # strict: a quote that opens a field and is never closed is an error, not a
     # field that silently swallows every later row
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)

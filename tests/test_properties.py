@@ -348,7 +348,7 @@ def _near_smallest_normal():
 
 
 @pytest.mark.xfail(strict=True, reason="jaxpen bug: with spin decay, d depth/dh is NaN for nu = omega d / v_i "
-                   "just above the smallest normal double (about 3e-308 to 1e-307; subnormal and larger "
+                   "just above the smallest normal double (about 2.2e-308 to 1e-307; subnormal and larger "
                    "nu are fine), e.g. d = 0.0625, rho = rho_g = 1000, phi = 0.5, h = 1, Kv = Kz0 = 1, "
                    "C = 0.5, tau = 1, nu = 4e-308")
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
@@ -954,10 +954,7 @@ def test_non_utf8_names_line(csv_dir, f):
     check_non_utf8(csv_dir, f)
 
 
-@pytest.mark.xfail(strict=True, reason="jaxpen bug: where a byte is not UTF-8, the line and byte named count "
-                   "LF line ends only (CR line ends, which load_csv reads and counts in every other "
-                   "message: 'line 1' for a byte in line 5), and with a byte-order mark they are 3 bytes "
-                   "early (utf-8-sig counts after it: another byte, the wrong place, or the line before)")
+# CR line ends and a byte-order mark: the line and byte are counted as the reader counts them
 @settings(max_examples=5, phases=[Phase.explicit, Phase.generate])
 @example(f=_latin1_note("\r"))
 @example(f=_latin1_note("\n", "\ufeff"))

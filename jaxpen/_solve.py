@@ -116,6 +116,9 @@ def _solve_v0(model, v0, p, tol):
     return sol.ys[0, 0], sol.ts[0], ok
 
 
+U0_REST = 1e-8  # u0 = 2 h~ below which d delta / d u0 is its limit at rest (see _depth_jvp)
+
+
 @eqx.filter_custom_jvp
 def _depth(u0, p, *, model, tol):
     return _solve_v0(model, jnp.sqrt(u0), p, tol)
@@ -142,10 +145,13 @@ def _depth_jvp(primals, tangents, *, model, tol):
     # d delta/d u0 = (d delta/d v0) / (2 v0) is 0/0 at u0 = 0 (sphere laid on the
     # surface, so no spin either and Kz is constant). There the limit follows from
     # u(z) = v^2 obeying du/dz = 2 (1 - Kv u - Kz z): d u(delta)/d u0 = exp(-2 Kv
-    # delta), divided by -du/dz at the stop.
+    # delta), divided by -du/dz at the stop. The depth is smooth in u0, so below
+    # U0_REST the limit is closer (error ~ u0) than the quotient, whose solver error
+    # (~1e-12) is divided by 2 v0.
     Kv, Kz = p[0], model.kz_start(p)
     at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (Kz * z - 1.0))
-    j_u0 = jnp.where(u0 > 0, j_v0 / (2.0 * jnp.where(u0 > 0, v0, 1.0)), at_rest)
+    moving = u0 > U0_REST
+    j_u0 = jnp.where(moving, j_v0 / (2.0 * jnp.where(moving, v0, 1.0)), at_rest)
     return out, (j_u0 * du0 + j_p @ dp, jnp.zeros_like(out[1]), None)
 
 

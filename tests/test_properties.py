@@ -314,9 +314,8 @@ def test_h_gradient_at_rest_with_decay(batch, tiny):
     assert np.all(np.isfinite(grad["h"])), grad["h"]
 
 
-@pytest.mark.xfail(strict=True, reason="jaxpen bug: for 0 < h << 1 um the ODE's d depth/dh is wrong, "
-                   "off by ~3e-12 / sqrt(h / m) (3 % at h = 1e-20 m, 1e138 at 1e-300 m), while "
-                   "the value at h = 0 and the closed form's gradient are right")
+# Was a bug: for 0 < h << 1 um the ODE's d depth/dh was off by ~3e-12 / sqrt(h / m)
+# (3 % at h = 1e-20 m); below u0 = 2 h~ = 1e-8 the derivative is now its limit at rest.
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @given(batch=drops("linear", False), tiny=st.lists(real(1e-300, 1e-15), min_size=N // 2, max_size=N // 2))
 def test_h_gradient_is_continuous_at_rest(batch, tiny):

@@ -139,14 +139,20 @@ def _is_traced(a):
     return isinstance(a, jax.core.Tracer)
 
 
+def runtime_guard(status):
+    """A function a -> a that raises at run time (equinox.branched_error_if) with the
+    message of the first nonzero code in `status` (any shape) when there is one."""
+    bad = jnp.ravel(status) > 0
+    first = jnp.ravel(status)[jnp.argmax(bad)]
+    return lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), MESSAGES)
+
+
 def _raise_or_flag(out, where):
     """Raise ValueError for concrete bad inputs; under a transformation, make the
     values raise at run time through equinox.error_if (never a silent NaN)."""
     status = out.status
     if _is_traced(status):
-        bad = status > 0
-        first = jnp.ravel(status)[jnp.argmax(jnp.ravel(bad))]
-        guard = lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), MESSAGES)
+        guard = runtime_guard(status)
         return out._replace(depth=guard(out.depth), depth_tilde=guard(out.depth_tilde), t_stop=guard(out.t_stop))
     s = np.asarray(status)
     if s.any():
@@ -214,10 +220,8 @@ def penetration(
         # Guard the inputs too: under jit(grad) only values the backward pass needs
         # survive, and the solver needs these (a guard on the depth alone is
         # dropped there, and a bad drop's gradient would silently be 0).
-        status = _input_status(flat, law)[0]
-        first = status[jnp.argmax(status > 0)]
-        flat = {k: eqx.branched_error_if(v, jnp.any(status > 0), jnp.maximum(first - 1, 0), MESSAGES)
-                for k, v in flat.items()}
+        guard = runtime_guard(_input_status(flat, law)[0])
+        flat = {k: guard(v) for k, v in flat.items()}
     out = _evaluate(flat, law, method, Tolerances(float(rtol), float(atol), int(max_steps)))
     out = jax.tree.map(lambda a: a.reshape(shape), out)
     return _raise_or_flag(out, named) if check else out

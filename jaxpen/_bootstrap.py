@@ -10,7 +10,6 @@ import numpy as np
 
 from ._api import CHUNK
 from ._objective import _kernel, natural_values, theta_of
-from ._optimize import theta_start
 
 SCHEMES = ("parametric", "bayesian", "cases")
 
@@ -148,8 +147,7 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vma
     t0 = time.monotonic()
     G = len(problem.groups)
     theta_hat = theta_of(problem, result.values)
-    _, free = theta_start(problem, None, result.fixed)
-    args = (jnp.asarray(theta_hat), jnp.asarray(free), problem.data)
+    args = (jnp.asarray(theta_hat), jnp.asarray(result.vary), problem.data)
     static = dict(law=problem.law, G=G, decay=problem.decay, n_iter=n_iter)
     samples = tuple(jnp.asarray(a) for a in samples)
     if vmapped:

@@ -84,6 +84,12 @@ class Problem:
     def weighted(self):
         return self.ds.columns["sigma"] is not None
 
+    def still_heights(self, group):
+        """Number of distinct omega = 0 drop heights of a group: with fewer than two,
+        its Kv and Kz0 are not separable from those drops."""
+        c = self.ds.columns
+        return int(np.unique(c["h"][(self.ds.group == group) & (c["omega"] == 0)]).size)
+
     @property
     def log_ratio_sigma(self):
         """(N,) standard deviation of log(delta / delta0) from the stated relative

@@ -119,7 +119,7 @@ _BAND_PATCH = Patch(facecolor="0.6", alpha=0.35, lw=0, label=r"shaded: model $\p
 
 def _band(grad, fit):
     """One standard error of a model curve from its gradient rows (delta method)."""
-    return delta_method(grad, fit.covariance)
+    return np.asarray(delta_method(grad, fit.covariance))
 
 
 def _omega_for(nu, h, d, g):

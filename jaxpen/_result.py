@@ -14,18 +14,17 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._api import MESSAGES
+from ._api import MESSAGES, runtime_guard
 from ._data import DataError, Dataset, load_csv
 from ._io import atomic_open
 from ._objective import depth_and_jacobian, natural_values, prepare
 from ._optimize import minimize, theta_start
 from ._spin import get_spin_law
-from ._stats import statistics
+from ._stats import delta_method, statistics
 from ._stepwise import stepwise
 
 FORMAT = "jaxpen-fit"  # fit.json "format"; "version" counts changes of its layout
@@ -66,11 +65,7 @@ class Prediction(NamedTuple):
 @partial(jax.jit, static_argnames=("law", "decay", "G"))
 def _predict(values, cov, x, gidx, law, decay, G):
     depth, J, status = depth_and_jacobian(values, x, gidx, law, decay, G)
-    # as _stats.delta_method: a NaN variance marks a parameter the data do not determine
-    undetermined = jnp.isnan(jnp.diag(cov))
-    var = jnp.einsum("...p,pq,...q->...", J, jnp.nan_to_num(cov), J)
-    se = jnp.where(jnp.any((J != 0) & undetermined, axis=-1), jnp.nan, jnp.sqrt(jnp.maximum(var, 0.0)))
-    return depth, se, status
+    return depth, delta_method(J, cov), status
 
 
 def as_dataset(data, *, spin_law="linear", measured=True):
@@ -365,9 +360,7 @@ def _checked(out, ds):
     values raise at run time (traced input)."""
     status = out.status
     if isinstance(status, jax.core.Tracer):
-        bad = status > 0
-        first = jnp.ravel(status)[jnp.argmax(jnp.ravel(bad))]
-        guard = lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), MESSAGES)
+        guard = runtime_guard(status)
         return out._replace(depth=guard(out.depth), stderr=guard(out.stderr))
     s = np.asarray(status)
     if s.any():
@@ -407,10 +400,9 @@ def _check_determined(problem, free, n):
     k = int(free.sum())
     if n >= k:
         return
-    c, G = problem.ds.columns, len(problem.groups)
-    heights = {g: np.unique(c["h"][(problem.ds.group == g) & (c["omega"] == 0)]).size for g in problem.groups}
+    G = len(problem.groups)
     # Kv of the groups with the fewest omega = 0 heights first, then the spin law's
-    order = [f"Kv[{g}]" for g in sorted(problem.groups, key=heights.get)] + problem.names[2 * G:] \
+    order = [f"Kv[{g}]" for g in sorted(problem.groups, key=problem.still_heights)] + problem.names[2 * G:] \
         + [f"Kz0[{g}]" for g in problem.groups]
     suggest = [nm for nm in order if free[problem.names.index(nm)]][:k - n]
     raise ValueError(f"{n} drop(s) for {k} free parameters ({', '.join(nm for nm, f in zip(problem.names, free) if f)})"

@@ -15,12 +15,13 @@ MIX = 0.1  # a parameter whose share of such a direction exceeds this is not det
 
 
 def delta_method(jac, cov):
-    """Standard error of each output from its parameter gradient (rows of jac, (N, P))
-    and the parameter covariance (P, P): sqrt(g_i C g_i^T), shape (N,). A parameter
-    with a NaN variance is not determined: an output that depends on it gets NaN."""
-    undetermined = np.isnan(np.diag(cov))
-    se = np.sqrt(np.maximum(np.einsum("ip,pq,iq->i", jac, np.nan_to_num(cov), jac), 0.0))
-    return np.where(np.any((jac != 0) & undetermined, axis=-1), np.nan, se)
+    """Standard error of each output from its parameter gradient (rows of jac,
+    (..., P)) and the parameter covariance (P, P): sqrt(g C g^T), shape (...). A
+    parameter with a NaN variance is not determined: an output that depends on it
+    gets NaN. jax.numpy, so the same code serves on the host and under jit."""
+    undetermined = jnp.isnan(jnp.diag(cov))
+    var = jnp.einsum("...p,pq,...q->...", jac, jnp.nan_to_num(cov), jac)
+    return jnp.where(jnp.any((jac != 0) & undetermined, axis=-1), jnp.nan, jnp.sqrt(jnp.maximum(var, 0.0)))
 
 
 def information(loss, n, k, weighted):
@@ -48,13 +49,10 @@ def _null_space(J):
 
 def _heights_note(problem, names):
     """Why a group's Kv and Kz0 are not separable: its omega = 0 drop heights."""
-    c = problem.ds.columns
     notes = []
     for g in problem.groups:
-        if f"Kv[{g}]" in names and f"Kz0[{g}]" in names:
-            h = c["h"][(problem.ds.group == g) & (c["omega"] == 0)]
-            if np.unique(h).size <= 1:
-                notes.append(f"group {g} has {'no' if h.size == 0 else 'only one'} omega = 0 drop height")
+        if f"Kv[{g}]" in names and f"Kz0[{g}]" in names and (m := problem.still_heights(g)) <= 1:
+            notes.append(f"group {g} has {'no' if m == 0 else 'only one'} omega = 0 drop height")
     return f" ({'; '.join(notes)})" if notes else ""
 
 
@@ -101,7 +99,7 @@ def statistics(problem, ev, theta):
                      "and so AIC and BIC, are undefined")
     return dict(covariance=cov, stderr=se, correlation=corr, loss=rss, n_points=n, n_params=k,
                 reduced_chi2=rss / (n - k) if n > k else math.nan, residuals=e.r, predicted=e.depth,
-                predicted_stderr=e.depth * delta_method(e.J_logd, cov_t), identified=not undetermined.any(),
+                predicted_stderr=e.depth * np.asarray(delta_method(e.J_logd, cov_t)), identified=not undetermined.any(),
                 warnings=notes + bound_notes(problem, theta, free), **info)
 
 

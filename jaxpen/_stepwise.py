@@ -14,11 +14,11 @@ from ._stats import information, statistics
 
 @jax.jit
 def _chi_for_depth(target, Kv, Kz0, x):
-    """chi such that the ODE depth with Kz = Kz0 (1 - chi) equals target [m] (N,),
-    by bisection on log(Kz / Kz0) in [-14, 7] (depth falls monotonically with Kz).
-    Also returns whether the root lies inside the bracket."""
+    """chi such that the depth with Kz = Kz0 (1 - chi) equals target [m] (N,), by
+    bisection on log(Kz / Kz0) in [-14, 7] (depth falls monotonically with Kz), on
+    the closed-form depth. Also returns whether the root lies inside the bracket."""
 
-    # The closed form: the ODE's model to ~1e-11, and only a search needs it here.
+    # The closed form is the ODE's model to ~1e-11, and only a search needs it here.
     def depth(logk):
         return penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], 0.0, g=x["g"], Kv=Kv,
                            Kz0=Kz0 * jnp.exp(logk), C=0.0, method="exact", check=False).depth
@@ -37,7 +37,7 @@ def _chi_for_depth(target, Kv, Kz0, x):
 def stepwise(problem, *, fixed=None, progress=False):
     """The paper's procedure, for the linear law: (1) Kv, Kz0 per group on the
     omega = 0 drops; (2) chi for each spinning drop with an omega = 0 reference by a
-    root solve of the ODE depth, at the measured ratio times the model's reference;
+    root solve of the depth, at the measured ratio times the model's reference;
     (3) C by least squares of chi = C nu through the origin. Its loss is evaluated
     on the problem's objective, so it compares with the joint fit's.
     Returns the `FitResult` fields as a dict."""
@@ -87,7 +87,8 @@ def stepwise(problem, *, fixed=None, progress=False):
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     return dict(values=values, stderr=se, covariance=cov, correlation=corr, loss=loss, n_points=n, n_params=k,
-                converged=ok, identified=st1["identified"] and rows.size > 1, iterations=its, grad_norm=gnorm, reduced_chi2=loss / max(n - k, 1), residuals=r,
-                predicted=predicted, predicted_stderr=np.full(n, np.nan), warnings=notes, excluded=excluded,
+                converged=ok, identified=st1["identified"] and rows.size > 1, iterations=its, grad_norm=gnorm,
+                reduced_chi2=loss / max(n - k, 1), residuals=r, predicted=predicted,
+                predicted_stderr=np.full(n, np.nan), warnings=notes, excluded=excluded,
                 extra={"nu": nu, "chi": chi, "chi_group": gidx[rows]},
                 **information(loss, n, k, problem.weighted))

@@ -21,6 +21,7 @@ from ._bootstrap import Bootstrap  # noqa: E402
 from ._compare import Comparison, compare  # noqa: E402
 from ._objective import OBJECTIVES  # noqa: E402
 from ._result import FitResult, Param, Prediction, fit, fit_stepwise  # noqa: E402
+from ._plan import Plan, plan, predicted_stderr  # noqa: E402
 
 __all__ = [
     "MESSAGES", "Penetration", "penetration", "penetration_depth",
@@ -30,5 +31,5 @@ __all__ = [
     "SPIN_LAWS", "SpinLaw", "get_spin_law", "kz_of_nu",
     "DataError", "Dataset", "UnitWarning", "EXAMPLE_FIXED", "example_path", "load_csv", "load_example",
     "fit", "fit_stepwise", "FitResult", "Param", "Prediction", "Bootstrap", "OBJECTIVES",
-    "compare", "Comparison",
+    "compare", "Comparison", "plan", "Plan", "predicted_stderr",
 ]

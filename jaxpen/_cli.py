@@ -1,4 +1,4 @@
-"""Command line: `jaxpen fit`, `jaxpen compare`, `jaxpen predict`, `jaxpen design`."""
+"""Command line: `jaxpen fit`, `jaxpen compare`, `jaxpen predict`, `jaxpen design`, `jaxpen plan`."""
 
 import argparse
 import os
@@ -126,6 +126,74 @@ def _predict_csv(a):
     print(f"predicted {ds.n} drops with {a.params} ({res.spin_law} spin law); wrote {target}")
 
 
+def _pairs(flag, text, names):
+    """'a,b' -> tuple of floats, with the flag named in the error."""
+    parts = [t.strip() for t in str(text).split(",")]
+    try:
+        vals = tuple(float(t) for t in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != len(names):
+        raise ValueError(f"{flag} expects {','.join(names)} (numbers, SI units), got {text!r}")
+    return vals
+
+
+def _plan(a):
+    import jaxpen
+
+    if (a.params is None) == (a.values is None):
+        raise ValueError("plan needs --params fit.json (from `jaxpen fit`) or --values 'Kv=..,Kz0=..,C=..' "
+                         "with --noise")
+    if a.params is not None:
+        knowledge = jaxpen.FitResult.from_json(a.params)
+    else:
+        knowledge = {}
+        for item in a.values.split(","):
+            name, sep, value = item.partition("=")
+            try:
+                knowledge[name.strip()] = float(value)
+            except ValueError:
+                raise ValueError(f"--values expects NAME=VALUE,..., e.g. 'Kv=0.39,Kz0=7.2,C=0.08', got {item!r}") \
+                    from None
+    spheres = [_pairs("--sphere", s, ("d", "rho")) for s in a.sphere]
+    p = jaxpen.plan(knowledge, a.n, spheres=spheres, h=_pairs("--h-range", a.h_range, ("min", "max")),
+                    omega=_pairs("--omega-range", a.omega_range, ("min", "max")),
+                    bed=_pairs("--bed", a.bed, ("rho_g", "phi")) if a.bed else None, criterion=a.criterion,
+                    against=a.against, noise=a.noise, group=a.group, spin_law=a.spin_law, keep=a.keep,
+                    chi_margin=a.chi_margin, grid=_pairs("--grid", a.grid, ("heights", "spins")), g=a.g)
+    written = p.save(a.out, figure=not a.no_figures)
+    print(p)
+    print("\nwrote " + ", ".join(map(str, written)) + "; add a delta column of measured depths [m] to plan.csv "
+          "and fit it")
+
+
+def _add_plan_parser(sub):
+    pl = sub.add_parser("plan", help="choose the next drops by the model's Fisher information",
+                        description="Plan n drops within the apparatus limits that shrink the parameters' errors "
+                                    "(D, A, one parameter) or tell two spin laws apart. SI units.")
+    pl.add_argument("--n", type=int, required=True, help="number of drops to plan")
+    pl.add_argument("--params", help="fit.json from `jaxpen fit`: build on that fit and its data")
+    pl.add_argument("--values", help="parameter values instead, e.g. 'Kv=0.39,Kz0=7.2,C=0.08' (needs --noise)")
+    pl.add_argument("--noise", type=float, help="relative noise of a measured depth (default: the fit's)")
+    pl.add_argument("--sphere", action="append", required=True, metavar="D,RHO",
+                    help="an available sphere: diameter m, density kg/m^3 (repeatable)")
+    pl.add_argument("--bed", metavar="RHO_G,PHI", help="grain density kg/m^3, packing fraction (default: the fit's)")
+    pl.add_argument("--h-range", required=True, metavar="MIN,MAX", help="drop heights, m")
+    pl.add_argument("--omega-range", default="0,0", metavar="MIN,MAX", help="spins, rad/s (default 0,0)")
+    pl.add_argument("--criterion", default="D",
+                    help="D (default), A, a parameter name such as C, or discriminate (with --against)")
+    pl.add_argument("--against", help="the rival spin law for --criterion discriminate")
+    pl.add_argument("--keep", type=float, default=2.0,
+                    help="one-parameter criterion: others' stderr within KEEP x their D-optimal value (default 2)")
+    pl.add_argument("--chi-margin", type=float, default=0.9, help="valid drops have |chi(nu)| <= this (default 0.9)")
+    pl.add_argument("--grid", default="16,11", metavar="NH,NW", help="candidate heights, spins per sphere")
+    pl.add_argument("--group", help="the fit's group (bed) to plan for")
+    pl.add_argument("--spin-law", default="linear", help="spin law of --values (default linear)")
+    pl.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+    pl.add_argument("--out", default="plan", help="output folder (default: plan)")
+    pl.add_argument("--no-figures", action="store_true", help="skip plan.png")
+
+
 def main(argv=None):
     from ._design import add_design_parser, design_main
 
@@ -156,6 +224,7 @@ def main(argv=None):
                        help="depths (default): one log-depth residual per drop, the exact likelihood; ratios: "
                             "spinning drops as delta/delta0 ratios treated as independent (the paper's framing)")
     add_design_parser(sub)
+    _add_plan_parser(sub)
     pr = sub.add_parser("predict", help="depth of one drop given by flags (SI units), or of every row of a CSV")
     pr.add_argument("csv", nargs="?", help="CSV of drops to predict (needs --params)")
     pr.add_argument("--params", help="fit.json from `jaxpen fit`")
@@ -187,6 +256,8 @@ def main(argv=None):
             _compare(a)
         elif a.cmd == "design":
             return design_main(a)
+        elif a.cmd == "plan":
+            _plan(a)
         elif a.csv is not None:
             _predict_csv(a)
         else:

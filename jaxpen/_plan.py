@@ -1,0 +1,543 @@
+"""Experiment planning: the drops to run next, chosen by the Fisher information of
+the model's depths.
+
+A drop x measured with relative depth noise s (log delta ~ Normal(log delta(x; p), s^2))
+adds u u^T to the information matrix F of the parameters, with
+u = d log delta(x) / d log p / s: one forward-mode row of the ODE's Jacobian.
+Parameters are counted relatively (d log p), so every criterion is free of units:
+
+    "D"             maximise log det F (the volume of the joint confidence region);
+    "A"             minimise trace F^-1 (the sum of the squared relative errors);
+    a name, "C"     minimise that parameter's variance while every other parameter's
+                    stderr stays within `keep` times its stderr under the D-optimal
+                    plan of the same size;
+    "discriminate"  maximise the noise-weighted squared difference between the law's
+                    log depths and the best fit of the law `against` to them
+                    (T-optimality, Atkinson & Fedorov 1975). That sum is the expected
+                    likelihood-ratio statistic, so the expected AIC difference is
+                    about it minus 2 x (the difference in parameter counts).
+
+The drops are picked from a grid of candidates (every sphere x log-spaced heights x
+evenly spaced spins, within the limits): greedily, one at a time, then (for the
+information criteria) by Fedorov exchange passes that swap a chosen drop for a
+better candidate until no swap helps. Repeats of a drop are allowed. A candidate is
+valid when |chi(nu)| <= chi_margin and the ODE found its stop; only valid drops are
+chosen. Information from existing data (a `FitResult`) enters F as the exact
+depth likelihood of those drops at the fitted values, with the fit's noise scale.
+"""
+
+import math
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._api import penetration
+from ._data import Dataset
+from ._design import _bucket
+from ._io import atomic_open, write_text
+from ._objective import depth_and_jacobian, prepare
+from ._optimize import minimize, ranges, theta_start
+from ._spin import get_spin_law
+from ._stats import MIX, _null_space
+
+CRITERIA = ("D", "A", "discriminate")  # or the name of one parameter
+_RIDGE = 1e-6  # added to F (in relative units, u ~ 1/s ~ 50) while the design cannot yet determine every parameter
+_MAX_PASSES = 30
+COLUMNS = ("group", "d", "rho", "rho_g", "phi", "h", "omega", "g")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The result of `jaxpen.plan`: the drops to run and what they will teach.
+
+    drops: columns (n,) "group", "d" [m], "rho" [kg/m^3], "rho_g" [kg/m^3],
+        "phi" [1], "h" [m], "omega" [rad/s], "g" [m/s^2], the model's depth
+        "delta_pred" [m], "nu" [1] and "chi" [1]; a repeated drop is repeated.
+    names, values: the parameters planned for and their assumed values (P,).
+    stderr_before, stderr_after: (P,) predicted standard errors [natural units]
+        from the existing data alone (NaN without existing data, or where
+        undetermined) and with the planned drops added.
+    noise: relative depth noise s assumed for a new drop.
+    discrimination: for criterion "discriminate", the expected likelihood-ratio
+        statistic between `spin_law` (true) and `against` on existing + planned
+        drops; NaN otherwise.
+    limits: the apparatus limits given; n_candidates, n_valid: the grid's size and
+        how many of its drops are valid; candidates: columns of the valid ones.
+    """
+
+    criterion: str
+    against: object
+    spin_law: str
+    decay: bool
+    group: str
+    names: tuple
+    values: np.ndarray
+    noise: float
+    drops: dict
+    stderr_before: np.ndarray
+    stderr_after: np.ndarray
+    discrimination: float
+    existing: object
+    limits: dict
+    n_candidates: int
+    n_valid: int
+    candidates: dict
+
+    @property
+    def n(self):
+        return int(self.drops["h"].shape[0])
+
+    @property
+    def columns(self):
+        """The planned drops as data-format columns (without delta): add a "delta"
+        column of measured depths [m] and pass them to `jaxpen.fit`."""
+        return {k: self.drops[k] for k in COLUMNS}
+
+    def to_csv(self, path):
+        """Write the drops in the data format without delta (plus the model's depth
+        delta_pred [m] and nu as information); fill in a delta column and fit it."""
+        cols = list(COLUMNS) + ["delta_pred", "nu", "source"]
+        lines = [",".join(cols)]
+        for i in range(self.n):
+            row = [self.drops["group"][i]] + [f"{float(self.drops[k][i]):.10g}" for k in cols[1:-1]] + ["plan"]
+            lines.append(",".join(row))
+        write_text(path, "\n".join(lines) + "\n")
+
+    def report(self):
+        """The readable plan (a str)."""
+        crit = {"D": "D-optimal (max log det F)", "A": "A-optimal (min sum of squared relative errors)",
+                "discriminate": f"discriminate {self.spin_law} from {self.against}"}.get(
+            self.criterion, f"min variance of {self.criterion} (others within {self.limits.get('keep')}x D-optimal)")
+        out = [f"jaxpen plan: {self.n} drops in group {self.group!r}, criterion {crit}",
+               f"spin law {self.spin_law}{' with spin decay' if self.decay else ''}; relative noise of a new "
+               f"depth {100 * self.noise:.3g} %; {self.n_valid} of {self.n_candidates} candidates valid", ""]
+        out.append(f"{'parameter':<14}{'value':>12}{'stderr now':>14}{'stderr after':>14}{'ratio':>8}")
+        for nm, v, b, a in zip(self.names, self.values, self.stderr_before, self.stderr_after):
+            r = a / b if np.isfinite(a) and np.isfinite(b) and b > 0 else math.nan
+            out.append(f"{nm:<14}{v:>12.5g}{_num(b):>14}{_num(a):>14}{_num(r, '.3f'):>8}")
+        if self.criterion == "discriminate":
+            out.append(f"\nexpected likelihood-ratio statistic {self.spin_law} vs {self.against}: "
+                       f"{self.discrimination:.4g}")
+        out += ["", f"{'d [mm]':>8}{'rho':>8}{'h [mm]':>10}{'omega':>9}{'nu':>8}{'chi':>8}{'delta [mm]':>12}{'n':>4}"]
+        keys = [tuple(float(self.drops[k][i]) for k in ("d", "rho", "h", "omega")) for i in range(self.n)]
+        for k in sorted(set(keys)):
+            i = keys.index(k)
+            out.append(f"{1e3 * k[0]:>8.4g}{k[1]:>8.5g}{1e3 * k[2]:>10.4g}{k[3]:>9.4g}{self.drops['nu'][i]:>8.3g}"
+                       f"{self.drops['chi'][i]:>8.3g}{1e3 * self.drops['delta_pred'][i]:>12.4g}{keys.count(k):>4}")
+        return "\n".join(out)
+
+    def __str__(self):
+        return self.report()
+
+    def figure(self):
+        """The chosen drops in the (H~0, nu) plane over the data already taken
+        (a matplotlib `Figure`, made without pyplot)."""
+        from ._plots import _STYLE, _color, _figure, _marker
+
+        import matplotlib
+
+        with matplotlib.rc_context(_STYLE):
+            fig, ax = _figure(figsize=(5.2, 3.8))
+            values = dict(zip(self.names, self.values))
+            if self.existing is not None:
+                c = self.existing.columns
+                Kv = np.array([values.get(f"Kv[{g}]", math.nan) for g in self.existing.group])
+                Kz0 = np.array([values.get(f"Kz0[{g}]", math.nan) for g in self.existing.group])
+                H0, nu = _H0_nu(c, Kv, Kz0)
+                ax.scatter(H0, nu, s=10, c="0.6", marker="x", lw=0.8, label=f"existing data ({self.existing.n})")
+            dr, cand = self.drops, self.candidates
+            H0, nu = _H0_nu(cand, values[f"Kv[{self.group}]"], values[f"Kz0[{self.group}]"])
+            ax.scatter(H0, nu, s=3, c="0.85", marker=".", lw=0, label=f"valid candidates ({H0.size})", zorder=1)
+            H0, nu = _H0_nu(dr, values[f"Kv[{self.group}]"], values[f"Kz0[{self.group}]"])
+            spheres = sorted(set(zip(dr["d"].tolist(), dr["rho"].tolist())))
+            for i, (d, rho) in enumerate(spheres):
+                sel = (dr["d"] == d) & (dr["rho"] == rho)
+                pts = sorted(set(zip(H0[sel].tolist(), nu[sel].tolist())))
+                count = np.array([sum(1 for p in zip(H0[sel], nu[sel]) if p == q) for q in pts])
+                P = np.array(pts)
+                ax.scatter(P[:, 0], P[:, 1], s=18 + 14 * (count - 1), color=_color(i), marker=_marker(i),
+                           edgecolor="k", lw=0.5, zorder=3,
+                           label=f"planned, d = {1e3 * d:.3g} mm, rho = {rho:.0f} kg/m$^3$ ({int(sel.sum())})")
+                for (x, y), k in zip(pts, count):
+                    if k > 1:
+                        ax.annotate(f"x{k}", (x, y), xytext=(4, 3), textcoords="offset points", fontsize=7)
+            ax.set_xscale("log")
+            ax.set_xlabel(r"$\tilde H_0 = \tilde h + \tilde\delta_0$")
+            ax.set_ylabel(r"$\nu = \omega d / v_i$")
+            ax.set_title(f"{self.n} planned drops, criterion {self.criterion}")
+            ax.legend(loc="best")
+        return fig
+
+    def save(self, outdir, *, dpi=200, figure=True):
+        """Write plan.csv, plan.txt and (figure=True) plan.png into outdir; returns the paths."""
+        from pathlib import Path
+
+        out = Path(outdir)
+        out.mkdir(parents=True, exist_ok=True)
+        self.to_csv(out / "plan.csv")
+        write_text(out / "plan.txt", self.report() + "\n")
+        paths = [out / "plan.csv", out / "plan.txt"]
+        if figure:
+            with atomic_open(out / "plan.png", "wb") as f:
+                self.figure().savefig(f, format="png", dpi=dpi)
+            paths.append(out / "plan.png")
+        return paths
+
+
+def _num(x, fmt=".4g"):
+    return format(x, fmt) if np.isfinite(x) else "-"
+
+
+def _H0_nu(c, Kv, Kz0):
+    """(H~0, nu) of drops given by columns c: H~0 = (h + delta0) / L with the
+    closed-form delta0 (omega = 0, the ODE's model to ~1e-11)."""
+    h = np.asarray(c["h"], float)
+    out = penetration(c["d"], c["rho"], c["rho_g"], c["phi"], h, 0.0 * h, g=c["g"], Kv=Kv, Kz0=Kz0,
+                      spin_law="linear", C=0.0, method="exact", check=False)
+    v_i = np.sqrt(2 * np.asarray(c["g"], float) * np.where(h > 0, h, 1.0))
+    nu = np.where(h > 0, np.abs(np.asarray(c["omega"], float)) * np.asarray(c["d"], float) / v_i, 0.0)
+    return (h + np.asarray(out.depth)) / np.asarray(out.L), nu
+
+
+# ---- inputs ---------------------------------------------------------------------
+
+def _range(name, r, *, positive):
+    try:
+        lo, hi = (float(v) for v in r)
+    except (TypeError, ValueError):
+        raise ValueError(f"plan: {name} must be a (min, max) pair of numbers, got {r!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"plan: {name} = ({lo:g}, {hi:g}) must be finite")
+    if lo > hi:
+        raise ValueError(f"plan: {name} = ({lo:g}, {hi:g}) is an empty range (min > max)")
+    if positive and lo <= 0:
+        raise ValueError(f"plan: {name} = ({lo:g}, {hi:g}) must be > 0")
+    if not positive and lo < 0:
+        raise ValueError(f"plan: {name} = ({lo:g}, {hi:g}) must be >= 0 (the sense of rotation does not matter)")
+    return lo, hi
+
+
+def _knowledge(knowledge, *, spin_law, noise, group):
+    """(names, values, free mask, law, decay, group, existing Dataset or None,
+    existing per-drop log-depth sd or None, noise of a new drop)."""
+    from ._result import FitResult
+
+    if isinstance(knowledge, FitResult):
+        res = knowledge
+        groups = res.groups
+        if group is None:
+            if len(groups) > 1:
+                raise ValueError(f"plan: the fit has groups {groups}; say which bed to plan for with group=")
+            group = groups[0]
+        if group not in groups:
+            raise ValueError(f"plan: group {group!r} is not in the fit (groups {groups})")
+        rc2 = res.reduced_chi2
+        if not (np.isfinite(rc2) and rc2 > 0):
+            raise ValueError("plan: the fit has no residual degree of freedom, so no noise scale; pass noise=")
+        problem = res._problem
+        sd_old = problem.rel * math.sqrt(rc2)  # a drop's log-depth sd as the fit's stderr assume it
+        if noise is None:
+            noise = float(np.median(problem.rel)) * math.sqrt(rc2)
+        free = np.array([n not in res.fixed for n in res.names])
+        return (list(res.names), np.asarray(res.values, float), free, get_spin_law(res.spin_law), res.decay,
+                group, res.data, sd_old, float(noise))
+    if not callable(getattr(knowledge, "keys", None)):
+        raise TypeError(f"plan: knowledge must be a FitResult or a mapping of parameter values, "
+                        f"got {type(knowledge).__name__}")
+    law = get_spin_law(spin_law)
+    group = "plan" if group is None else str(group)
+    decay = "tau" in knowledge
+    names = [f"Kv[{group}]", f"Kz0[{group}]", *law.params] + (["tau"] if decay else [])
+    given = {(f"{k}[{group}]" if k in ("Kv", "Kz0") else k): v for k, v in knowledge.items()}
+    if set(given) != set(names):
+        raise ValueError(f"plan: the {law.name} law needs values of {['Kv', 'Kz0', *law.params]} (and tau for "
+                         f"spin decay); got {sorted(knowledge)}")
+    values = np.array([float(given[n]) for n in names])
+    for n, v in zip(names, values):
+        if not math.isfinite(v) or (v <= 0 and n.split("[")[0] in ("Kv", "Kz0")) or v < 0:
+            raise ValueError(f"plan: {n} = {v:g} is not a valid value (Kv, Kz0 > 0; spin parameters >= 0)")
+    if noise is None:
+        raise ValueError("plan: give noise=, the relative noise of a measured depth (e.g. 0.02), when planning "
+                         "from parameter values rather than a fit")
+    return names, values, np.ones(len(names), bool), law, decay, group, None, None, float(noise)
+
+
+def _candidates(spheres, bed, h, omega, grid, g, group):
+    """Columns of the candidate grid: sphere x log-spaced h x evenly spaced omega."""
+    n_h, n_w = grid
+    hs = np.geomspace(*h, n_h) if h[1] > h[0] else np.array([h[0]])
+    ws = np.linspace(*omega, n_w) if omega[1] > omega[0] else np.array([omega[0]])
+    rows = [(d, rho, hh, w) for d, rho in spheres for hh in hs for w in ws]
+    a = np.array(rows, float)
+    m = a.shape[0]
+    return {"group": np.array([group] * m, dtype=object), "d": a[:, 0], "rho": a[:, 1],
+            "rho_g": np.full(m, bed[0]), "phi": np.full(m, bed[1]), "h": a[:, 2], "omega": a[:, 3],
+            "g": np.full(m, float(g))}
+
+
+def _spheres(spheres):
+    try:
+        out = [(float(d), float(rho)) for d, rho in spheres]
+    except (TypeError, ValueError):
+        raise ValueError(f"plan: spheres must be (d [m], rho [kg/m^3]) pairs, got {spheres!r}") from None
+    if not out:
+        raise ValueError("plan: spheres is empty; give at least one (d [m], rho [kg/m^3]) pair")
+    for d, rho in out:
+        if not (d > 0 and rho > 0 and math.isfinite(d) and math.isfinite(rho)):
+            raise ValueError(f"plan: sphere (d = {d:g} m, rho = {rho:g} kg/m^3) must have d > 0 and rho > 0")
+    return out
+
+
+def _bed(bed, existing, group):
+    if bed is None:
+        if existing is None:
+            raise ValueError("plan: give bed=(rho_g [kg/m^3], phi) of the granular bed")
+        c = existing.columns
+        sel = existing.group == group
+        beds = sorted(set(zip(c["rho_g"][sel].tolist(), c["phi"][sel].tolist())))
+        if len(beds) != 1:
+            raise ValueError(f"plan: group {group!r} has {len(beds)} beds (rho_g, phi) {beds}; give bed=")
+        return beds[0]
+    try:
+        rho_g, phi = (float(v) for v in bed)
+    except (TypeError, ValueError):
+        raise ValueError(f"plan: bed must be (rho_g [kg/m^3], phi), got {bed!r}") from None
+    if not (rho_g > 0 and 0 < phi < 1 and math.isfinite(rho_g)):
+        raise ValueError(f"plan: bed (rho_g = {rho_g:g}, phi = {phi:g}) needs rho_g > 0 and 0 < phi < 1")
+    return rho_g, phi
+
+
+# ---- the information ----------------------------------------------------------------
+
+def _model_rows(names, values, law, decay, cols, gidx, G):
+    """Depth [m] (N,), d log depth / d p (N, P) in `names` order, and status (N,)
+    from one ODE call, padded to a bucket size so similar sizes share a compile."""
+    n = cols["h"].shape[0]
+    pad = _bucket(n) - n
+    x = {k: jnp.asarray(np.concatenate([np.asarray(cols[k], float), np.repeat(np.asarray(cols[k], float)[:1], pad)]))
+         for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    gi = jnp.asarray(np.concatenate([gidx, np.repeat(gidx[:1], pad)]))
+    d, J, status = (np.asarray(a)[:n] for a in depth_and_jacobian(jnp.asarray(values), x, gi, law, decay, G))
+    return d, J / d[:, None], status
+
+
+def _information(names, values, free, law, decay, group, existing, sd_old, new, noise):
+    """One ODE call for the existing rows and the new drops `new` (columns).
+    Returns (columns of both, depth [m] of both, information F0 (P, P) of the
+    existing rows, rows U (M, P) of the new drops (u u^T each), status-valid mask
+    of the new drops (M,), parameter scale (P,)); in relative units d log p."""
+    groups = sorted(set(existing.group.tolist())) if existing is not None else [group]
+    n_old = existing.n if existing is not None else 0
+    old = {k: (existing.group if k == "group" else existing.columns[k]) for k in COLUMNS} if n_old else None
+    cols = {k: np.concatenate([old[k], new[k]]) if n_old else np.asarray(new[k]) for k in COLUMNS}
+    gidx = np.array([groups.index(x) for x in cols["group"]])
+    depth, Jl, status = _model_rows(names, values, law, decay, cols, gidx, len(groups))
+    valid = (status[n_old:] == 0) & np.isfinite(depth[n_old:]) & np.all(np.isfinite(Jl[n_old:]), axis=1)
+    scale = np.where(values != 0, np.abs(values), 1.0)[free]
+    Jr = np.where(np.isfinite(Jl), Jl, 0.0)[:, free] * scale
+    R = Jr[:n_old] / sd_old[:, None] if n_old else np.zeros((0, int(free.sum())))
+    return cols, depth, R.T @ R, Jr[n_old:] / noise, valid, scale
+
+
+def _covariance(F):
+    """Covariance (P, P) from information F in relative units, NaN in the rows and
+    columns of parameters in a null direction (as the fit's statistics decide)."""
+    w, V = np.linalg.eigh(0.5 * (F + F.T))
+    root = np.sqrt(np.clip(w, 0, None))[:, None] * V.T  # root^T root = F
+    factor, null = _null_space(root)
+    cov = factor @ factor.T
+    bad = np.any(np.abs(null) > MIX, axis=0)
+    cov[bad] = np.nan
+    cov[:, bad] = np.nan
+    return cov
+
+
+def _update(Ainv, U):
+    """For every row u of U (M, P): diag (A + u u^T)^-1 (M, P) and log det ratio (M,)."""
+    V = U @ Ainv
+    q = np.einsum("mp,mp->m", V, U)
+    return np.diag(Ainv)[None, :] - V**2 / (1.0 + q)[:, None], np.log1p(q)
+
+
+def _scores(kind, Ainv, U, limit):
+    """Score (lower is better) of adding each candidate to the information A."""
+    diag, logq = _update(Ainv, U)
+    if kind == "D":
+        return -logq
+    if kind == "A":
+        return diag.sum(axis=1)
+    return np.where(np.any(diag > limit, axis=1), np.inf, diag[:, kind])
+
+
+def _select(kind, F0, U, n, start=None, limit=None):
+    """Indices (n,) into U's rows: greedy (unless `start`), then exchange passes."""
+    ridge = _RIDGE * np.eye(F0.shape[0])
+    F = F0.copy()
+    design = list(start) if start is not None else []
+    if start is None:
+        for _ in range(n):
+            j = int(np.argmin(_scores(kind, np.linalg.inv(F + ridge), U, limit)))
+            design.append(j)
+            F += np.outer(U[j], U[j])
+    else:
+        F += U[design].T @ U[design]
+    for _ in range(_MAX_PASSES):
+        swapped = False
+        for i in range(n):
+            Fm = F - np.outer(U[design[i]], U[design[i]])
+            s = _scores(kind, np.linalg.inv(Fm + ridge), U, limit)
+            j = int(np.argmin(s))
+            if s[j] < s[design[i]] - 1e-10 * abs(s[design[i]]):
+                design[i], F, swapped = j, Fm + np.outer(U[j], U[j]), True
+        if not swapped:
+            break
+    return design
+
+
+def _discriminate(truth, fixed, against, decay, cols, log_true, var, n_old, n):
+    """Sequential T-optimal design (Atkinson & Fedorov): fit the law `against` to
+    the true law's log depths on the existing and chosen drops, add the candidate
+    where the two differ most per noise variance, repeat. cols: existing rows
+    (n_old) then candidates. Returns (indices into the candidates, the expected
+    likelihood-ratio statistic of the final design)."""
+    ds = Dataset.from_columns({**{k: cols[k] for k in COLUMNS}, "delta": np.exp(log_true)}, name="plan candidates")
+    problem = prepare(ds, against, decay, "depths")
+    allowed = ranges(problem)
+    start = {}
+    for nm in problem.names:
+        if nm in truth and nm not in fixed:
+            lo, hi = allowed[nm]
+            v = truth[nm]
+            start[nm] = v if lo < v < hi else (0.5 * (lo + hi) if math.isfinite(hi) else lo + 1.0)
+    theta, free = theta_start(problem, start, {k: v for k, v in fixed.items() if k in problem.names})
+    rows = np.concatenate([1.0 / var[:n_old], np.zeros(ds.n - n_old)])
+    design = []
+    for _ in range(n):
+        theta, _, _, _, ev = minimize(problem, theta, rows, free, lbfgs=False)
+        gap = (np.log(ev.depth) - log_true)[n_old:] ** 2 / var[n_old:]
+        j = int(np.argmax(gap))
+        design.append(j)
+        rows[n_old + j] += 1.0 / var[n_old + j]
+    theta, _, _, _, ev = minimize(problem, theta, rows, free, lbfgs=False)
+    return design, float(ev.r @ ev.r)
+
+
+def plan(knowledge, n, *, spheres, h, omega, bed=None, criterion="D", against=None, noise=None, group=None,
+         spin_law="linear", keep=2.0, chi_margin=0.9, grid=(16, 11), g=9.81):
+    """Choose n drops that teach the most about the parameters.
+
+    knowledge: a `FitResult` (its values, and its data as information already
+        held), or a mapping of parameter values {"Kv": , "Kz0": , spin law
+        parameters, and "tau" for spin decay} with `noise` given.
+    n: number of drops to plan (>= 1); a drop may be chosen more than once.
+    spheres: (d [m], rho [kg/m^3]) pairs available. bed: (rho_g [kg/m^3], phi)
+        (default: the fit's bed for `group`). h: (min, max) drop height [m], > 0.
+        omega: (min, max) spin [rad/s], >= 0.
+    criterion: "D", "A", a parameter name (e.g. "C") or "discriminate" (then
+        against: the rival spin law, e.g. "saturating"); see the module docstring.
+    noise: relative noise of a measured depth (default: the fit's residual scale).
+    group: the bed's group label (needed when the fit has several; default
+        "plan" from values). spin_law: the law of a values mapping.
+    keep: for a one-parameter criterion, every other stderr stays within keep
+        (>= 1) times its D-optimal value. chi_margin: a drop is valid only if
+        |chi(nu)| <= chi_margin (< 1). grid: (heights, spins) of the candidate
+        grid per sphere. g: gravity [m/s^2].
+    Returns a `Plan`.
+    """
+    names, values, free, law, decay, group, existing, sd_old, noise = _knowledge(
+        knowledge, spin_law=spin_law, noise=noise, group=group)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"plan: n must be an integer >= 1 (the number of drops), got {n!r}")
+    n = int(n)
+    if not (math.isfinite(noise) and noise > 0):
+        raise ValueError(f"plan: noise = {noise!r} must be a positive relative error (e.g. 0.02)")
+    if not 0 < chi_margin < 1:
+        raise ValueError(f"plan: chi_margin = {chi_margin!r} must be in (0, 1)")
+    if not keep >= 1:
+        raise ValueError(f"plan: keep = {keep!r} must be >= 1")
+    grid = tuple(int(k) for k in grid)
+    if len(grid) != 2 or min(grid) < 1:
+        raise ValueError(f"plan: grid = {grid!r} must be two counts >= 1 (heights, spins)")
+    planned = [nm for nm, f in zip(names, free) if f]
+    if criterion in ("Kv", "Kz0"):
+        criterion = f"{criterion}[{group}]"
+    if criterion not in CRITERIA and criterion not in planned:
+        raise ValueError(f"plan: criterion {criterion!r} must be one of {list(CRITERIA)} or a parameter, {planned}")
+    if criterion == "discriminate":
+        if against is None:
+            raise ValueError("plan: criterion 'discriminate' needs against=, the rival spin law")
+        against = get_spin_law(against).name
+        if against == law.name:
+            raise ValueError(f"plan: against = {against!r} is the law planned for; name a different law")
+    spheres = _spheres(spheres)
+    h, omega = _range("h", h, positive=True), _range("omega", omega, positive=False)
+    bed = _bed(bed, existing, group)
+    limits = {"spheres": spheres, "bed": bed, "h": h, "omega": omega, "chi_margin": chi_margin, "keep": keep,
+              "grid": grid}
+
+    cand = _candidates(spheres, bed, h, omega, grid, g, group)
+    m = cand["h"].shape[0]
+    truth = dict(zip(names, values))
+    nu = cand["omega"] * cand["d"] / np.sqrt(2 * g * cand["h"])
+    chi = np.abs(np.asarray(law.chi(jnp.asarray(nu), {p: truth[p] for p in law.params})))
+    ok = chi <= chi_margin  # screened before the ODE: a drop with |chi| >= 1 would run to its step budget
+    if not ok.any():
+        raise ValueError(f"plan: no valid drop within the limits: |chi(nu)| > {chi_margin:g} for every candidate "
+                         f"(nu from {nu.min():.3g} to {nu.max():.3g}); lower omega or raise h")
+    cand = {k: v[ok] for k, v in cand.items()}
+    cols, depth, F0, U, valid, scale = _information(names, values, free, law, decay, group, existing, sd_old, cand,
+                                                    noise)
+    if not valid.any():
+        raise ValueError("plan: no valid drop within the limits: the ODE found no stop for any candidate")
+    n_old = len(depth) - len(valid)
+    keep_rows = np.concatenate([np.ones(n_old, bool), valid])
+    cols = {k: v[keep_rows] for k, v in cols.items()}
+    depth, U = depth[keep_rows], U[valid]
+    stat = math.nan
+    if criterion in ("D", "A"):
+        design = _select(criterion, F0, U, n)
+    elif criterion == "discriminate":
+        var = np.concatenate([sd_old**2 if n_old else np.zeros(0), np.full(U.shape[0], noise**2)])
+        fixed = {nm: v for nm, v, f in zip(names, values, free) if not f}
+        design, stat = _discriminate(truth, fixed, against, decay, cols, np.log(depth), var, n_old, n)
+    else:
+        d_opt = _select("D", F0, U, n)
+        var_d = np.diag(_covariance(F0 + U[d_opt].T @ U[d_opt]))
+        limit = np.where(np.isfinite(var_d), keep**2 * var_d, np.inf)
+        k = planned.index(criterion)
+        limit[k] = np.inf
+        design = _select(k, F0, U, n, start=d_opt, limit=limit)
+    F = F0 + U[design].T @ U[design]
+    before = np.sqrt(np.diag(_covariance(F0))) * scale if n_old else np.full(len(planned), math.nan)
+    after = np.sqrt(np.diag(_covariance(F))) * scale
+
+    idx = n_old + np.array(sorted(design, key=lambda j: tuple(cols[k][n_old + j] for k in ("d", "rho", "h", "omega"))))
+    drops = {k: cols[k][idx] for k in COLUMNS}
+    drops["group"] = np.asarray(drops["group"], dtype=str)
+    drops["delta_pred"] = depth[idx]
+    drops["nu"] = drops["omega"] * drops["d"] / np.sqrt(2 * drops["g"] * drops["h"])
+    drops["chi"] = np.asarray(law.chi(jnp.asarray(drops["nu"]), {p: truth[p] for p in law.params}))
+    return Plan(criterion=criterion, against=against, spin_law=law.name, decay=decay, group=group,
+                names=tuple(planned), values=values[free], noise=noise, drops=drops, stderr_before=before,
+                stderr_after=after, discrimination=stat, existing=existing, limits=limits, n_candidates=m,
+                n_valid=int(valid.sum()), candidates={k: v[n_old:] for k, v in cols.items()})
+
+
+def predicted_stderr(knowledge, drops, *, noise=None, group=None, spin_law="linear"):
+    """Predicted standard errors {name: stderr [natural units]} of the parameters
+    after the drops `drops` (data-format columns without delta: d, rho, rho_g, phi,
+    h, omega [, g]) are measured with relative depth noise `noise` and added to the
+    knowledge (a `FitResult` and its data, or parameter values as for `plan`).
+    None for an undetermined parameter. Raises ValueError for a drop the model
+    cannot predict."""
+    names, values, free, law, decay, group, existing, sd_old, noise = _knowledge(
+        knowledge, spin_law=spin_law, noise=noise, group=group)
+    ds = Dataset.from_columns({k: v for k, v in drops.items() if k in COLUMNS}, name="drops", measured=False)
+    new = {k: (np.full(ds.n, group, dtype=object) if k == "group" else ds.columns[k]) for k in COLUMNS}
+    _, _, F0, U, valid, scale = _information(names, values, free, law, decay, group, existing, sd_old, new, noise)
+    if not valid.all():
+        raise ValueError(f"predicted_stderr: {ds.row_label(int(np.flatnonzero(~valid)[0]))}: the model has no "
+                         f"stopping depth for this drop ({int((~valid).sum())} of {ds.n})")
+    se = np.sqrt(np.diag(_covariance(F0 + U.T @ U))) * scale
+    return {nm: (float(s) if np.isfinite(s) else None) for nm, s in zip([nm for nm, f in zip(names, free) if f], se)}

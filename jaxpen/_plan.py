@@ -36,14 +36,15 @@ from ._api import penetration
 from ._data import Dataset
 from ._design import _bucket
 from ._io import atomic_open, write_text
-from ._objective import depth_and_jacobian, prepare
-from ._optimize import minimize, ranges, theta_start
+from ._objective import Evaluator, depth_and_jacobian, prepare
+from ._optimize import _levenberg_marquardt, minimize, ranges, theta_start
 from ._spin import get_spin_law
 from ._stats import MIX, _null_space
 
 CRITERIA = ("D", "A", "discriminate")  # or the name of one parameter
 _RIDGE = 1e-6  # added to F (in relative units, u ~ 1/s ~ 50) while the design cannot yet determine every parameter
 _MAX_PASSES = 30
+_LM_STEPS = 3  # Levenberg-Marquardt steps of the rival law's refit per drop added (then a full fit at the end)
 COLUMNS = ("group", "d", "rho", "rho_g", "phi", "h", "omega", "g")
 
 
@@ -414,8 +415,10 @@ def _discriminate(truth, fixed, against, decay, cols, log_true, var, n_old, n):
     rows = np.concatenate([1.0 / var[:n_old], np.zeros(ds.n - n_old)])
     design = []
     for _ in range(n):
-        theta, _, _, _, ev = minimize(problem, theta, rows, free, lbfgs=False)
-        gap = (np.log(ev.depth) - log_true)[n_old:] ** 2 / var[n_old:]
+        # a few warm-started LM steps per added drop: the rival's fit moves little
+        ev = Evaluator(problem, rows, free)
+        theta = _levenberg_marquardt(ev, theta, max_iter=_LM_STEPS)[0]
+        gap = (np.log(ev(theta).depth) - log_true)[n_old:] ** 2 / var[n_old:]
         j = int(np.argmax(gap))
         design.append(j)
         rows[n_old + j] += 1.0 / var[n_old + j]

@@ -85,3 +85,16 @@ def write_csv(path, cols):
 def noisy_csv(tmp_path_factory):
     """The two-group design with 1 % lognormal noise (seed 3), as a CSV."""
     return write_csv(tmp_path_factory.mktemp("d") / "noisy.csv", columns(["A", "B"], noise=0.01, seed=3))
+
+
+def far_start(groups):
+    cols = columns(groups)
+    nu_max = np.max(cols["omega"] * cols["d"] / np.sqrt(2 * 9.81 * cols["h"]))
+    out = {f"Kv[{g}]": FAR[g][0] for g in groups} | {f"Kz0[{g}]": FAR[g][1] for g in groups}
+    return out | {"C": 0.9 / nu_max}  # 0.9 of C's bound
+
+
+@pytest.fixture(scope="session")
+def noisy_fit(noisy_csv):
+    """The joint fit of `noisy_csv` from far starting values (shared by test_fit and test_plan)."""
+    return jaxpen.fit(noisy_csv, start=far_start(["A", "B"]))

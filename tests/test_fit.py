@@ -13,7 +13,7 @@ from scipy.optimize import least_squares
 from scipy.special import lambertw
 
 import jaxpen
-from conftest import C_TRUE, FAR, TRUTH, columns
+from conftest import C_TRUE, TRUTH, columns, far_start
 from jaxpen._objective import Evaluator, theta_of
 
 def truth(res):
@@ -21,16 +21,9 @@ def truth(res):
                      for n in res.names])
 
 
-def far_start(groups):
-    cols = columns(groups)
-    nu_max = np.max(cols["omega"] * cols["d"] / np.sqrt(2 * 9.81 * cols["h"]))
-    out = {f"Kv[{g}]": FAR[g][0] for g in groups} | {f"Kz0[{g}]": FAR[g][1] for g in groups}
-    return out | {"C": 0.9 / nu_max}  # 0.9 of C's bound
-
-
 @pytest.fixture(scope="module")
-def noisy(noisy_csv):
-    return noisy_csv, jaxpen.fit(noisy_csv, start=far_start(["A", "B"]))
+def noisy(noisy_csv, noisy_fit):
+    return noisy_csv, noisy_fit
 
 
 @pytest.mark.parametrize("groups", [["A"], ["A", "B"]])

@@ -1,0 +1,229 @@
+"""Experiment planning: the information matrix against finite differences of the
+closed form (scipy's Lambert W), D-optimality by the Kiefer-Wolfowitz equivalence
+theorem, a fit's information carried over, law discrimination against a fit of the
+rival law, the plan CSV fitted back, errors for bad limits, the command line, and a
+small simulation of the predicted errors."""
+
+import csv
+
+import numpy as np
+import pytest
+from scipy.special import lambertw
+
+import jaxpen
+from jaxpen._cli import main
+
+SPHERES = [(0.02, 14920.0), (0.08, 1150.0)]
+BED = (2500.0, 0.6)
+LIMITS = dict(spheres=SPHERES, bed=BED, h=(0.002, 0.412), omega=(0.0, 10.0), grid=(8, 5))
+TRUTH = {"Kv": 0.39, "Kz0": 7.2, "C": 0.08}
+NOISE = 0.02
+
+
+def log_depth_oracle(cols, Kv, Kz0, C, g=9.81):
+    """log depth [m] from the Lambert-W closed form of PHYSICS.md (scipy), chi = C nu."""
+    d, rho, rho_g, phi, h, w = (np.asarray(cols[k], float) for k in ("d", "rho", "rho_g", "phi", "h", "omega"))
+    L = np.pi * rho * d / (6 * rho_g * phi)
+    Kz = Kz0 * (1 - C * w * d / np.sqrt(2 * g * h))
+    r, u0 = 2 * Kv / Kz, 2 * h / L
+    xi = -(1 + r - r * Kv * u0) * np.exp(-(1 + r))
+    return np.log(L * (1 / Kz + (1 + lambertw(xi, 0).real) / (2 * Kv)))
+
+
+def oracle_rows(cols, p=(0.39, 7.2, 0.08), step=1e-6):
+    """d log depth / d log p (N, 3) by central differences in float64."""
+    p = np.asarray(p, float)
+    out = []
+    for k in range(3):
+        hi, lo = p.copy(), p.copy()
+        hi[k] *= 1 + step
+        lo[k] *= 1 - step
+        out.append((log_depth_oracle(cols, *hi) - log_depth_oracle(cols, *lo)) / (2 * step))
+    return np.array(out).T
+
+
+def grid_columns(grid=(8, 5)):
+    """The candidate grid as a user would write it: spheres x log h x linear omega."""
+    rows = [(d, rho, h, w) for d, rho in SPHERES for h in np.geomspace(0.002, 0.412, grid[0])
+            for w in np.linspace(0, 10, grid[1])]
+    a = np.array(rows)
+    return dict(group=np.full(len(a), "plan"), d=a[:, 0], rho=a[:, 1], rho_g=np.full(len(a), BED[0]),
+                phi=np.full(len(a), BED[1]), h=a[:, 2], omega=a[:, 3])
+
+
+def oracle_stderr(cols, noise=NOISE, p=(0.39, 7.2, 0.08)):
+    U = oracle_rows(cols, p) / noise
+    return np.sqrt(np.diag(np.linalg.inv(U.T @ U))) * np.asarray(p)
+
+
+@pytest.fixture(scope="module")
+def d_plan():
+    return jaxpen.plan(TRUTH, 30, noise=NOISE, criterion="D", **LIMITS)
+
+
+def test_predicted_stderr_matches_finite_differences_of_the_closed_form():
+    cols = {k: v[::7] for k, v in grid_columns().items()}  # 12 drops of both spheres, every spin
+    got = jaxpen.predicted_stderr(TRUTH, cols, noise=NOISE)
+    assert list(got) == ["Kv[plan]", "Kz0[plan]", "C"]
+    np.testing.assert_allclose(list(got.values()), oracle_stderr(cols), rtol=1e-6)
+
+
+def test_d_optimal_plan_meets_the_equivalence_theorem(d_plan):
+    cols = d_plan.columns
+    np.testing.assert_allclose(d_plan.stderr_after, oracle_stderr(cols), rtol=1e-6)
+    # Kiefer-Wolfowitz: under the D-optimal design measure M, max_x u(x)^T M^-1 u(x) = P
+    # over the candidates (attained at the support). An exact n-drop design is within rounding of the weights.
+    U = oracle_rows(grid_columns())
+    Un = oracle_rows(cols)
+    M = Un.T @ Un / len(Un)
+    sens = np.einsum("ij,jk,ik->i", U, np.linalg.inv(M), U)
+    assert 3.0 - 1e-6 <= sens.max() <= 3.0 * 1.02, sens.max()
+    # and it beats random designs of the same size drawn from the same grid
+    rng = np.random.default_rng(0)
+    logdet = np.linalg.slogdet(Un.T @ Un)[1]
+    for _ in range(50):
+        Ur = U[rng.integers(len(U), size=len(Un))]
+        assert np.linalg.slogdet(Ur.T @ Ur)[1] < logdet
+
+
+def test_one_parameter_plan_shrinks_it_and_keeps_the_others(d_plan):
+    p = jaxpen.plan(TRUTH, 30, noise=NOISE, criterion="C", keep=1.5, **LIMITS)
+    se_c, se_d = oracle_stderr(p.columns), oracle_stderr(d_plan.columns)
+    assert se_c[2] < 0.95 * se_d[2]
+    assert np.all(se_c[:2] <= 1.5 * se_d[:2] * (1 + 1e-9))
+    np.testing.assert_allclose(p.stderr_after, se_c, rtol=1e-6)
+    a = jaxpen.plan(TRUTH, 30, noise=NOISE, criterion="A", **LIMITS)
+    rel = lambda se: np.sum((se / np.array([0.39, 7.2, 0.08])) ** 2)
+    assert rel(oracle_stderr(a.columns)) <= rel(se_d) * (1 + 1e-9)
+
+
+def test_plan_from_a_fit_holds_its_information(noisy_fit):
+    res = noisy_fit
+    p = jaxpen.plan(res, 6, group="A", criterion="C", spheres=[(0.025, 8160.0)], h=(0.005, 1.0), omega=(0.0, 60.0),
+                    grid=(6, 4))
+    assert p.names == res.names and p.group == "A"
+    assert p.limits["bed"] == (2500.0, 0.6)  # the group's bed, from the data
+    np.testing.assert_allclose(p.stderr_before, res.stderr, rtol=1e-5)
+    assert np.all(p.stderr_after <= p.stderr_before * (1 + 1e-12))
+    assert p.stderr_after[res.names.index("C")] < 0.95 * p.stderr_before[res.names.index("C")]
+    # group B's parameters gain only through the shared C
+    for nm in ("Kv[B]", "Kz0[B]"):
+        assert p.stderr_after[res.names.index(nm)] >= 0.5 * p.stderr_before[res.names.index(nm)]
+    rel = res.data.columns["sigma"] / res.data.columns["delta"]
+    assert p.noise == pytest.approx(np.median(rel) * np.sqrt(res.reduced_chi2))
+    with pytest.raises(ValueError, match=r"groups \['A', 'B'\]; say which bed"):
+        jaxpen.plan(res, 4, spheres=[(0.025, 8160.0)], h=(0.005, 1.0), omega=(0.0, 10.0))
+
+
+@pytest.fixture(scope="module")
+def disc_plan():
+    truth = {**TRUTH, "chi_max": 0.4}
+    return truth, jaxpen.plan(truth, 8, spin_law="saturating", noise=NOISE, criterion="discriminate",
+                              against="linear", **LIMITS)
+
+
+def test_discrimination_statistic_is_the_rival_laws_best_fit(disc_plan):
+    truth, p = disc_plan
+
+    def statistic(cols):
+        depth = jaxpen.penetration_depth(cols["d"], cols["rho"], cols["rho_g"], cols["phi"], cols["h"],
+                                         cols["omega"], Kv=0.39, Kz0=7.2, spin_law="saturating", C=0.08,
+                                         chi_max=0.4)
+        rival = jaxpen.fit({**cols, "delta": np.asarray(depth)}, spin_law="linear",
+                           start={"Kv[plan]": 0.39, "Kz0[plan]": 7.2, "C": 0.05})
+        return rival.loss / NOISE**2
+
+    assert p.discrimination == pytest.approx(statistic(p.columns), rel=1e-6)
+    # far more telling than the same number of drops spread like the paper's (omega 0..10 at fixed heights)
+    paper = grid_columns()
+    pick = np.isin(paper["h"], np.geomspace(0.002, 0.412, 8)[[0, 7]]) & (paper["omega"] > 0)
+    assert pick.sum() == 16
+    spread = {k: v[pick][::2] for k, v in paper.items()}
+    assert p.discrimination > 3 * statistic(spread)
+
+
+def test_plan_csv_is_filled_in_and_fitted(disc_plan, tmp_path):
+    # the linear plan of 8 drops shares the compiled fit kernel of the discrimination test
+    p = jaxpen.plan(TRUTH, 8, noise=NOISE, criterion="D", **LIMITS)
+    p.to_csv(tmp_path / "plan.csv")
+    rows = list(csv.DictReader(open(tmp_path / "plan.csv")))
+    assert len(rows) == 8 and "delta" not in rows[0]
+    rng = np.random.default_rng(5)
+    for r in rows:
+        r["delta"] = float(r["delta_pred"]) * np.exp(NOISE * rng.standard_normal())
+    with open(tmp_path / "measured.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    res = jaxpen.fit(jaxpen.load_csv(tmp_path / "measured.csv"))
+    for nm, true in zip(res.names, (0.39, 7.2, 0.08)):
+        assert abs(res.value(nm) - true) < 4 * p.stderr_after[p.names.index(nm)]
+    # the predicted depths are the ODE's
+    depth = jaxpen.penetration_depth(p.drops["d"], p.drops["rho"], BED[0], BED[1], p.drops["h"], p.drops["omega"],
+                                     Kv=0.39, Kz0=7.2, C=0.08)
+    np.testing.assert_allclose(p.drops["delta_pred"], depth, rtol=1e-12)
+
+
+def test_validity_is_a_hard_constraint():
+    limits = {**LIMITS, "omega": (0.0, 60.0)}
+    p = jaxpen.plan(TRUTH, 10, noise=NOISE, criterion="C", chi_margin=0.5, **limits)
+    assert p.n_valid < p.n_candidates
+    assert np.all(np.abs(0.08 * p.drops["nu"]) <= 0.5) and np.all(np.abs(p.drops["chi"]) <= 0.5)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"n": 0}, "n must be an integer >= 1"),
+    ({"n": 2.5}, "n must be an integer >= 1"),
+    ({"h": (0.4, 0.01)}, r"h = \(0.4, 0.01\) is an empty range"),
+    ({"h": (0.0, 0.1)}, r"h = \(0, 0.1\) must be > 0"),
+    ({"omega": (-1.0, 10.0)}, "must be >= 0"),
+    ({"omega": (2000.0, 3000.0)}, r"no valid drop within the limits: \|chi\(nu\)\| > 0.9"),
+    ({"spheres": []}, "spheres is empty"),
+    ({"spheres": [(0.02, -1.0)]}, "must have d > 0 and rho > 0"),
+    ({"bed": (2500.0, 1.2)}, "0 < phi < 1"),
+    ({"criterion": "E"}, "criterion 'E' must be one of"),
+    ({"criterion": "discriminate"}, "needs against="),
+    ({"criterion": "discriminate", "against": "linear"}, "is the law planned for"),
+    ({"noise": None}, "give noise="),
+    ({"knowledge": {"Kv": 0.39, "C": 0.08}}, r"needs values of \['Kv', 'Kz0', 'C'\]"),
+    ({"keep": 0.5}, "keep = 0.5 must be >= 1"),
+])
+def test_bad_limits_are_refused_by_name(change, message):
+    kw = {"knowledge": TRUTH, "n": 5, "noise": NOISE, **LIMITS, **change}
+    with pytest.raises(ValueError, match=message):
+        jaxpen.plan(kw.pop("knowledge"), kw.pop("n"), **kw)
+
+
+def test_cli_plan_writes_csv_report_and_figure(tmp_path, capsys):
+    args = ["plan", "--n", "8", "--values", "Kv=0.39,Kz0=7.2,C=0.08", "--noise", "0.02", "--sphere", "0.02,14920",
+            "--sphere", "0.08,1150", "--bed", "2500,0.6", "--h-range", "0.002,0.412", "--omega-range", "0,10",
+            "--grid", "8,5", "--out", str(tmp_path / "p")]
+    assert main(args) == 0
+    assert {f.name for f in (tmp_path / "p").iterdir()} == {"plan.csv", "plan.txt", "plan.png"}
+    assert "D-optimal" in capsys.readouterr().out
+    assert main(args[:-6] + ["--h-range", "0.4,0.01", "--out", str(tmp_path / "q")]) == 2
+    assert "empty range" in capsys.readouterr().err and not (tmp_path / "q").exists()
+    assert main(args[:-2] + ["--sphere", "0.02", "--out", str(tmp_path / "q")]) == 2
+    assert "--sphere expects d,rho" in capsys.readouterr().err
+
+
+def test_predicted_errors_hold_in_a_small_simulation(d_plan):
+    """The benchmark (benchmarks/plan_validation.py) at small size: replicas of the
+    D-optimal plan and of a paper-like design (omega 0..10 at fixed heights), refitted."""
+    rng = np.random.default_rng(11)
+    paper = grid_columns()
+    pick = np.isin(paper["h"], np.geomspace(0.002, 0.412, 8)[[0, 3, 7]])
+    paper = {k: v[pick] for k, v in paper.items()}  # 30 drops: 2 spheres x 3 heights x 5 spins
+    rms = {}
+    for name, cols in (("plan", d_plan.columns), ("paper", paper)):
+        depth = np.asarray(jaxpen.penetration_depth(cols["d"], cols["rho"], cols["rho_g"], cols["phi"], cols["h"],
+                                                    cols["omega"], Kv=0.39, Kz0=7.2, C=0.08))
+        err = []
+        for _ in range(24):
+            res = jaxpen.fit({**cols, "delta": depth * np.exp(NOISE * rng.standard_normal(depth.size))},
+                             start={"Kv[plan]": 0.39, "Kz0[plan]": 7.2, "C": 0.08})
+            err.append(res.values - np.array([0.39, 7.2, 0.08]))
+        rms[name] = np.sqrt(np.mean(np.square(err), axis=0))
+    # 24 replicas: the RMS is within ~15 % (1 sd) of the truth; 40 % is ~2.7 sd
+    np.testing.assert_allclose(rms["plan"], d_plan.stderr_after, rtol=0.4)
+    assert np.all(rms["plan"] < rms["paper"])

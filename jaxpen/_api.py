@@ -135,6 +135,27 @@ def _evaluate(x, law, method, tol):
     return jax.tree.map(lambda a: a.reshape(-1)[:n], out)
 
 
+SMALL = 64  # padded length of a concrete batch of at most this many drops
+
+
+def _bucketed(flat, law, method, tol):
+    """`_evaluate` of a concrete batch (numpy arrays) on two compiled sizes only: a
+    batch of at most SMALL drops is padded (with copies of its first drop) to SMALL,
+    a larger one runs as a host loop of BLOCK-drop calls (BLOCK = CHUNK per device,
+    the last one padded). A new batch size then compiles nothing new; the padding
+    costs at most one block (~10 ms), the loop ~0.1 ms per call."""
+    n = flat["d"].shape[0]
+    size = SMALL if n <= SMALL else CHUNK * len(jax.devices())
+    parts = []
+    for start in range(0, n, size):
+        piece = {k: v[start:start + size] for k, v in flat.items()}
+        m = piece["d"].shape[0]
+        if m < size:
+            piece = {k: np.concatenate([v, np.repeat(v[:1], size - m)]) for k, v in piece.items()}
+        parts.append(_evaluate(piece, law, method, tol))
+    return jax.tree.map(lambda *a: jnp.asarray(np.concatenate([np.asarray(b) for b in a])[:n]), *parts)
+
+
 def _is_traced(a):
     return isinstance(a, jax.core.Tracer)
 
@@ -211,18 +232,24 @@ def penetration(
     named = dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g, Kv=Kv, Kz0=Kz0, **spin_params)
     if tau is not None:
         named["tau"] = tau
-    arrays = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in named.values()))
+    tol = Tolerances(float(rtol), float(atol), int(max_steps))
+    traced = any(_is_traced(v) for v in named.values())
+    xp = jnp if traced else np  # concrete inputs: numpy, so that no shape compiles an eager op
+    arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))
     shape = arrays[0].shape
     flat = {k: a.reshape(-1) for k, a in zip(named, arrays)}
     if flat["d"].shape[0] == 0:
         raise ValueError("penetration: empty batch")
-    if check and any(_is_traced(a) for a in flat.values()):
-        # Guard the inputs too: under jit(grad) only values the backward pass needs
-        # survive, and the solver needs these (a guard on the depth alone is
-        # dropped there, and a bad drop's gradient would silently be 0).
-        guard = runtime_guard(_input_status(flat, law)[0])
-        flat = {k: guard(v) for k, v in flat.items()}
-    out = _evaluate(flat, law, method, Tolerances(float(rtol), float(atol), int(max_steps)))
+    if traced:
+        if check:
+            # Guard the inputs too: under jit(grad) only values the backward pass needs
+            # survive, and the solver needs these (a guard on the depth alone is
+            # dropped there, and a bad drop's gradient would silently be 0).
+            guard = runtime_guard(_input_status(flat, law)[0])
+            flat = {k: guard(v) for k, v in flat.items()}
+        out = _evaluate(flat, law, method, tol)
+    else:
+        out = _bucketed(flat, law, method, tol)
     out = jax.tree.map(lambda a: a.reshape(shape), out)
     return _raise_or_flag(out, named) if check else out
 

@@ -10,13 +10,17 @@ from ._io import atomic_open, write_text
 
 
 def _use_compilation_cache():
-    # A second run of the command line loads compiled solvers from disk.
+    # A second run of the command line neither traces (exported kernels) nor
+    # compiles (XLA's persistent cache) what the first one did.
     import jax
 
-    path = os.environ.get("JAXPEN_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "jaxpen", "xla"))
-    jax.config.update("jax_compilation_cache_dir", path)
+    from . import _cache
+
+    root = os.environ.get("JAXPEN_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "jaxpen"))
+    jax.config.update("jax_compilation_cache_dir", os.path.join(root, "xla"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    _cache.enable(os.path.join(root, "export"))
 
 
 def _predict_one(a):

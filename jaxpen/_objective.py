@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _cache
 from ._api import penetration
 from ._data import Dataset, configuration_keys
 from ._spin import SPIN_LAWS, SpinLaw, get_spin_law
@@ -278,7 +279,7 @@ class Evaluator:
             self.calls += 1
             full = np.zeros(self._size)
             full[self._pos] = theta
-            out = _kernel(jnp.asarray(full), *self.args, **self.static)
+            out = _cache.call("fit kernel", _kernel, self.static, (jnp.asarray(full),) + self.args, tuple)
             r, J, J_logd, self.depth, self.status = (np.asarray(a) for a in out)
             cols = self._pos[self.free]
             self._key, self.r, self.J, self.J_logd = key, r, J[:, cols], J_logd[:, cols]

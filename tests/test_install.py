@@ -8,6 +8,7 @@ build, one venv, which the module's tests share.
 """
 
 import csv
+import json
 import os
 import site
 import subprocess
@@ -101,8 +102,16 @@ def test_installed_package_loads_the_example(installed_python, tmp_path):
 
 
 def test_installed_command_fits_the_shipped_data_from_any_directory(installed_python, tmp_path):
-    out = run([installed_python.parent / "jaxpen", "fit", "--out", "out", "--no-figures"], cwd=tmp_path,
-              JAXPEN_CACHE=str(tmp_path / "cache")).stdout
+    cmd = [installed_python.parent / "jaxpen", "fit", "--out", "out", "--no-figures"]
+    out = run(cmd, cwd=tmp_path, JAXPEN_CACHE=str(tmp_path / "cache")).stdout
     assert "Joint fit" in out and "converged = True" in out
     assert data_rows(tmp_path / "out" / "predictions.csv") == data_rows(CSV)
-    assert (tmp_path / "out" / "fit.json").stat().st_size > 0
+    first = json.loads((tmp_path / "out" / "fit.json").read_text())
+    # the traced fit kernel was kept; a corrupted entry is traced again, with the same numbers
+    (entry,) = (tmp_path / "cache" / "export").glob("*.jaxexport")
+    raw = entry.read_bytes()
+    entry.write_bytes(raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:])
+    run(cmd + ["--out", "again"], cwd=tmp_path, JAXPEN_CACHE=str(tmp_path / "cache"))
+    again = json.loads((tmp_path / "again" / "fit.json").read_text())
+    assert again["values"] == first["values"] and again["stderr"] == first["stderr"]
+    assert entry.read_bytes() != raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:]

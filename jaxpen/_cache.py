@@ -1,0 +1,123 @@
+"""Traced kernels kept on disk with `jax.export`, so that a warm process neither
+traces nor (with JAX's persistent compilation cache) compiles them again.
+
+Off by default: a library should not write to disk on its own. The command line
+turns it on (`enable`) beside the compilation cache. A kernel is keyed by its name,
+its static arguments, the shapes and dtypes of its arguments, and a version key: the
+versions of jax, jaxlib, diffrax, equinox and optimistix, the platform, and a hash of
+jaxpen's own source files (so an edited kernel never meets a stale entry). An entry is
+a header (magic, key, sha256 of the payload) and the serialized `Exported`; one that
+is missing, truncated, corrupt or of another key is ignored and written again, and a
+kernel that cannot be exported runs traced as usual. Nothing here can change a number:
+the exported program is the one `jax.jit` would compile.
+"""
+
+import hashlib
+import importlib.metadata
+from pathlib import Path
+
+import jax
+
+from ._io import atomic_open
+
+_MAGIC = b"jaxpen-export-1\n"
+_state = {"dir": None, "version": None}
+_memory = {}  # key -> callable on flat leaves, for this process
+
+
+def _version_key():
+    versions = []
+    for dist in ("jax", "jaxlib", "diffrax", "equinox", "optimistix"):
+        try:
+            versions.append(f"{dist}={importlib.metadata.version(dist)}")
+        except importlib.metadata.PackageNotFoundError:
+            versions.append(f"{dist}=?")
+    src = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        src.update(path.name.encode() + b"\0" + path.read_bytes())
+    return f"{';'.join(versions)};{jax.default_backend()};x64={jax.config.jax_enable_x64};src={src.hexdigest()}"
+
+
+def enable(directory):
+    """Keep exported kernels in `directory` (created when first written)."""
+    _state["dir"] = Path(directory)
+    _state["version"] = _version_key()
+    _memory.clear()
+
+
+def disable():
+    _state["dir"] = None
+    _memory.clear()
+
+
+def call(name, fn, static, args, rebuild):
+    """fn(*args, **static) for a jitted fn, through the export cache when it is on
+    and no argument is traced; rebuild: flat output leaves -> fn's output."""
+    leaves, treedef = jax.tree.flatten(args)
+    if _state["dir"] is None or any(isinstance(a, jax.core.Tracer) for a in leaves):
+        return fn(*args, **static)
+    signature = [(tuple(getattr(a, "shape", ())), str(getattr(a, "dtype", type(a).__name__))) for a in leaves]
+    try:
+        statics = sorted((k, _static_repr(v)) for k, v in static.items())
+    except _Uncacheable:
+        return fn(*args, **static)
+    text = repr((_state["version"], name, statics, str(treedef), signature))
+    key = hashlib.sha256(text.encode()).hexdigest()[:40]
+    run = _memory.get(key)
+    if run is None:
+        run = _load(key) or _export(key, fn, static, treedef, leaves)
+        _memory[key] = run
+    return rebuild(run(*leaves))
+
+
+def _static_repr(v):
+    # a spin law is a name and functions: only the built-in laws (and their shared
+    # switch) have a name that fixes the functions
+    from ._objective import _switch_law
+    from ._spin import SPIN_LAWS, SpinLaw
+
+    if isinstance(v, SpinLaw):
+        names = v.name.split("|")
+        if all(n in SPIN_LAWS for n in names) and v is (
+                SPIN_LAWS[v.name] if len(names) == 1 else _switch_law(tuple(SPIN_LAWS[n] for n in names))):
+            return f"law:{v.name}"
+        raise _Uncacheable
+    return repr(v)
+
+
+class _Uncacheable(Exception):
+    pass
+
+
+def _path(key):
+    return _state["dir"] / f"{key}.jaxexport"
+
+
+def _load(key):
+    try:
+        raw = _path(key).read_bytes()
+        magic, stored_key, digest, payload = raw.split(b"\n", 3) if raw.startswith(_MAGIC) else (None,) * 4
+        if stored_key is None or stored_key.decode() != key or hashlib.sha256(payload).hexdigest() != digest.decode():
+            return None
+        exported = jax.export.deserialize(bytearray(payload))
+    except Exception:  # a missing, unreadable or damaged entry: trace again
+        return None
+    return jax.jit(exported.call)
+
+
+def _export(key, fn, static, treedef, leaves):
+    def flat(*xs):
+        return jax.tree.leaves(fn(*jax.tree.unflatten(treedef, xs), **static))
+
+    try:
+        exported = jax.export.export(jax.jit(flat))(*leaves)
+        payload = bytes(exported.serialize())
+    except Exception:  # not exportable (or no flatbuffers): run traced, as without the cache
+        return jax.jit(flat)
+    try:
+        _state["dir"].mkdir(parents=True, exist_ok=True)
+        with atomic_open(_path(key), "wb") as f:
+            f.write(_MAGIC + key.encode() + b"\n" + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+    except OSError:  # a read-only or full cache: this run works, the next traces again
+        pass
+    return jax.jit(exported.call)

@@ -1,0 +1,111 @@
+"""The export cache (jaxpen/_cache.py): a warm entry is used, and a deleted,
+truncated, corrupted or foreign entry, or a new version key, falls back to tracing
+with the same numbers. A cheap kernel stands in for the solver here; the fit
+kernel's own round trip through the cache is checked against the plain jit, and
+tests/test_install.py runs the installed command twice around a corrupted entry."""
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxpen
+from jaxpen import _cache
+from jaxpen._objective import Evaluator, prepare
+
+traces = []
+
+
+@partial(jax.jit, static_argnames=("power",))
+def kernel(x, data, power):
+    traces.append(1)  # runs only while tracing
+    return jnp.sum(data["a"] * x**power), data["b"] * x
+
+
+@pytest.fixture
+def cache(tmp_path):
+    _cache.enable(tmp_path / "export")
+    yield tmp_path / "export"
+    _cache.disable()
+
+
+def run(x=2.0):
+    data = {"a": jnp.arange(3.0), "b": jnp.ones(3)}
+    return _cache.call("test kernel", kernel, {"power": 3}, (jnp.asarray(x), data), tuple)
+
+
+def fresh_process():
+    _cache._memory.clear()  # what a new process has in memory: nothing
+    kernel.clear_cache()
+    traces.clear()
+
+
+def test_a_warm_entry_is_used_without_tracing(cache):
+    first = run()
+    assert len(list(cache.glob("*.jaxexport"))) == 1 and traces
+    fresh_process()
+    again = run()
+    assert not traces  # loaded, not traced
+    np.testing.assert_array_equal(again[0], first[0])
+    np.testing.assert_array_equal(again[1], first[1])
+    assert float(first[0]) == 24.0  # sum(a * x^3) with a = 0, 1, 2 and x = 2
+
+
+@pytest.mark.parametrize("damage", ["delete", "truncate", "flip", "garbage", "foreign"])
+def test_a_damaged_entry_falls_back_to_tracing(cache, damage):
+    reference = run()
+    (entry,) = cache.glob("*.jaxexport")
+    raw = entry.read_bytes()
+    if damage == "delete":
+        entry.unlink()
+    elif damage == "truncate":
+        entry.write_bytes(raw[: len(raw) // 2])
+    elif damage == "flip":
+        entry.write_bytes(raw[:-100] + bytes([raw[-100] ^ 0xFF]) + raw[-99:])
+    elif damage == "garbage":
+        entry.write_bytes(b"\x00" * 64)
+    else:  # a valid entry of another kernel under this name
+        other = _cache._MAGIC + b"0" * 40 + raw[len(_cache._MAGIC) + 40:]
+        entry.write_bytes(other)
+    fresh_process()
+    got = run()
+    assert traces  # traced again
+    np.testing.assert_array_equal(got[0], reference[0])
+    np.testing.assert_array_equal(got[1], reference[1])
+    fresh_process()
+    run()
+    assert not traces  # and the rewritten entry is good
+
+
+def test_a_new_version_key_never_reads_an_old_entry(cache, monkeypatch):
+    run()
+    monkeypatch.setitem(_cache._state, "version", _cache._state["version"] + ";jaxpen=next")
+    fresh_process()
+    np.testing.assert_array_equal(run(3.0)[1], 3.0 * np.ones(3))
+    assert traces and len(list(cache.glob("*.jaxexport"))) == 2
+
+
+def test_new_shapes_and_unwritable_folders(tmp_path):
+    (tmp_path / "ro").write_text("a file where the folder should be")
+    _cache.enable(tmp_path / "ro" / "export")
+    try:
+        np.testing.assert_array_equal(run(1.5)[1], 1.5 * np.ones(3))  # cannot write: still works
+    finally:
+        _cache.disable()
+
+
+def test_the_fit_kernel_through_the_cache_is_the_plain_jit(noisy_csv, tmp_path):
+    problem = prepare(jaxpen.load_csv(noisy_csv))
+    theta = np.linspace(-1, 1, len(problem.names))
+    free = np.ones(len(problem.names), bool)
+    plain = Evaluator(problem, np.ones(problem.ds.n), free)(theta)
+    _cache.enable(tmp_path)
+    try:
+        cached = Evaluator(problem, np.ones(problem.ds.n), free)(theta)
+    finally:
+        _cache.disable()
+    assert len(list(tmp_path.glob("*.jaxexport"))) == 1
+    np.testing.assert_array_equal(cached.r, plain.r)
+    np.testing.assert_array_equal(cached.J, plain.J)

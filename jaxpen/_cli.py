@@ -20,7 +20,8 @@ def _use_compilation_cache():
     jax.config.update("jax_compilation_cache_dir", os.path.join(root, "xla"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    _cache.enable(os.path.join(root, "export"))
+    if os.environ.get("JAXPEN_EXPORT_CACHE", "1") != "0":
+        _cache.enable(os.path.join(root, "export"))
 
 
 def _predict_one(a):
@@ -199,6 +200,7 @@ def _add_plan_parser(sub):
 
 
 def main(argv=None):
+    from . import _cache
     from ._design import add_design_parser, design_main
 
     p = argparse.ArgumentParser(prog="jaxpen", description="Penetration of (spinning) spheres into granular beds.")
@@ -275,6 +277,8 @@ def main(argv=None):
     except KeyboardInterrupt:  # every file is written atomically: what exists is complete
         print(f"jaxpen {a.cmd}: interrupted; the output files already written are complete", file=sys.stderr)
         return 130
+    finally:
+        _cache.disable()  # main() called from Python leaves the library as it was
     return 0
 
 

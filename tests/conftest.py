@@ -1,10 +1,19 @@
 import csv
+import os
+import tempfile
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 import jaxpen
+
+# The command line's caches (tests call jaxpen._cli.main) go to a folder of this
+# session, not the user's; its export cache is off except where a test turns it on
+# (tests/test_cache.py, tests/test_install.py): exporting kernels that the library
+# tests compile anyway would compile each of them twice.
+os.environ["JAXPEN_CACHE"] = os.path.join(tempfile.gettempdir(), f"jaxpen-tests-{os.getpid()}")
+os.environ["JAXPEN_EXPORT_CACHE"] = "0"
 
 # A reference bed and sphere; tests set h and omega to reach chosen h~ and nu.
 D, RHO, RHO_G, PHI, G = 0.02, 8000.0, 2500.0, 0.6, 9.81

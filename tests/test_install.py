@@ -103,7 +103,8 @@ def test_installed_package_loads_the_example(installed_python, tmp_path):
 
 def test_installed_command_fits_the_shipped_data_from_any_directory(installed_python, tmp_path):
     cmd = [installed_python.parent / "jaxpen", "fit", "--out", "out", "--no-figures"]
-    out = run(cmd, cwd=tmp_path, JAXPEN_CACHE=str(tmp_path / "cache")).stdout
+    env = {"JAXPEN_CACHE": str(tmp_path / "cache"), "JAXPEN_EXPORT_CACHE": "1"}
+    out = run(cmd, cwd=tmp_path, **env).stdout
     assert "Joint fit" in out and "converged = True" in out
     assert data_rows(tmp_path / "out" / "predictions.csv") == data_rows(CSV)
     first = json.loads((tmp_path / "out" / "fit.json").read_text())
@@ -111,7 +112,7 @@ def test_installed_command_fits_the_shipped_data_from_any_directory(installed_py
     (entry,) = (tmp_path / "cache" / "export").glob("*.jaxexport")
     raw = entry.read_bytes()
     entry.write_bytes(raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:])
-    run(cmd + ["--out", "again"], cwd=tmp_path, JAXPEN_CACHE=str(tmp_path / "cache"))
+    run(cmd + ["--out", "again"], cwd=tmp_path, **env)
     again = json.loads((tmp_path / "again" / "fit.json").read_text())
     assert again["values"] == first["values"] and again["stderr"] == first["stderr"]
     assert entry.read_bytes() != raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:]

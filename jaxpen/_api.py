@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from . import _cache
 from ._exact import exact_depth_tilde
 from ._scaling import scale
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
@@ -152,7 +153,8 @@ def _bucketed(flat, law, method, tol):
         m = piece["d"].shape[0]
         if m < size:
             piece = {k: np.concatenate([v, np.repeat(v[:1], size - m)]) for k, v in piece.items()}
-        parts.append(_evaluate(piece, law, method, tol))
+        parts.append(_cache.call("penetration", _evaluate, dict(law=law, method=method, tol=tol), (piece,),
+                                 lambda leaves: Penetration(*leaves)))
     return jax.tree.map(lambda *a: jnp.asarray(np.concatenate([np.asarray(b) for b in a])[:n]), *parts)
 
 

@@ -35,7 +35,8 @@ def _version_key():
     src = hashlib.sha256()
     for path in sorted(Path(__file__).parent.glob("*.py")):
         src.update(path.name.encode() + b"\0" + path.read_bytes())
-    return f"{';'.join(versions)};{jax.default_backend()};x64={jax.config.jax_enable_x64};src={src.hexdigest()}"
+    return (f"{';'.join(versions)};{jax.default_backend()};devices={jax.device_count()};"
+            f"x64={jax.config.jax_enable_x64};src={src.hexdigest()}")
 
 
 def enable(directory):

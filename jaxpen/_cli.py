@@ -73,8 +73,10 @@ def _compare(a):
     comp.to_json(out / "compare.json")
     written = [out / "compare.txt", out / "compare.json"]
     if not a.no_figures:
+        from ._plots import PNG
+
         with atomic_open(out / "compare_laws.png", "wb") as f:
-            comp.figure().savefig(f, format="png", dpi=200)
+            comp.figure().savefig(f, format="png", dpi=200, pil_kwargs=PNG)
         written.append(out / "compare_laws.png")
     print(text)
     print("\nwrote " + ", ".join(map(str, written)))

@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from . import _cache
 from ._api import CHUNK, _one_drop
 from ._exact import exact_depth_tilde
 from ._scaling import length_scale
@@ -505,7 +506,9 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     nb = n if traced else _bucket(n)
     if nb > n:  # pad with copies of the first drop
         flat = {k: jnp.concatenate([a, jnp.broadcast_to(a[:1], (nb - n,))]) for k, a in flat.items()}
-    r = _evaluate(flat, kind, law, root, Tolerances(float(rtol), float(atol), int(max_steps)), check and traced)
+    static = dict(kind=kind, law=law, root=root, tol=Tolerances(float(rtol), float(atol), int(max_steps)),
+                  guard=check and traced)
+    r = _cache.call("design", _evaluate, static, (flat,), lambda leaves: Design(*leaves))
     r = jax.tree.map(lambda a: a[:n].reshape(shape), r)
     if not check:
         return r

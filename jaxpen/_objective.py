@@ -294,13 +294,17 @@ class Evaluator:
         return 2.0 * e.J.T @ e.r
 
 
-@partial(jax.jit, static_argnames=("law", "decay", "G", "method"))
 def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     """Model depths [m] (N,), their Jacobian in the natural parameters (N, P) and the
     solver status (N,) for drops x (dict of (N,) arrays) in groups gidx (N,).
     method: "ode", or "exact" (the closed form, the same model to ~1e-11, for
     pictures and searches; not with spin decay)."""
+    return _cache.call("depth and jacobian", _depth_and_jacobian, dict(law=law, decay=decay, G=G, method=method),
+                       (values, x, gidx), tuple)
 
+
+@partial(jax.jit, static_argnames=("law", "decay", "G", "method"))
+def _depth_and_jacobian(values, x, gidx, law, decay, G, method):
     def depth(v):
         out = _model(v[:G], v[G:2 * G], v[2 * G:], x, gidx, law, decay, method)
         return out.depth, (out.depth, out.status)

@@ -174,6 +174,8 @@ class Plan:
         """Write plan.csv, plan.txt and (figure=True) plan.png into outdir; returns the paths."""
         from pathlib import Path
 
+        from ._plots import PNG
+
         out = Path(outdir)
         out.mkdir(parents=True, exist_ok=True)
         self.to_csv(out / "plan.csv")
@@ -181,7 +183,7 @@ class Plan:
         paths = [out / "plan.csv", out / "plan.txt"]
         if figure:
             with atomic_open(out / "plan.png", "wb") as f:
-                self.figure().savefig(f, format="png", dpi=dpi)
+                self.figure().savefig(f, format="png", dpi=dpi, pil_kwargs=PNG)
             paths.append(out / "plan.png")
         return paths
 

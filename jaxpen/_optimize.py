@@ -53,12 +53,17 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     return theta, it
 
 
-def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12):
+def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
     """Levenberg-Marquardt on the forward-mode Jacobian (Marquardt's diagonal
-    scaling). Returns (theta, iterations, converged)."""
+    scaling). Stops when a step is below xtol (relative to theta), or when two
+    accepted steps in a row lower the loss by less than ftol (relative): a
+    parameter running to the edge of its range (tau -> 0 is theta -> -inf) takes
+    full-size steps that no longer change the loss. Returns (theta, iterations,
+    converged)."""
     free = ev.free
     theta = np.array(theta0, float)
     lam = 1e-3
+    flat = 0
     for it in range(1, max_iter + 1):
         e = ev(theta)
         r, J = e.r, e.J
@@ -73,9 +78,11 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12):
                 break
             lam *= 4.0
         small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
-        if ev.loss(trial) < f:
+        f_new = ev.loss(trial)
+        if f_new < f:
             theta, lam = trial, max(lam / 4.0, 1e-12)
-        if small or lam > 1e16:
+            flat = flat + 1 if f - f_new <= ftol * f else 0
+        if small or lam > 1e16 or flat >= 2:
             return theta, it, True
     return theta, max_iter, False
 

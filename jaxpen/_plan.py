@@ -55,7 +55,8 @@ class Plan:
     drops: columns (n,) "group", "d" [m], "rho" [kg/m^3], "rho_g" [kg/m^3],
         "phi" [1], "h" [m], "omega" [rad/s], "g" [m/s^2], the model's depth
         "delta_pred" [m], "nu" [1] and "chi" [1]; a repeated drop is repeated.
-    names, values: the parameters planned for and their assumed values (P,).
+    names, values: the parameters planned for and their assumed values (P,);
+        fixed: {name: value} of the fit's parameters held fixed (not planned for).
     stderr_before, stderr_after: (P,) predicted standard errors [natural units]
         from the existing data alone (NaN without existing data, or where
         undetermined) and with the planned drops added.
@@ -74,6 +75,7 @@ class Plan:
     group: str
     names: tuple
     values: np.ndarray
+    fixed: dict
     noise: float
     drops: dict
     stderr_before: np.ndarray
@@ -132,21 +134,20 @@ class Plan:
         return self.report()
 
     def figure(self):
-        """The chosen drops in the (H~0, nu) plane over the data already taken
-        (a matplotlib `Figure`, made without pyplot)."""
+        """The chosen drops in the (H~0, nu) plane over the valid candidates and the
+        data already taken in the same group (a matplotlib `Figure`, made without pyplot)."""
         from ._plots import _STYLE, _color, _figure, _marker
 
         import matplotlib
 
         with matplotlib.rc_context(_STYLE):
             fig, ax = _figure(figsize=(5.2, 3.8))
-            values = dict(zip(self.names, self.values))
-            if self.existing is not None:
-                c = self.existing.columns
-                Kv = np.array([values.get(f"Kv[{g}]", math.nan) for g in self.existing.group])
-                Kz0 = np.array([values.get(f"Kz0[{g}]", math.nan) for g in self.existing.group])
-                H0, nu = _H0_nu(c, Kv, Kz0)
-                ax.scatter(H0, nu, s=10, c="0.6", marker="x", lw=0.8, label=f"existing data ({self.existing.n})")
+            values = {**self.fixed, **dict(zip(self.names, self.values))}
+            if self.existing is not None and (mine := self.existing.group == self.group).any():
+                c = {k: v[mine] for k, v in self.existing.columns.items() if v is not None}
+                H0, nu = _H0_nu(c, values[f"Kv[{self.group}]"], values[f"Kz0[{self.group}]"])
+                ax.scatter(H0, nu, s=10, c="0.6", marker="x", lw=0.8,
+                           label=f"existing data, group {self.group} ({int(mine.sum())})")
             dr, cand = self.drops, self.candidates
             H0, nu = _H0_nu(cand, values[f"Kv[{self.group}]"], values[f"Kz0[{self.group}]"])
             ax.scatter(H0, nu, s=3, c="0.85", marker=".", lw=0, label=f"valid candidates ({H0.size})", zorder=1)
@@ -525,6 +526,7 @@ def plan(knowledge, n, *, spheres, h, omega, bed=None, criterion="D", against=No
     drops["chi"] = np.asarray(law.chi(jnp.asarray(drops["nu"]), {p: truth[p] for p in law.params}))
     return Plan(criterion=criterion, against=against, spin_law=law.name, decay=decay, group=group,
                 names=tuple(planned), values=values[free], noise=noise, drops=drops, stderr_before=before,
+                fixed={nm: float(v) for nm, v, f in zip(names, values, free) if not f},
                 stderr_after=after, discrimination=stat, existing=existing, limits=limits, n_candidates=m,
                 n_valid=int(valid.sum()), candidates={k: v[n_old:] for k, v in cols.items()})
 

@@ -109,6 +109,8 @@ def test_plan_from_a_fit_holds_its_information(noisy_fit):
     # group B's parameters gain only through the shared C
     for nm in ("Kv[B]", "Kz0[B]"):
         assert p.stderr_after[res.names.index(nm)] >= 0.5 * p.stderr_before[res.names.index(nm)]
+    labels = [c.get_label() for c in p.figure().axes[0].collections]
+    assert labels[0] == "existing data, group A (11)" and labels[1] == f"valid candidates ({p.n_valid})"
     rel = res.data.columns["sigma"] / res.data.columns["delta"]
     assert p.noise == pytest.approx(np.median(rel) * np.sqrt(res.reduced_chi2))
     with pytest.raises(ValueError, match=r"groups \['A', 'B'\]; say which bed"):

@@ -109,15 +109,20 @@ def _one_drop(x, law, method, tol):
     return Penetration(nan(s.L * dt), nan(dt), nan(ts * s.T), raw.nu, Kz, s.L, status)
 
 
+def _local(x, law, method, tol):
+    """All drops of a flat batch on one device, in vmapped chunks of CHUNK drops."""
+    n = next(iter(x.values())).shape[0]
+    return jax.lax.map(partial(_one_drop, law=law, method=method, tol=tol), x, batch_size=min(n, CHUNK))
+
+
+_evaluate_local = jax.jit(_local, static_argnames=("law", "method", "tol"))
+
+
 @partial(jax.jit, static_argnames=("law", "method", "tol"))
 def _evaluate(x, law, method, tol):
-    """All drops of a flat batch (dict of 1-D arrays of one length)."""
-    fn = partial(_one_drop, law=law, method=method, tol=tol)
-
-    def local(xl):
-        n = next(iter(xl.values())).shape[0]
-        return jax.lax.map(fn, xl, batch_size=min(n, CHUNK))
-
+    """All drops of a flat batch (dict of 1-D arrays of one length), split over
+    every device when there are several (for traced input; see `_bucketed`)."""
+    local = partial(_local, law=law, method=method, tol=tol)
     devices = jax.devices()
     if len(devices) == 1:
         return local(x)
@@ -140,20 +145,26 @@ SMALL = 64  # padded length of a concrete batch of at most this many drops
 
 
 def _bucketed(flat, law, method, tol):
-    """`_evaluate` of a concrete batch (numpy arrays) on two compiled sizes only: a
+    """All drops of a concrete batch (numpy arrays) on two compiled sizes only: a
     batch of at most SMALL drops is padded (with copies of its first drop) to SMALL,
-    a larger one runs as a host loop of BLOCK-drop calls (BLOCK = CHUNK per device,
-    the last one padded). A new batch size then compiles nothing new; the padding
-    costs at most one block (~10 ms), the loop ~0.1 ms per call."""
+    a larger one runs as a host loop of CHUNK-drop calls (the last one padded). A
+    new batch size then compiles nothing new; the padding costs at most one block
+    (~10 ms), the loop ~0.1 ms per call. With several devices the blocks go to them
+    in turn: dispatched separately they run at the same time, where one program
+    sharded over forced host devices ran its shards one after the other
+    (measured: 8192 drops on 2 host devices 46 ms, one half alone 33 ms)."""
     n = flat["d"].shape[0]
-    size = SMALL if n <= SMALL else CHUNK * len(jax.devices())
+    size = SMALL if n <= SMALL else CHUNK
+    devices = jax.devices()
     parts = []
-    for start in range(0, n, size):
+    for j, start in enumerate(range(0, n, size)):
         piece = {k: v[start:start + size] for k, v in flat.items()}
         m = piece["d"].shape[0]
         if m < size:
             piece = {k: np.concatenate([v, np.repeat(v[:1], size - m)]) for k, v in piece.items()}
-        parts.append(_cache.call("penetration", _evaluate, dict(law=law, method=method, tol=tol), (piece,),
+        if len(devices) > 1:
+            piece = jax.device_put(piece, devices[j % len(devices)])
+        parts.append(_cache.call("penetration", _evaluate_local, dict(law=law, method=method, tol=tol), (piece,),
                                  lambda leaves: Penetration(*leaves)))
     return jax.tree.map(lambda *a: jnp.asarray(np.concatenate([np.asarray(b) for b in a])[:n]), *parts)
 

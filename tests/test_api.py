@@ -91,6 +91,10 @@ ode = jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2
 exact = jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2, C=0.08, method="exact")
 g = jax.grad(lambda C: jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2, C=C).sum())(0.08)
 np.testing.assert_allclose(ode, exact, rtol=1e-8)
+H = np.geomspace(0.002, 2.0, 2100)          # 3 blocks, dealt to the devices in turn
+kw = dict(Kv=0.39, Kz0=7.2, C=0.08)
+np.testing.assert_allclose(jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, H, 5.0, **kw),
+                           jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, H, 5.0, method="exact", **kw), rtol=1e-8)
 from jaxpen import _api
 from jaxpen._solve import Tolerances
 flat = {k: np.full(10, 0.5) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "C")}

@@ -75,15 +75,16 @@ BATCH_SCRIPT = r"""
 import json, sys, time
 import numpy as np, jaxpen
 rng = np.random.default_rng(0)
-def call(n):
-    h = rng.uniform(0.01, 1.0, n)
+def call(n, h=None):
+    h = rng.uniform(0.01, 1.0, n) if h is None else h
     t = time.perf_counter()
     jaxpen.penetration_depth(0.02, 8000.0, 2500.0, 0.6, h, 5.0, Kv=0.39, Kz0=7.2, C=0.08).block_until_ready()
     return time.perf_counter() - t
 first = {n: call(n) for n in (10, 1000)}  # the two compiled sizes, first calls
 out = {}
 for n in (100, 37, 10_000, 12_345, 100_000, 1_000_000):
-    a, b = call(n), call(n)
+    h = rng.uniform(0.01, 1.0, n)  # the same drops twice: the difference is what a new size costs
+    a, b = call(n, h), call(n, h)
     out[n] = {"first": a, "second": b, "overhead": a - b}
 print(json.dumps({"compile_calls": first, "sizes": out}))
 """

@@ -166,7 +166,7 @@ def _bucketed(flat, law, method, tol):
             piece = jax.device_put(piece, devices[j % len(devices)])
         parts.append(_cache.call("penetration", _evaluate_local, dict(law=law, method=method, tol=tol), (piece,),
                                  lambda leaves: Penetration(*leaves)))
-    return jax.tree.map(lambda *a: jnp.asarray(np.concatenate([np.asarray(b) for b in a])[:n]), *parts)
+    return jax.tree.map(lambda *a: np.concatenate([np.asarray(b) for b in a])[:n], *parts)  # numpy: see penetration
 
 
 def _is_traced(a):
@@ -261,9 +261,9 @@ def penetration(
             guard = runtime_guard(_input_status(flat, law)[0])
             flat = {k: guard(v) for k, v in flat.items()}
         out = _evaluate(flat, law, method, tol)
-    else:
-        out = _bucketed(flat, law, method, tol)
-    out = jax.tree.map(lambda a: a.reshape(shape), out)
+        out = jax.tree.map(lambda a: a.reshape(shape), out)
+    else:  # reshaped in numpy: an eager jax reshape would compile once per new shape
+        out = jax.tree.map(lambda a: jnp.asarray(a.reshape(shape)), _bucketed(flat, law, method, tol))
     return _raise_or_flag(out, named) if check else out
 
 

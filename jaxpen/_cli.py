@@ -39,16 +39,16 @@ def _predict_one(a):
         print(f"stop time         = {1e3 * float(out.t_stop):.4f} ms")
 
 
-def _parse_fixed(items):
+def _parse_fixed(items, flag="--fix", example="Kv[dem]=0.68"):
     fixed = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         try:
             fixed[name.strip()] = float(value)
         except ValueError:
-            raise ValueError(f"--fix expects NAME=VALUE, e.g. 'Kv[dem]=0.68', got {item!r}") from None
+            raise ValueError(f"{flag} expects NAME=VALUE, e.g. '{example}', got {item!r}") from None
         if not sep:
-            raise ValueError(f"--fix expects NAME=VALUE, got {item!r}")
+            raise ValueError(f"{flag} expects NAME=VALUE, got {item!r}")
     return fixed
 
 
@@ -154,14 +154,7 @@ def _plan(a):
     if a.params is not None:
         knowledge = jaxpen.FitResult.from_json(a.params)
     else:
-        knowledge = {}
-        for item in a.values.split(","):
-            name, sep, value = item.partition("=")
-            try:
-                knowledge[name.strip()] = float(value)
-            except ValueError:
-                raise ValueError(f"--values expects NAME=VALUE,..., e.g. 'Kv=0.39,Kz0=7.2,C=0.08', got {item!r}") \
-                    from None
+        knowledge = _parse_fixed(a.values.split(","), "--values", "Kv=0.39,Kz0=7.2,C=0.08")
     spheres = [_pairs("--sphere", s, ("d", "rho")) for s in a.sphere]
     p = jaxpen.plan(knowledge, a.n, spheres=spheres, h=_pairs("--h-range", a.h_range, ("min", "max")),
                     omega=_pairs("--omega-range", a.omega_range, ("min", "max")),

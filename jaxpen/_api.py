@@ -144,6 +144,20 @@ def _evaluate(x, law, method, tol):
 SMALL = 64  # padded length of a concrete batch of at most this many drops
 
 
+def bucket(n):
+    """Padded batch length: 8, 16, ..., CHUNK, then multiples of CHUNK, so that
+    concrete calls of similar sizes share one compiled program (a compile costs
+    seconds, a few padded drops microseconds)."""
+    if n > CHUNK:
+        return -(-n // CHUNK) * CHUNK
+    return max(8, 1 << (n - 1).bit_length())
+
+
+def pad(x, size):
+    """Arrays of x (1-D, one length n <= size) padded to size with copies of their first entry."""
+    return {k: np.concatenate([v, np.repeat(v[:1], size - v.shape[0])]) for k, v in x.items()}
+
+
 def _bucketed(flat, law, method, tol):
     """All drops of a concrete batch (numpy arrays) on two compiled sizes only: a
     batch of at most SMALL drops is padded (with copies of its first drop) to SMALL,
@@ -158,10 +172,7 @@ def _bucketed(flat, law, method, tol):
     devices = jax.devices()
     parts = []
     for j, start in enumerate(range(0, n, size)):
-        piece = {k: v[start:start + size] for k, v in flat.items()}
-        m = piece["d"].shape[0]
-        if m < size:
-            piece = {k: np.concatenate([v, np.repeat(v[:1], size - m)]) for k, v in piece.items()}
+        piece = pad({k: v[start:start + size] for k, v in flat.items()}, size)
         if len(devices) > 1:
             piece = jax.device_put(piece, devices[j % len(devices)])
         parts.append(_cache.call("penetration", _evaluate_local, dict(law=law, method=method, tol=tol), (piece,),

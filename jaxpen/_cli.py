@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._io import atomic_open, write_text
+from ._io import write_text
 
 
 def _use_compilation_cache():
@@ -73,11 +73,9 @@ def _compare(a):
     comp.to_json(out / "compare.json")
     written = [out / "compare.txt", out / "compare.json"]
     if not a.no_figures:
-        from ._plots import PNG
+        from ._plots import save
 
-        with atomic_open(out / "compare_laws.png", "wb") as f:
-            comp.figure().savefig(f, format="png", dpi=200, pil_kwargs=PNG)
-        written.append(out / "compare_laws.png")
+        written += save({"compare_laws.png": comp.figure()}, out)
     print(text)
     print("\nwrote " + ", ".join(map(str, written)))
 

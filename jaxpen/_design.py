@@ -38,7 +38,7 @@ import numpy as np
 import optimistix as optx
 
 from . import _cache
-from ._api import CHUNK, _one_drop
+from ._api import CHUNK, _one_drop, bucket
 from ._exact import exact_depth_tilde
 from ._scaling import length_scale
 from ._solve import Tolerances
@@ -430,15 +430,6 @@ def _evaluate(x, kind, law, root, tol, guard):
     return jax.lax.map(fn, x, batch_size=min(n, CHUNK))
 
 
-def _bucket(n):
-    """Padded batch length: 8, 16, ..., CHUNK, then multiples of CHUNK, so that
-    concrete calls of similar sizes share one compiled program (a compile costs
-    seconds, a few padded drops microseconds)."""
-    if n > CHUNK:
-        return -(-n // CHUNK) * CHUNK
-    return max(8, 1 << (n - 1).bit_length())
-
-
 # --------------------------------------------------------------------------- public API
 
 
@@ -503,7 +494,7 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     # Traced (under jit/vmap/grad): no ValueError can be raised, so the checks run
     # inside (equinox), and no padding (an outer vmap would multiply it).
     traced = any(isinstance(a, jax.core.Tracer) for a in arrays)
-    nb = n if traced else _bucket(n)
+    nb = n if traced else bucket(n)
     if nb > n:  # pad with copies of the first drop
         flat = {k: jnp.concatenate([a, jnp.broadcast_to(a[:1], (nb - n,))]) for k, a in flat.items()}
     static = dict(kind=kind, law=law, root=root, tol=Tolerances(float(rtol), float(atol), int(max_steps)),

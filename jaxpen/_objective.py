@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _cache
-from ._api import penetration
+from ._api import bucket, pad, penetration
 from ._data import Dataset, configuration_keys
 from ._spin import SPIN_LAWS, SpinLaw, get_spin_law
 
@@ -298,9 +298,16 @@ def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     """Model depths [m] (N,), their Jacobian in the natural parameters (N, P) and the
     solver status (N,) for drops x (dict of (N,) arrays) in groups gidx (N,).
     method: "ode", or "exact" (the closed form, the same model to ~1e-11, for
-    pictures and searches; not with spin decay)."""
-    return _cache.call("depth and jacobian", _depth_and_jacobian, dict(law=law, decay=decay, G=G, method=method),
-                       (values, x, gidx), tuple)
+    pictures and searches; not with spin decay). A concrete batch is padded to a
+    `bucket` size, so that batches of similar sizes share one compiled program."""
+    static = dict(law=law, decay=decay, G=G, method=method)
+    if any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves((values, x, gidx))):
+        return _depth_and_jacobian(values, x, gidx, **static)
+    n = np.shape(gidx)[0]
+    padded = pad({**{k: np.asarray(v, float) for k, v in x.items()}, "group": np.asarray(gidx)}, bucket(n))
+    gi = padded.pop("group")
+    out = _cache.call("depth and jacobian", _depth_and_jacobian, static, (jnp.asarray(values), padded, gi), tuple)
+    return tuple(np.asarray(a)[:n] for a in out)
 
 
 @partial(jax.jit, static_argnames=("law", "decay", "G", "method"))

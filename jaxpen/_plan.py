@@ -34,8 +34,7 @@ import numpy as np
 
 from ._api import penetration
 from ._data import Dataset
-from ._design import _bucket
-from ._io import atomic_open, write_text
+from ._io import write_text
 from ._objective import Evaluator, depth_and_jacobian, prepare
 from ._optimize import _levenberg_marquardt, minimize, ranges, theta_start
 from ._spin import get_spin_law
@@ -175,18 +174,14 @@ class Plan:
         """Write plan.csv, plan.txt and (figure=True) plan.png into outdir; returns the paths."""
         from pathlib import Path
 
-        from ._plots import PNG
+        from ._plots import save
 
         out = Path(outdir)
         out.mkdir(parents=True, exist_ok=True)
         self.to_csv(out / "plan.csv")
         write_text(out / "plan.txt", self.report() + "\n")
-        paths = [out / "plan.csv", out / "plan.txt"]
-        if figure:
-            with atomic_open(out / "plan.png", "wb") as f:
-                self.figure().savefig(f, format="png", dpi=dpi, pil_kwargs=PNG)
-            paths.append(out / "plan.png")
-        return paths
+        return [out / "plan.csv", out / "plan.txt"] + ([Path(p) for p in save({"plan.png": self.figure()}, out, dpi)]
+                                                       if figure else [])
 
 
 def _num(x, fmt=".4g"):
@@ -316,13 +311,9 @@ def _bed(bed, existing, group):
 
 def _model_rows(names, values, law, decay, cols, gidx, G):
     """Depth [m] (N,), d log depth / d p (N, P) in `names` order, and status (N,)
-    from one ODE call, padded to a bucket size so similar sizes share a compile."""
-    n = cols["h"].shape[0]
-    pad = _bucket(n) - n
-    x = {k: jnp.asarray(np.concatenate([np.asarray(cols[k], float), np.repeat(np.asarray(cols[k], float)[:1], pad)]))
-         for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
-    gi = jnp.asarray(np.concatenate([gidx, np.repeat(gidx[:1], pad)]))
-    d, J, status = (np.asarray(a)[:n] for a in depth_and_jacobian(jnp.asarray(values), x, gi, law, decay, G))
+    from one ODE call."""
+    x = {k: cols[k] for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    d, J, status = depth_and_jacobian(values, x, gidx, law, decay, G)
     return d, J / d[:, None], status
 
 

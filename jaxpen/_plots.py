@@ -21,7 +21,6 @@ spin law with |chi| >= 1 and so no stopping point) are not drawn.
 import math
 from pathlib import Path
 
-import jax.numpy as jnp
 import matplotlib
 import matplotlib.ticker
 import numpy as np
@@ -30,7 +29,6 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ._api import CHUNK
 from ._data import configuration_keys
 from ._io import atomic_open
 from ._objective import depth_and_jacobian
@@ -99,18 +97,12 @@ class _Batch:
         """Depths [m] (n,) (NaN where invalid) and their gradients (n, P) in the
         fit's natural parameters, for the uncertainty bands."""
         x = {k: np.concatenate(v) for k, v in self.parts.items()}
-        n = self.n
-        # Pad to a multiple of the solver's chunk: one vmapped body, no remainder
-        # compile, and the same shape (no recompile) for data sets of similar size.
-        m = -(-n // CHUNK) * CHUNK
-        x = {k: np.concatenate([v, np.full(m - n, v[0])]) for k, v in x.items()}
-        gidx = jnp.asarray(x.pop("group").astype(int))
+        gidx = x.pop("group").astype(int)
         # The closed form is the ODE's model to ~1e-11 and far cheaper to trace and
         # compile; a picture needs no more. Spin decay has no closed form.
         method = "ode" if problem.decay else "exact"
-        depth, J, status = (np.asarray(a)[:n] for a in depth_and_jacobian(
-            jnp.asarray(fit.values), {k: jnp.asarray(v) for k, v in x.items()}, gidx, problem.law, problem.decay,
-            len(problem.groups), method))
+        depth, J, status = depth_and_jacobian(fit.values, x, gidx, problem.law, problem.decay, len(problem.groups),
+                                              method)
         ok = (status == 0) & np.isfinite(depth)
         return np.where(ok, depth, np.nan), J
 

@@ -236,7 +236,7 @@ def penetration(
             are keyword arguments (linear: ``C``, chi = C nu; saturating and
             rational: ``C`` and ``chi_max``).
         tau: None (default) for the paper's constant spin; else the dimensionless
-            torque stress >= 0 of spin decay: the spin is an ODE state that falls
+            torque stress >= 0 of spin decay: the spin falls
             at the constant rate d omega/dt = -tau g / d until it stops, and Kz
             follows nu(t) = omega(t) d / v_i (only with method="ode").
         method: "ode" (diffrax solve with a stopping event) or "exact" (Lambert-W

@@ -2,9 +2,10 @@
 
 State y = (z~, v~); z~'' = 1 - Kv v~^2 - Kz z~ with Kz = Kz(0) (1 - |chi(nu)|)
 constant along the trajectory (nu is built from the impact values), or, with spin
-decay, y = (z~, v~, nu) and Kz following nu(t) (`decay_model`). The solve stops at
-the root of v~ on its down-crossing, located by a Newton root find on the dense
-interpolant, so the depth is not tied to a step end.
+decay, Kz following the falling nu(t) (`decay_model`). The solve stops at the root
+of v~ on its down-crossing, located by a Newton root find on the dense
+interpolant, so the depth is not tied to a step end. Derivatives come from the
+same event-terminated solve with the forward sensitivity equations beside y.
 """
 
 from typing import Callable, NamedTuple
@@ -28,12 +29,12 @@ class Tolerances(NamedTuple):
 
 
 class _Model(NamedTuple):
-    """An ODE for the solver: rhs(t, y, p), the initial state y0(v0, p), the initial
-    Kz(p) (for the integration window and the at-rest derivative) and the kink time
-    jump(p) of a non-smooth right-hand side (or None). p is a 1-D parameter array."""
+    """An ODE for the solver: rhs(t, y, p) of y = (z~, v~), from y0 = (0, v~_i); p is
+    a 1-D parameter array. kz_start(p) is the initial Kz (for the integration window
+    and the at-rest derivative), jump(p) the kink time of a non-smooth right-hand
+    side (or None)."""
 
     rhs: Callable
-    y0: Callable
     kz_start: Callable
     jump: Callable | None = None
 
@@ -44,34 +45,54 @@ def _rhs_constant(t, y, p):
     return jnp.stack([v, 1.0 - Kv * v * v - Kz * z])
 
 
-CONSTANT = _Model(_rhs_constant, lambda v0, p: jnp.stack([jnp.zeros_like(v0), v0]), lambda p: p[1])
+CONSTANT = _Model(_rhs_constant, lambda p: p[1])
 
 
 def decay_model(law):
-    """Eq. 8 with the spin as a state: p = (Kv, Kz0, nu_i, rate, *law params).
+    """Eq. 8 with spin decay: p = (Kv, Kz0, nu_i, rate, *law params).
 
     nu(t) = omega(t) d / v_i falls at the constant rate `rate` (a Coulomb-like
-    frictional torque) until it reaches 0, where it stays; Kz follows it,
-    Kz = Kz0 (1 - |chi(nu(t))|)."""
+    frictional torque) until it reaches 0, where it stays: nu = max(nu_i - rate t, 0),
+    and Kz follows it, Kz = Kz0 (1 - |chi(nu(t))|)."""
 
     def kz(nu, p):
-        return kz_of_nu(p[1], jnp.maximum(nu, 0.0), law, {k: p[4 + i] for i, k in enumerate(law.params)})
+        return kz_of_nu(p[1], nu, law, {k: p[4 + i] for i, k in enumerate(law.params)})
 
     def rhs(t, y, p):
-        z, v, nu = y
-        Kv, rate = p[0], p[3]
-        return jnp.stack([v, 1.0 - Kv * v * v - kz(nu, p) * z, jnp.where(nu > 0, -rate, 0.0)])
+        z, v = y
+        return jnp.stack([v, 1.0 - p[0] * v * v - kz(jnp.maximum(p[2] - p[3] * t, 0.0), p) * z])
 
     def jump(p):
         # The spin stops at t = nu_i / rate: a step ends there, so the kink in
-        # d nu/dt costs no accuracy.
+        # Kz(t) costs no accuracy.
         return jnp.where(p[3] > 0, p[2] / jnp.where(p[3] > 0, p[3], 1.0), jnp.inf)
 
-    return _Model(rhs, lambda v0, p: jnp.stack([jnp.zeros_like(v0), v0, p[2]]), lambda p: kz(p[2], p), jump)
+    return _Model(rhs, lambda p: kz(p[2], p), jump)
+
+
+def _with_sensitivities(rhs):
+    """The right-hand side of Y = [y | dy/dv0 | dy/dp] (2, 2 + P): y' = f(t, y, p)
+    and the forward sensitivity equations S' = (df/dy) S + df/dp, each column by
+    one jvp of f."""
+
+    def aug(t, Y, p):
+        y, S = Y[:, 0], Y[:, 1:]
+        dp = jnp.eye(S.shape[1], p.shape[0], k=-1)  # the v0 column has no p-tangent
+        f, dS = jax.vmap(lambda s, e: jax.jvp(lambda a, b: rhs(t, a, b), (y, p), (s, e)),
+                         in_axes=(1, 0), out_axes=(None, 1))(S, dp)
+        return jnp.concatenate([f[:, None], dS], axis=1)
+
+    return aug
 
 
 def _stop_velocity(t, y, args, **kwargs):
-    return y[1]
+    return y[1] if y.ndim == 1 else y[1, 0]
+
+
+def _first_column_rms(err):
+    # The step size is chosen on y alone, so the sensitivities follow the steps of
+    # the plain solve: the same depth with and without derivatives (to rounding).
+    return optx.rms_norm(err[:, 0])
 
 
 def _t_end(Kv, Kz):
@@ -83,27 +104,28 @@ def _t_end(Kv, Kz):
     return 2.0 * jnp.pi / jnp.sqrt(Kz) + 4.0 * jnp.sqrt(Kv) / Kz + 1.0
 
 
-def _diffeqsolve(model, v0, p, tol, saveat, t1=None):
-    """Solve from impact; with t1=None, up to the stop event (v = 0, down-crossing,
-    Newton root find), else without event up to the given time."""
+def _diffeqsolve(model, v0, p, tol, saveat, sensitivities=False):
+    """Solve from impact up to the stop event (v = 0, down-crossing, Newton root
+    find on the dense interpolant); with sensitivities, of Y = [y | dy/dv0 | dy/dp]."""
     jump = None if model.jump is None else jnp.reshape(model.jump(p), (1,))
-    ctrl = diffrax.PIDController(rtol=tol.rtol, atol=tol.atol, jump_ts=jump)
-    event = None if t1 is not None else diffrax.Event(
-        _stop_velocity,
-        root_finder=optx.Newton(rtol=tol.rtol * 1e-2, atol=tol.atol * 1e-2),
-        direction=False,
-    )
+    y0 = jnp.stack([jnp.zeros_like(v0), v0])
+    rhs, norm = model.rhs, optx.rms_norm
+    if sensitivities:
+        rhs, norm = _with_sensitivities(rhs), _first_column_rms
+        # dy0/dv0 = (0, 1); y0 does not depend on p
+        y0 = jnp.concatenate([y0[:, None], jnp.zeros((2, 1 + p.shape[0])).at[1, 0].set(1.0)], axis=1)
     return diffrax.diffeqsolve(
-        diffrax.ODETerm(model.rhs),
+        diffrax.ODETerm(rhs),
         diffrax.Tsit5(),
         t0=0.0,
-        t1=_t_end(p[0], model.kz_start(p)) if t1 is None else t1,
+        t1=_t_end(p[0], model.kz_start(p)),
         dt0=None,
-        y0=model.y0(v0, p),
+        y0=y0,
         args=p,
         saveat=saveat,
-        stepsize_controller=ctrl,
-        event=event,
+        stepsize_controller=diffrax.PIDController(rtol=tol.rtol, atol=tol.atol, norm=norm, jump_ts=jump),
+        event=diffrax.Event(_stop_velocity, root_finder=optx.Newton(rtol=tol.rtol * 1e-2, atol=tol.atol * 1e-2),
+                            direction=False),
         adjoint=diffrax.ForwardMode(),
         max_steps=tol.max_steps,
         throw=False,
@@ -126,22 +148,17 @@ def _depth(u0, p, *, model, tol):
 
 @_depth.def_jvp
 def _depth_jvp(primals, tangents, *, model, tol):
-    # The Jacobian is built by forward mode through a solve and applied as a
-    # linear map, so reverse mode (jax.grad) transposes that map instead of the
-    # solver's while loop: grad and jacfwd both cost one forward sensitivity solve.
+    # One solve of the state and its forward sensitivities, applied as a linear
+    # map, so reverse mode (jax.grad) transposes that map instead of the solver's
+    # while loop: grad and jacfwd both cost one solve.
     u0, p = primals
     du0, dp = (jnp.zeros_like(x) if t is None else t for x, t in zip(primals, tangents))
     v0 = jnp.sqrt(u0)
-    out = _solve_v0(model, v0, p, tol)
-    z, t_stop = out[0], jax.lax.stop_gradient(out[1])
-
-    # Since v = 0 at the stop, d delta/dq = dz(t_stop)/dq at fixed t_stop: the
-    # sensitivities come from a second solve to t_stop without the event, so no
-    # root-finder derivative (with its runtime checks) enters the Jacobian.
-    def depth_at_stop(a, q):
-        return _diffeqsolve(model, a, q, tol, diffrax.SaveAt(t1=True), t1=t_stop).ys[0, 0]
-
-    j_v0, j_p = jax.jacfwd(depth_at_stop, argnums=(0, 1))(v0, p)
+    sol = _diffeqsolve(model, v0, p, tol, diffrax.SaveAt(t1=True), sensitivities=True)
+    # Since v = 0 at the stop, d delta/dq = dz/dq at the (root-found) stop time:
+    # its derivative drops out, and no root-finder derivative enters.
+    z, (j_v0, *j_p) = sol.ys[0, 0, 0], sol.ys[0, 0, 1:]
+    out = (z, sol.ts[0], sol.result == diffrax.RESULTS.event_occurred)
     # d delta/d u0 = (d delta/d v0) / (2 v0) is 0/0 at u0 = 0 (sphere laid on the
     # surface, so no spin either and Kz is constant). There the limit follows from
     # u(z) = v^2 obeying du/dz = 2 (1 - Kv u - Kz z): d u(delta)/d u0 = exp(-2 Kv
@@ -152,7 +169,7 @@ def _depth_jvp(primals, tangents, *, model, tol):
     at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (Kz * z - 1.0))
     moving = u0 > U0_REST
     j_u0 = jnp.where(moving, j_v0 / (2.0 * jnp.where(moving, v0, 1.0)), at_rest)
-    return out, (j_u0 * du0 + j_p @ dp, jnp.zeros_like(out[1]), None)
+    return out, (j_u0 * du0 + jnp.stack(j_p) @ dp, jnp.zeros_like(out[1]), None)
 
 
 def ode_depth_tilde(u0, Kv, Kz, *, tol=Tolerances()):

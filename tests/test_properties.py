@@ -11,9 +11,8 @@
    `fit` on valid mutations.
 4. `Dataset.from_columns` and `fit` on mutated columns.
 
-The tests marked xfail(strict=True) are jaxpen bugs that these properties found:
-each reason says what fails, and the domains of the passing tests leave out only
-what those xfail tests cover (each such exclusion says so where it is made).
+Bugs that these properties found have a regression test of their own, whose
+comment names the bug.
 
 Reproducible: the "jaxpen-properties" profile below fixes the seed
 (derandomize), has no deadline (the first example of a test includes JAX
@@ -72,12 +71,7 @@ def real(lo, hi, **kw):
     return st.floats(lo, hi, allow_nan=False, allow_infinity=False, **kw)
 
 
-# tau >= 0 from 1e-100 up, and with decay a |chi| (so nu) of 0 or from 1e-12 up,
-# rather than from 5e-324: for 0 < tau < ~1e-154 every derivative is NaN, and for
-# nu just above the smallest normal double d depth/dh is (jaxpen bugs:
-# test_gradients_with_tiny_tau, test_h_gradient_with_nu_near_smallest_normal).
-TAU = st.one_of(st.just(0.0), real(1e-100, 2.0))
-CHI_DECAY = st.one_of(st.just(0.0), real(1e-12, 1.0, exclude_max=True))
+TAU = st.one_of(st.just(0.0), real(0.0, 2.0))
 HEIGHT = st.one_of(st.just(0.0), real(0.0, 1.0))
 
 
@@ -122,7 +116,7 @@ def drop(draw, law, decay):
     x["h"] = h = draw(HEIGHT)
     x["omega"] = 0.0
     if h >= H_SPIN:
-        chi = draw(CHI_DECAY if decay else real(0.0, 1.0, exclude_max=True)) * chi_cap(law, x)
+        chi = draw(real(0.0, 1.0, exclude_max=True)) * chi_cap(law, x)
         x["omega"] = omega_for(law, x, h, chi, draw(st.sampled_from([1.0, -1.0])))
     return x
 
@@ -328,9 +322,8 @@ def test_h_gradient_is_continuous_at_rest(batch, tiny):
     np.testing.assert_allclose(grad["h"][1::2], grad["h"][::2], rtol=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason="jaxpen bug: with spin decay and a spin, for 0 < tau < ~1e-154 "
-                   "every derivative of the depth is NaN while the depth is finite (tau = 0 and "
-                   "tau >= 1e-150 are fine)")
+# Was a bug: with spin decay (then the spin was a third ODE state) and a spin, for
+# 0 < tau < ~1e-154 every derivative of the depth was NaN while the depth was finite.
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @given(series=spin_series("linear", True), tiny=st.lists(real(1e-300, 1e-160), min_size=N, max_size=N))
 def test_gradients_with_tiny_tau(series, tiny):
@@ -346,10 +339,9 @@ def _near_smallest_normal():
     return {k: np.full(N, v) for k, v in x.items()}
 
 
-@pytest.mark.xfail(strict=True, reason="jaxpen bug: with spin decay, d depth/dh is NaN for nu = omega d / v_i "
-                   "just above the smallest normal double (about 2.2e-308 to 1e-307; subnormal and larger "
-                   "nu are fine), e.g. d = 0.0625, rho = rho_g = 1000, phi = 0.5, h = 1, Kv = Kz0 = 1, "
-                   "C = 0.5, tau = 1, nu = 4e-308")
+# Was a bug: with spin decay, d depth/dh was NaN for nu = omega d / v_i just above
+# the smallest normal double (about 2.2e-308 to 1e-307), e.g. d = 0.0625,
+# rho = rho_g = 1000, phi = 0.5, h = 1, Kv = Kz0 = 1, C = 0.5, tau = 1, nu = 4e-308.
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @example(x=_near_smallest_normal())
 @given(x=st.builds(lambda b: {k: np.full(N, v) for k, v in b.items()}, bed("linear", True)))

@@ -20,8 +20,8 @@ from ._spin import kz_of_nu
 
 
 class Tolerances(NamedTuple):
-    """Solver settings: relative/absolute tolerance of the PID step controller and of
-    the event root find, and the step budget."""
+    """Solver settings: relative/absolute tolerance of the PID step controller and
+    the step budget."""
 
     rtol: float = 1e-10
     atol: float = 1e-10

@@ -71,9 +71,9 @@ def decay_model(law):
 
 
 def _with_sensitivities(rhs):
-    """The right-hand side of Y = [y | dy/dv0 | dy/dp] (2, 2 + P): y' = f(t, y, p)
-    and the forward sensitivity equations S' = (df/dy) S + df/dp, each column by
-    one jvp of f."""
+    """The right-hand side of Y = [y | dy/dv0 | dy/dp | 0...] (2, >= 2 + P): y' =
+    f(t, y, p) and the forward sensitivity equations S' = (df/dy) S + df/dp, each
+    column by one jvp of f (padding columns have zero tangents and stay 0)."""
 
     def aug(t, Y, p):
         y, S = Y[:, 0], Y[:, 1:]
@@ -126,7 +126,10 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     if sensitivities:
         rhs, norm = _with_sensitivities(rhs), _first_column_rms
         # dy0/dv0 = (0, 1); y0 does not depend on p
-        y0 = jnp.concatenate([y0[:, None], jnp.zeros((2, 1 + p.shape[0])).at[1, 0].set(1.0)], axis=1)
+        # Columns padded to a multiple of 4 (zero tangents): XLA's CPU loops ran an
+        # 8-column state twice as fast as a 7-column one (measured, 1,024 drops).
+        width = -(-(2 + p.shape[0]) // 4) * 4
+        y0 = jnp.concatenate([y0[:, None], jnp.zeros((2, width - 1)).at[1, 0].set(1.0)], axis=1)
     term, solver = diffrax.ODETerm(rhs), diffrax.Tsit5()
     sol = diffrax.diffeqsolve(
         term, solver, t0=0.0, t1=_t_end(p[0], model.kz_start(p)), dt0=None, y0=y0, args=p,
@@ -179,7 +182,7 @@ def _depth_jvp(primals, tangents, *, model, tol):
     t, Y, ok, _ = _solve_to_stop(model, v0, p, tol, sensitivities=True)
     # Since v = 0 at the stop, d delta/dq = dz/dq at the (root-found) stop time:
     # its derivative drops out, and no root-finder derivative enters.
-    z, (j_v0, *j_p) = Y[0, 0], Y[0, 1:]
+    z, j_v0, j_p = Y[0, 0], Y[0, 1], Y[0, 2:2 + p.shape[0]]
     out = (z, t, ok)
     # d delta/d u0 = (d delta/d v0) / (2 v0) is 0/0 at u0 = 0 (sphere laid on the
     # surface, so no spin either and Kz is constant). There the limit follows from
@@ -191,7 +194,7 @@ def _depth_jvp(primals, tangents, *, model, tol):
     at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (Kz * z - 1.0))
     moving = u0 > U0_REST
     j_u0 = jnp.where(moving, j_v0 / (2.0 * jnp.where(moving, v0, 1.0)), at_rest)
-    return out, (j_u0 * du0 + jnp.stack(j_p) @ dp, jnp.zeros_like(out[1]), None)
+    return out, (j_u0 * du0 + j_p @ dp, jnp.zeros_like(out[1]), None)
 
 
 def ode_depth_tilde(u0, Kv, Kz, *, tol=Tolerances()):

@@ -1,4 +1,4 @@
-"""Bootstrap: resampled data sets refitted as one vmapped computation."""
+"""Bootstrap: resampled data sets refitted in vmapped blocks of one compiled shape."""
 
 import time
 from functools import partial
@@ -55,7 +55,7 @@ def resample(problem, result, B, *, seed=0, scheme="parametric"):
 def _refit(theta0, free, data, sample, law, G, decay, n_iter):
     """Levenberg-Marquardt from theta0 (the full-data optimum) on one resampled
     data set `sample` (weights, log_meas, log_ref), with a fixed number of steps
-    so that B resamples run as one vmapped computation. Each step costs one kernel
+    so that resamples run vmapped. Each step costs one kernel
     call: the trial point's residuals and Jacobian are kept if the loss falls.
     Steps are capped at 1 in theta (log parameters), and a parameter a resample
     leaves undetermined gets the absolute damping only. Returns (theta, |grad|)."""
@@ -89,11 +89,24 @@ _refit_one = jax.jit(_refit, static_argnames=("law", "G", "decay", "n_iter"))
 
 
 @partial(jax.jit, static_argnames=("law", "G", "decay", "n_iter"))
-def _refit_many(theta0, free, data, samples, law, G, decay, n_iter):
-    # vmapped in groups of resamples of about CHUNK drops in all: larger vmapped
-    # solver batches run slower per drop on a CPU (measured, see benchmarks/).
-    per = max(1, CHUNK // data.group.shape[0])
-    return jax.lax.map(lambda s: _refit(theta0, free, data, s, law, G, decay, n_iter), samples, batch_size=per)
+def _refit_block(theta0, free, data, samples, law, G, decay, n_iter):
+    """`_refit` of a block of resamples (leading axis of `samples`), vmapped."""
+    return jax.vmap(lambda s: _refit(theta0, free, data, s, law, G, decay, n_iter))(samples)
+
+
+def _refit_many(args, samples, static):
+    """Every resample through one compiled block of about CHUNK drops in all
+    (larger vmapped solver batches run slower per drop on a CPU, see benchmarks/):
+    a host loop over blocks, the last padded with copies of its first resample, so
+    that any B compiles the same program."""
+    B, n = samples[0].shape
+    per = max(1, CHUNK // n)
+    out = []
+    for start in range(0, B, per):
+        block = tuple(np.concatenate([a[start:start + per], np.repeat(a[start:start + 1], max(0, start + per - B), 0)])
+                      for a in samples)
+        out.append(_refit_block(*args, block, **static))
+    return tuple(np.concatenate([np.asarray(o[i]) for o in out])[:B] for i in range(2))
 
 
 class Bootstrap(NamedTuple):
@@ -122,8 +135,8 @@ class Bootstrap(NamedTuple):
         """The report's bootstrap section beside `result`'s Gauss-Newton errors (lines)."""
         from ._report import num
 
-        lines = [f"Bootstrap: {self.B} resampled data sets ({self.scheme}), refitted as one vmapped "
-                 f"computation in {self.seconds:.2f} s; {int(self.converged.sum())} converged",
+        lines = [f"Bootstrap: {self.B} resampled data sets ({self.scheme}), refitted in vmapped "
+                 f"blocks in {self.seconds:.2f} s; {int(self.converged.sum())} converged",
                  f"  {'parameter':<18}{'value':>11}{'GN stderr':>12}{'2.5 %':>12}{'97.5 %':>12}{'boot. sd':>11}"]
         for i, name in enumerate(self.names):
             if name not in self.fixed:
@@ -140,8 +153,8 @@ class Bootstrap(NamedTuple):
 
 
 def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vmapped=True):
-    """Refit B resampled data sets (`resample`) starting from `result`, as one
-    vmapped computation (or, with vmapped=False, a Python loop of the same refit,
+    """Refit B resampled data sets (`resample`) starting from `result`, in
+    vmapped blocks of one compiled shape (or, with vmapped=False, a Python loop of the same refit,
     for comparison). Returns a `Bootstrap`."""
     samples = resample(problem, result, B, seed=seed, scheme=scheme)
     t0 = time.monotonic()
@@ -149,11 +162,11 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vma
     theta_hat = theta_of(problem, result.values)
     args = (jnp.asarray(theta_hat), jnp.asarray(result.vary), problem.data)
     static = dict(law=problem.law, G=G, decay=problem.decay, n_iter=n_iter)
-    samples = tuple(jnp.asarray(a) for a in samples)
+    samples = tuple(np.asarray(a, float) for a in samples)
     if vmapped:
-        thetas, gnorm = _refit_many(*args, samples, **static)
+        thetas, gnorm = _refit_many(args, samples, static)
     else:
-        out = [_refit_one(*args, tuple(a[b] for a in samples), **static) for b in range(B)]
+        out = [_refit_one(*args, tuple(jnp.asarray(a[b]) for a in samples), **static) for b in range(B)]
         thetas, gnorm = jnp.stack([o[0] for o in out]), jnp.stack([o[1] for o in out])
     values = np.stack([natural_values(problem, t) for t in np.asarray(thetas)])
     gnorm = np.asarray(gnorm)

@@ -207,7 +207,7 @@ def main(argv=None):
                          "data the default is Kv[dem]=0.68)")
     fi.add_argument("--decay", action="store_true", help="let the spin decay (fits the torque stress tau)")
     fi.add_argument("--bootstrap", type=int, default=0, metavar="B",
-                    help="refit B resampled data sets (one vmapped computation) for percentile intervals")
+                    help="refit B resampled data sets (vmapped blocks) for percentile intervals")
     fi.add_argument("--bootstrap-scheme", choices=["parametric", "bayesian", "cases"], default="parametric",
                     help="parametric (default: new data from the fit with the stated errors), Bayesian "
                          "bootstrap weights, or case resampling")

@@ -206,7 +206,7 @@ class FitResult:
         return save(self.figures(baseline=baseline), outdir, dpi=dpi)
 
     def bootstrap(self, B=200, *, scheme="parametric", seed=0):
-        """Refit B resampled data sets as one vmapped computation; returns a
+        """Refit B resampled data sets in vmapped blocks; returns a
         `Bootstrap` (percentile intervals, refitted values). scheme: "parametric"
         (new depths from the fit with the stated errors), "bayesian" (Dirichlet
         weights) or "cases" (resampling with replacement)."""

@@ -120,7 +120,8 @@ def figure(fits):
     """delta/delta0 against nu: the data and every model, one panel per group."""
     from matplotlib.figure import Figure
 
-    from ._api import penetration
+    from ._api import SMALL, penetration
+    from ._objective import shared_law
 
     problem0 = next(iter(fits.values()))._problem
     ds = problem0.ds
@@ -139,16 +140,18 @@ def figure(fits):
         # the configuration of this group with the widest nu range
         k = max(np.unique(keys[rows]), key=lambda k: problem0.nu[(keys == k) & rows].max())
         i0 = np.flatnonzero((keys == k) & rows)[0]
-        nu = np.linspace(0.0, problem0.nu[rows].max() * 1.05, 120)
+        # SMALL points: penetration's smaller compiled block; and the laws as data
+        # (shared_law): two compiled programs (closed form, decay ODE), not six
+        nu = np.linspace(0.0, problem0.nu[rows].max() * 1.05, SMALL)
         omega = nu * np.sqrt(2 * c["g"][i0] * c["h"][i0]) / c["d"][i0]
         for j, (name, fit) in enumerate(fits.items()):
             problem = fit._problem
-            spin = {p: fit.value(p) for p in problem.law.params}
+            law, spin = shared_law(problem.law, {p: fit.value(p) for p in problem.law.params})
             if problem.decay:
                 spin["tau"] = fit.value("tau")
             out = penetration(c["d"][i0], c["rho"][i0], c["rho_g"][i0], c["phi"][i0], c["h"][i0], omega,
                               g=c["g"][i0], Kv=fit.value(f"Kv[{g}]"), Kz0=fit.value(f"Kz0[{g}]"),
-                              spin_law=problem.law, method="ode" if problem.decay else "exact", check=False, **spin)
+                              spin_law=law, method="ode" if problem.decay else "exact", check=False, **spin)
             d = np.where(np.asarray(out.status) == 0, np.asarray(out.depth), np.nan)
             ax.plot(nu, d / d[0], color=f"C{j // 2}", ls="--" if problem.decay else "-", lw=1.3,
                     label=f"{name} (AIC {fit.aic:.1f})")

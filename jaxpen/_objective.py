@@ -238,12 +238,27 @@ def _switch_law(laws):
     return SpinLaw("|".join(law.name for law in laws), SHARED_PARAMS + ("law",), chi, None)
 
 
+def _shared_laws():
+    return tuple(law for law in SPIN_LAWS.values() if set(law.params) <= set(SHARED_PARAMS))
+
+
+def shared_law(law, params):
+    """(switch law, its parameters) standing for `law` with `params` (a dict), so
+    that every law whose parameters are among SHARED_PARAMS runs one compiled
+    program (an absent parameter at mid-range of (0, 1), where it has no effect);
+    (law, params) unchanged for another law."""
+    laws = _shared_laws()
+    if law not in laws:
+        return law, params
+    return _switch_law(laws), {**dict.fromkeys(SHARED_PARAMS, 0.5), **params, "law": laws.index(law)}
+
+
 def _shared_layout(problem):
     """(law, data, positions) of the kernel that `problem` shares with the other
     laws whose parameters are among SHARED_PARAMS: the spin parameters padded to
-    that layout (an absent one at mid-range of (0, 1), where it has no effect), and
-    where each of the problem's parameters sits in it. None for another law."""
-    laws = tuple(law for law in SPIN_LAWS.values() if set(law.params) <= set(SHARED_PARAMS))
+    that layout (as in `shared_law`), and where each of the problem's parameters
+    sits in it. None for another law."""
+    laws = _shared_laws()
     if problem.law not in laws:
         return None
     G = len(problem.groups)

@@ -68,10 +68,17 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
         e = ev(theta)
         r, J = e.r, e.J
         f = float(r @ r)
-        A, g = J.T @ J, J.T @ r
+        # A parameter clipped at |theta| = THETA_MAX whose descent direction points
+        # further out is held for the step (an active bound): its column is ~0
+        # there (tau = e^-40), and solving for it as well made the other steps
+        # overshoot, one rejected trial in two and no convergence in 100 steps.
+        t, grad = theta[free], J.T @ r
+        act = ~(((t <= -THETA_MAX) & (grad > 0)) | ((t >= THETA_MAX) & (grad < 0)))
+        A, g = J[:, act].T @ J[:, act], grad[act]
         D = np.diag(np.maximum(np.diag(A), 1e-300))
         while True:
-            delta = np.linalg.solve(A + lam * D, -g)
+            delta = np.zeros(t.size)
+            delta[act] = np.linalg.solve(A + lam * D, -g)
             trial = theta.copy()
             trial[free] = np.clip(trial[free] + delta, -THETA_MAX, THETA_MAX)
             if ev.loss(trial) < f or lam > 1e16:

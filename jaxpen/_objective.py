@@ -134,14 +134,14 @@ def prepare(ds, spin_law="linear", decay=False, objective="depths"):
             log_ref[rows] = log_meas[ref].mean()
             has_ref[rows] = True
     is_ratio = has_ref if objective == "ratios" else np.zeros(ds.n, bool)
-    x = {k: jnp.asarray(c[k]) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    # device_put, not jnp.asarray: on numpy input that compiles a copy for each new shape
+    x = {k: jax.device_put(c[k]) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
     names = [f"Kv[{g}]" for g in groups] + [f"Kz0[{g}]" for g in groups] + spin_names
     problem = Problem(ds, law, groups, None, nu, names, bool(spins.any()), decay, objective, has_ref, log_ref,
                       ref_matrix, rel)
     s = np.where(is_ratio, problem.log_ratio_sigma, rel) if weighted else np.ones(ds.n)
-    problem.data = FitData(x, jnp.asarray(gidx), jnp.asarray(ref_index), jnp.asarray(log_meas),
-                           jnp.asarray(np.where(is_ratio, log_ref, 0.0)), jnp.asarray(is_ratio),
-                           jnp.asarray(1.0 / s), jnp.asarray(lo), jnp.asarray(hi))
+    problem.data = FitData(x, *jax.device_put((gidx, ref_index, log_meas, np.where(is_ratio, log_ref, 0.0),
+                                               is_ratio, 1.0 / s, lo, hi)))
     return problem
 
 
@@ -169,10 +169,21 @@ def _to_theta(Kv, Kz0, spin, lo, hi):
     return np.clip(np.concatenate([np.log(Kv), np.log(Kz0), t]), -THETA_MAX, THETA_MAX)
 
 
-def natural_values(problem, theta):
-    """Flat natural parameter values in `problem.names` order."""
-    Kv, Kz0, spin = _to_natural(jnp.asarray(theta), len(problem.groups), problem.data.lo, problem.data.hi)
-    return np.concatenate([np.asarray(Kv), np.asarray(Kz0), np.asarray(spin)])
+def natural_values(problem, theta, slope=False):
+    """Flat natural parameter values in `problem.names` order (numpy, as
+    `_to_natural`: eager jax ops would each compile on the host); with slope, also
+    their derivatives d natural / d theta (the map is elementwise)."""
+    theta = np.asarray(theta, float)
+    G2 = 2 * len(problem.groups)
+    lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)
+    finite = np.isfinite(hi)
+    t = theta[G2:]
+    sig = 0.5 * (1.0 + np.tanh(0.5 * t))  # the logistic function, without overflow
+    width = np.where(finite, hi - lo, 1.0)
+    values = np.concatenate([np.exp(theta[:G2]), np.where(finite, lo + width * sig, lo + np.exp(t))])
+    if not slope:
+        return values
+    return values, np.concatenate([values[:G2], np.where(finite, width * sig * (1.0 - sig), np.exp(t))])
 
 
 def theta_of(problem, values):
@@ -268,7 +279,8 @@ def _shared_layout(problem):
     lo, hi = np.zeros(len(names)), np.ones(len(names))
     lo[[names.index(n) for n in spin]] = np.asarray(problem.data.lo)
     hi[[names.index(n) for n in spin]] = np.asarray(problem.data.hi)
-    data = problem.data._replace(lo=jnp.asarray(lo), hi=jnp.asarray(hi), law=jnp.asarray(laws.index(problem.law)))
+    data = problem.data._replace(lo=jax.device_put(lo), hi=jax.device_put(hi),
+                                 law=jax.device_put(np.int64(laws.index(problem.law))))
     return _switch_law(laws), data, pos
 
 
@@ -282,7 +294,7 @@ class Evaluator:
         shared = _shared_layout(problem)
         law, data, self._pos = shared if shared else (problem.law, problem.data, np.arange(len(problem.names)))
         self._size = 2 * len(problem.groups) + len(data.lo)
-        self.args = (data, jnp.asarray(rows, float))
+        self.args = (data, jax.device_put(np.asarray(rows, float)))
         self.static = dict(law=law, G=len(problem.groups), decay=problem.decay)
         self.free = np.asarray(free)
         self.calls = 0
@@ -294,7 +306,7 @@ class Evaluator:
             self.calls += 1
             full = np.zeros(self._size)
             full[self._pos] = theta
-            out = _cache.call("fit kernel", _kernel, self.static, (jnp.asarray(full),) + self.args, tuple)
+            out = _cache.call("fit kernel", _kernel, self.static, (jax.device_put(full),) + self.args, tuple)
             r, J, J_logd, self.depth, self.status = (np.asarray(a) for a in out)
             cols = self._pos[self.free]
             self._key, self.r, self.J, self.J_logd = key, r, J[:, cols], J_logd[:, cols]
@@ -321,7 +333,7 @@ def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     n = np.shape(gidx)[0]
     padded = pad({**{k: np.asarray(v, float) for k, v in x.items()}, "group": np.asarray(gidx)}, bucket(n))
     gi = padded.pop("group")
-    out = _cache.call("depth and jacobian", _depth_and_jacobian, static, (jnp.asarray(values), padded, gi), tuple)
+    out = _cache.call("depth and jacobian", _depth_and_jacobian, static, (jax.device_put(np.asarray(values, float)), padded, gi), tuple)
     return tuple(np.asarray(a)[:n] for a in out)
 
 

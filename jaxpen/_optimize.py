@@ -4,7 +4,6 @@ Levenberg-Marquardt polish, both on the one compiled forward-mode kernel."""
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import optax
 
@@ -22,14 +21,14 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     (relative) in a step. Returns (theta, iterations)."""
     free = ev.free
     theta = np.array(theta0, float)
-    x = jnp.asarray(theta[free])
+    x = jax.device_put(theta[free])
     state = _LBFGS.init(x)
     update = _lbfgs_update
     f, last = ev.loss(theta), time.monotonic()
     it = 0
     for it in range(1, max_iter + 1):
         g = ev.grad(theta)
-        direction, state = update(jnp.asarray(g), state, x)
+        direction, state = update(jax.device_put(g), state, x)
         direction = -np.asarray(direction)
         slope = float(g @ direction)
         if slope >= 0:  # not a descent direction (stale curvature): steepest descent
@@ -42,7 +41,7 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
             if f_new <= f + 1e-4 * step * slope or step < 1e-12:
                 break
             step *= 0.5
-        theta, x = trial, jnp.asarray(trial[free])
+        theta, x = trial, jax.device_put(trial[free])
         done = f - f_new <= ftol * max(f, 1e-300)
         f = f_new
         if progress and time.monotonic() - last > 1.0:

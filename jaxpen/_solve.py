@@ -125,9 +125,9 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     rhs, norm = model.rhs, optx.rms_norm
     if sensitivities:
         rhs, norm = _with_sensitivities(rhs), _first_column_rms
-        # dy0/dv0 = (0, 1); y0 does not depend on p
-        # Columns padded to a multiple of 4 (zero tangents): XLA's CPU loops ran an
-        # 8-column state twice as fast as a 7-column one (measured, 1,024 drops).
+        # dy0/dv0 = (0, 1), and y0 does not depend on p. The columns are padded to
+        # a multiple of 4 (zero tangents): XLA's CPU loops ran an 8-column state
+        # twice as fast as a 7-column one (measured, 1,024 drops).
         width = -(-(2 + p.shape[0]) // 4) * 4
         y0 = jnp.concatenate([y0[:, None], jnp.zeros((2, width - 1)).at[1, 0].set(1.0)], axis=1)
     term, solver = diffrax.ODETerm(rhs), diffrax.Tsit5()

@@ -3,11 +3,10 @@ delta-method prediction errors and the warnings a reader needs."""
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._objective import THETA_MAX, _to_natural, natural_values
+from ._objective import THETA_MAX, natural_values
 
 RANK_TOL = 1e-6  # singular value of the column-scaled Jacobian, relative to the largest, below
                  # which a direction of the parameters is not determined (cond(J^T J) > 1e12)
@@ -18,10 +17,12 @@ def delta_method(jac, cov):
     """Standard error of each output from its parameter gradient (rows of jac,
     (..., P)) and the parameter covariance (P, P): sqrt(g C g^T), shape (...). A
     parameter with a NaN variance is not determined: an output that depends on it
-    gets NaN. jax.numpy, so the same code serves on the host and under jit."""
-    undetermined = jnp.isnan(jnp.diag(cov))
-    var = jnp.einsum("...p,pq,...q->...", jac, jnp.nan_to_num(cov), jac)
-    return jnp.where(jnp.any((jac != 0) & undetermined, axis=-1), jnp.nan, jnp.sqrt(jnp.maximum(var, 0.0)))
+    gets NaN. numpy for numpy inputs (eager jax ops would each compile on the
+    host), else jax.numpy, so the same code serves under jit."""
+    xp = np if isinstance(jac, np.ndarray) and isinstance(cov, np.ndarray) else jnp
+    undetermined = xp.isnan(xp.diag(cov))
+    var = xp.einsum("...p,pq,...q->...", jac, xp.nan_to_num(cov), jac)
+    return xp.where(xp.any((jac != 0) & undetermined, axis=-1), xp.nan, xp.sqrt(xp.maximum(var, 0.0)))
 
 
 def information(loss, n, k, weighted):
@@ -67,10 +68,8 @@ def statistics(problem, ev, theta):
     information criteria, weighted residuals, prediction errors [m], `identified`
     and warnings."""
     e = ev(theta)
-    free, G = ev.free, len(problem.groups)
-    dnat = np.asarray(jax.jacfwd(lambda t: jnp.concatenate(_to_natural(t, G, problem.data.lo, problem.data.hi)))(
-        jnp.asarray(theta)))
-    dnat = np.diag(dnat)[free]  # the map theta -> natural is elementwise
+    free = ev.free
+    dnat = natural_values(problem, theta, slope=True)[1][free]
     n, k = int(np.sum(np.asarray(ev.args[1]) > 0)), int(free.sum())
     rss = float(e.r @ e.r)
     names = [nm for nm, f in zip(problem.names, free) if f]

@@ -10,7 +10,9 @@ import optax
 from ._objective import THETA_MAX, Evaluator, theta_of
 
 _LBFGS = optax.scale_by_lbfgs()  # memory 10
-_lbfgs_update = jax.jit(_LBFGS.update)  # module level: compiled once per process, not per fit
+# module level: compiled once per process and size, not per fit (eager, init alone
+# compiled 7 small programs)
+_lbfgs_init, _lbfgs_update = jax.jit(_LBFGS.init), jax.jit(_LBFGS.update)
 
 
 def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
@@ -22,7 +24,7 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     free = ev.free
     theta = np.array(theta0, float)
     x = jax.device_put(theta[free])
-    state = _LBFGS.init(x)
+    state = _lbfgs_init(x)
     update = _lbfgs_update
     f, last = ev.loss(theta), time.monotonic()
     it = 0
@@ -122,7 +124,8 @@ def ranges(problem):
     """{name: (lo, hi)}: the open interval each parameter must lie in."""
     G = len(problem.groups)
     out = {n: (0.0, np.inf) for n in problem.names[:2 * G]}
-    out.update(zip(problem.names[2 * G:], zip(map(float, problem.data.lo), map(float, problem.data.hi))))
+    lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)  # host copies: indexing a jax array compiles
+    out.update(zip(problem.names[2 * G:], zip(map(float, lo), map(float, hi))))
     return out
 
 

@@ -117,11 +117,12 @@ def bound_notes(problem, theta, free):
              "data push it out of any physical range (is a group's Kv and Kz0 separable with its drops?), so its "
              "standard error is undetermined" for j in np.flatnonzero(_runaway(problem, theta) & free)]
     why = {"linear": " (the linear law needs C nu < 1 for every drop)"}.get(problem.law.name, "")
+    los, his = np.asarray(problem.data.lo), np.asarray(problem.data.hi)  # host copies: indexing a jax array compiles
     for i, name in enumerate(problem.names[2 * G:]):
         j = 2 * G + i
-        at_edge = abs(theta[j]) > 10 if np.isfinite(float(problem.data.hi[i])) else theta[j] < -15
+        at_edge = abs(theta[j]) > 10 if np.isfinite(his[i]) else theta[j] < -15
         if free[j] and at_edge:
-            lo, hi = float(problem.data.lo[i]), float(problem.data.hi[i])
+            lo, hi = float(los[i]), float(his[i])
             notes.append(f"{name} = {values[j]:.3g} sits at the edge of its allowed range "
                          f"({lo:.4g}, {hi:.4g}){why}: the data push it to its bound"
                          + (" (no measurable spin decay)" if name == "tau" else "")

@@ -59,9 +59,9 @@ def stepwise(problem, *, fixed=None, progress=False):
     gidx = np.asarray(problem.data.group)
     depth0 = ev1.depth[np.asarray(problem.data.ref)]
     target = depth0 * np.exp(np.log(c["delta"]) - problem.log_ref)
-    chi, inside = (np.asarray(a) for a in _chi_for_depth(jnp.asarray(target[use]), jnp.asarray(Kv[gidx[use]]),
-                                                         jnp.asarray(Kz0[gidx[use]]),
-                                                         {k: v[use] for k, v in problem.data.x.items()}))
+    # host arrays, device_put: eager jax indexing and jnp.asarray would each compile
+    chi, inside = (np.asarray(a) for a in _chi_for_depth(*jax.device_put((target[use], Kv[gidx[use]], Kz0[gidx[use]])),
+                                                         {k: np.asarray(v)[use] for k, v in problem.data.x.items()}))
     rows = np.flatnonzero(use)
     excluded = [(problem.ds.row_label(i), "stepwise step 2: no chi in range reproduces this depth")
                 for i in rows[~inside]]

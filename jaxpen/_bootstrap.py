@@ -55,10 +55,10 @@ def resample(problem, result, B, *, seed=0, scheme="parametric"):
 def _refit(theta0, free, data, sample, law, G, decay, n_iter):
     """Levenberg-Marquardt from theta0 (the full-data optimum) on one resampled
     data set `sample` (weights, log_meas, log_ref), with a fixed number of steps
-    so that resamples run vmapped. Each step costs one kernel
-    call: the trial point's residuals and Jacobian are kept if the loss falls.
-    Steps are capped at 1 in theta (log parameters), and a parameter a resample
-    leaves undetermined gets the absolute damping only. Returns (theta, |grad|)."""
+    so that resamples run vmapped. Each step costs one kernel call: the trial
+    point's residuals and Jacobian are kept if the loss falls. Steps are capped
+    at 1 in theta (log parameters), and a parameter a resample leaves
+    undetermined gets the absolute damping only. Returns (theta, |grad|)."""
     weights, log_meas, log_ref = sample
     data = data._replace(log_meas=log_meas, log_ref=log_ref)
     fixed = (~free).astype(theta0.dtype)
@@ -154,8 +154,8 @@ class Bootstrap(NamedTuple):
 
 def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vmapped=True):
     """Refit B resampled data sets (`resample`) starting from `result`, in
-    vmapped blocks of one compiled shape (or, with vmapped=False, a Python loop of the same refit,
-    for comparison). Returns a `Bootstrap`."""
+    vmapped blocks of one compiled shape (or, with vmapped=False, a Python loop
+    of the same refit, for comparison). Returns a `Bootstrap`."""
     samples = resample(problem, result, B, seed=seed, scheme=scheme)
     t0 = time.monotonic()
     G = len(problem.groups)

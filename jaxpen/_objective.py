@@ -170,9 +170,9 @@ def _to_theta(Kv, Kz0, spin, lo, hi):
 
 
 def natural_values(problem, theta, slope=False):
-    """Flat natural parameter values in `problem.names` order (numpy, as
-    `_to_natural`: eager jax ops would each compile on the host); with slope, also
-    their derivatives d natural / d theta (the map is elementwise)."""
+    """Flat natural parameter values in `problem.names` order; with slope, also
+    their derivatives d natural / d theta (the map is elementwise). The map of
+    `_to_natural` in numpy: eager jax ops would each compile a program."""
     theta = np.asarray(theta, float)
     G2 = 2 * len(problem.groups)
     lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)
@@ -333,7 +333,8 @@ def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     n = np.shape(gidx)[0]
     padded = pad({**{k: np.asarray(v, float) for k, v in x.items()}, "group": np.asarray(gidx)}, bucket(n))
     gi = padded.pop("group")
-    out = _cache.call("depth and jacobian", _depth_and_jacobian, static, (jax.device_put(np.asarray(values, float)), padded, gi), tuple)
+    args = (jax.device_put(np.asarray(values, float)), padded, gi)
+    out = _cache.call("depth and jacobian", _depth_and_jacobian, static, args, tuple)
     return tuple(np.asarray(a)[:n] for a in out)
 
 

@@ -154,8 +154,9 @@ def bucket(n):
 
 
 def pad(x, size):
-    """Arrays of x (1-D, one length n <= size) padded to size with copies of their first entry."""
-    return {k: np.concatenate([v, np.repeat(v[:1], size - v.shape[0])]) for k, v in x.items()}
+    """The numpy arrays of the pytree x (one leading length n <= size) padded along
+    their first axis to size with copies of their first entry."""
+    return jax.tree.map(lambda v: np.concatenate([v, np.repeat(v[:1], size - v.shape[0], axis=0)]), x)
 
 
 def _bucketed(flat, law, method, tol):

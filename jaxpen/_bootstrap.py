@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._api import CHUNK
+from ._api import CHUNK, pad
 from ._objective import _kernel, natural_values, theta_of
 
 SCHEMES = ("parametric", "bayesian", "cases")
@@ -101,11 +101,8 @@ def _refit_many(args, samples, static):
     that any B compiles the same program."""
     B, n = samples[0].shape
     per = max(1, CHUNK // n)
-    out = []
-    for start in range(0, B, per):
-        block = tuple(np.concatenate([a[start:start + per], np.repeat(a[start:start + 1], max(0, start + per - B), 0)])
-                      for a in samples)
-        out.append(_refit_block(*args, block, **static))
+    out = [_refit_block(*args, pad(tuple(a[start:start + per] for a in samples), per), **static)
+           for start in range(0, B, per)]
     return tuple(np.concatenate([np.asarray(o[i]) for o in out])[:B] for i in range(2))
 
 

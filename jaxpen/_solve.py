@@ -85,14 +85,19 @@ def _with_sensitivities(rhs):
     return aug
 
 
+def _state(Y):
+    """y = (z~, v~) of a plain state, or of Y = [y | sensitivities]."""
+    return Y if Y.ndim == 1 else Y[:, 0]
+
+
 def _stop_velocity(t, y, args, **kwargs):
-    return y[1] if y.ndim == 1 else y[1, 0]
+    return _state(y)[1]
 
 
 def _first_column_rms(err):
     # The step size is chosen on y alone, so the sensitivities follow the steps of
     # the plain solve: the same depth with and without derivatives (to rounding).
-    return optx.rms_norm(err[:, 0])
+    return optx.rms_norm(_state(err))
 
 
 def _t_end(Kv, Kz):
@@ -146,7 +151,7 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
         return solver.step(term, t_end, t1, y_end, p, solver.init(term, t_end, t1, y_end, p), False)[0]
 
     def newton(ds, y):
-        a = model.rhs(t_end + ds, y if y.ndim == 1 else y[:, 0], p)[1]  # dv/dt < 0 at a down-crossing
+        a = model.rhs(t_end + ds, _state(y), p)[1]  # dv/dt < 0 at a down-crossing
         return ds - _stop_velocity(None, y, None) / jnp.where(a < 0, a, -1.0)
 
     ds = newton(0.0, y_end)

@@ -10,6 +10,8 @@ totals and the 25 slowest tests at the end of the session.
 
 import collections
 import json
+import logging
+import re
 import time
 from pathlib import Path
 
@@ -31,10 +33,31 @@ def _listen(event, duration, **kwargs):
 
 jax.monitoring.register_event_duration_secs_listener(_listen)
 
+# The names of the compiled programs (jax_log_compiles logs each with its time):
+# which kernels the suite compiles how often.
+_programs = []
+_test = [None]
+
+
+class _Names(logging.Handler):
+    _pattern = re.compile(r"Finished (tracing|XLA compilation of) (?:\+ transforming )?(\S+).* in ([0-9.]+) sec")
+
+    def emit(self, record):
+        m = self._pattern.search(record.getMessage())
+        if m:
+            _programs.append((_test[0], "xla" if m[1] != "tracing" else "trace", m[2], float(m[3])))
+
+
+jax.config.update("jax_log_compiles", True)
+_handler = _Names(logging.WARNING)
+logging.getLogger("jax").addHandler(_handler)
+logging.getLogger("jax").propagate = False  # the log lines themselves are not wanted
+
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     before, t = _now.copy(), time.perf_counter()
+    _test[0] = item.nodeid
     yield
     _rows.append({"test": item.nodeid, "wall": time.perf_counter() - t,
                   **{k: _now[k] - before[k] for k in ("trace", "lower", "xla", "xla_n")}})
@@ -43,7 +66,7 @@ def pytest_runtest_protocol(item, nextitem):
 def pytest_terminal_summary(terminalreporter):
     total = {k: sum(r[k] for r in _rows) for k in ("wall", "trace", "lower", "xla", "xla_n")}
     out = Path(__file__).parent / "results" / "test_profile.json"
-    out.write_text(json.dumps({"total": total, "tests": _rows}, indent=1))
+    out.write_text(json.dumps({"total": total, "tests": _rows, "programs": _programs}, indent=1))
     w = terminalreporter.write_line
     w(f"test profile: {total['wall']:.1f} s in tests; trace {total['trace']:.1f} s, lower {total['lower']:.1f} s, "
       f"XLA {total['xla']:.1f} s in {total['xla_n']} compiles (written to {out})")

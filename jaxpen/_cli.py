@@ -275,5 +275,14 @@ def main(argv=None):
     return 0
 
 
-if __name__ == "__main__":
+def run():
+    """The `jaxpen` command: main() in a process of its own, whose XLA settings it
+    may choose (`_xla`) before JAX starts its backend."""
+    from ._xla import with_fast_compile
+
+    os.environ["XLA_FLAGS"] = with_fast_compile(os.environ.get("XLA_FLAGS", ""))
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

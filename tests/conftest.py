@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import jaxpen
+from jaxpen._xla import with_fast_compile
+
+# The suite compiles some 800 programs: with XLA's faster-compiling CPU emitters, as
+# the command line uses (jaxpen/_xla.py), it takes a third less time. Set before
+# JAX starts its backend; the subprocess tests inherit it.
+os.environ["XLA_FLAGS"] = with_fast_compile(os.environ.get("XLA_FLAGS", ""))
+
+import jaxpen  # noqa: E402
 
 # The command line's caches (tests call jaxpen._cli.main) go to a folder of this
 # session, not the user's; its export cache is off except where a test turns it on

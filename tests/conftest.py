@@ -1,6 +1,9 @@
+import atexit
 import csv
 import os
+import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -21,6 +24,25 @@ import jaxpen  # noqa: E402
 # tests compile anyway would compile each of them twice.
 os.environ["JAXPEN_CACHE"] = os.path.join(tempfile.gettempdir(), f"jaxpen-tests-{os.getpid()}")
 os.environ["JAXPEN_EXPORT_CACHE"] = "0"
+
+# The tests that start other interpreters (which compile everything again: 10-15 s
+# each) submit their commands here when their module is collected; the commands run
+# one at a time in the background, beside the in-process tests, which leave about
+# one of the two cores idle, and the tests then check what the commands returned.
+_background = ThreadPoolExecutor(max_workers=1)
+
+
+def in_background(fn, *args, **kwargs):
+    """A future of fn(*args, **kwargs), run in the background worker."""
+    return _background.submit(fn, *args, **kwargs)
+
+
+def background_dir(name):
+    """A new folder for a background command, removed at exit."""
+    path = tempfile.mkdtemp(prefix=f"jaxpen-{name}-")
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
+
 
 # A reference bed and sphere; tests set h and omega to reach chosen h~ and nu.
 D, RHO, RHO_G, PHI, G = 0.02, 8000.0, 2500.0, 0.6, 9.81

@@ -3,8 +3,9 @@ a fresh venv, imported from a directory outside the clone.
 
 No network: pip runs with --no-index, --no-deps and --no-build-isolation, so the
 build uses this environment's setuptools (>= 70.1, from the `test` extra) and the
-installed package uses this environment's dependencies. A few seconds: one wheel
-build, one venv, which the module's tests share.
+installed package uses this environment's dependencies. One wheel build, one venv
+and two fits, which the module's tests share; they run in the background from the
+session's start (conftest.in_background).
 """
 
 import csv
@@ -21,6 +22,8 @@ from pathlib import Path
 from shutil import copytree, ignore_patterns
 
 import pytest
+
+from conftest import background_dir, in_background
 
 REPO = Path(__file__).resolve().parent.parent
 CSV = REPO / "data" / "spinning_sphere_reconstructed.csv"
@@ -47,12 +50,14 @@ def can_build_wheels():
     return (major, minor) >= (70, 1) or find_spec("wheel") is not None
 
 
-@pytest.fixture(scope="module")
-def wheel(tmp_path_factory):
-    """Path of a wheel built from a copy of the repository's working tree."""
+def _install_and_fit(tmp):
+    """Build a wheel from a copy of the repository's working tree, install it into a
+    fresh venv whose dependencies are this environment's, and run the installed
+    package from a folder outside the clone: load the example, then `jaxpen fit`
+    twice around a corrupted export-cache entry. Returns what the tests check."""
     if not can_build_wheels():
         pytest.fail("building a wheel needs setuptools >= 70.1 here: pip install -e '.[test]'")
-    tmp = tmp_path_factory.mktemp("wheel")
+    tmp = Path(tmp)
     # A copy: building in place writes build/ and *.egg-info into the clone, and a
     # stale build/ can put files into the wheel that the tree no longer has.
     # symlinks=True so the build, not the copy, is what follows the link to data/.
@@ -60,25 +65,33 @@ def wheel(tmp_path_factory):
         ".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache"))
     run([sys.executable, "-m", "pip", "wheel", *OFFLINE, "-w", tmp, src])
     (whl,) = tmp.glob("jaxpen-*.whl")
-    return whl
-
-
-@pytest.fixture(scope="module")
-def installed_python(wheel, tmp_path_factory):
-    """Path of the python of a fresh venv with only the wheel installed, its
-    dependencies taken from this environment; its `jaxpen` command is beside it
-    (``installed_python.parent / "jaxpen"``). Run it with `run(..., cwd=tmp_path)`
-    so that the clone is not on its path."""
-    venv = tmp_path_factory.mktemp("venv")
+    venv = tmp / "venv"
     run([sys.executable, "-m", "venv", "--without-pip", venv])
     python = venv / "bin" / "python"
-    run([sys.executable, "-m", "pip", "--python", python, "install", *OFFLINE, wheel])
+    run([sys.executable, "-m", "pip", "--python", python, "install", *OFFLINE, whl])
     purelib = sysconfig.get_path("purelib", vars={"base": str(venv), "platbase": str(venv)})
     # Plain path lines, not site.addsitedir: that would also run this environment's
     # .pth files, among them the editable install's finder, which would then
     # import the clone's jaxpen instead of the wheel's.
     Path(purelib, "dependencies.pth").write_text("".join(p + "\n" for p in site.getsitepackages()))
-    yield python
+    work = tmp / "work"  # outside the clone, so that it is not on the path
+    work.mkdir()
+    code = "import jaxpen; ds = jaxpen.load_example(); print(jaxpen.__file__, jaxpen.example_path(), ds.n)"
+    example = run([python, "-c", code], cwd=work).stdout.split()
+    cmd = [venv / "bin" / "jaxpen", "fit", "--out", "out", "--no-figures"]
+    env = {"JAXPEN_CACHE": str(work / "cache"), "JAXPEN_EXPORT_CACHE": "1"}
+    first = run(cmd, cwd=work, **env).stdout
+    # the traced fit kernel was kept; a corrupted entry is traced again, with the same numbers
+    (entry,) = (work / "cache" / "export").glob("*.jaxexport")
+    raw = entry.read_bytes()
+    corrupted = raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:]
+    entry.write_bytes(corrupted)
+    run(cmd + ["--out", "again"], cwd=work, **env)
+    return dict(wheel=whl, venv=venv, example=example, work=work, stdout=first, entry=entry, corrupted=corrupted)
+
+
+# started at collection, run beside the other tests (conftest.in_background)
+_INSTALLED = in_background(_install_and_fit, background_dir("install"))
 
 
 def data_rows(path):
@@ -87,32 +100,26 @@ def data_rows(path):
         return sum(1 for fields in csv.reader(f) if any(s.strip() for s in fields)) - 1
 
 
-def test_wheel_contains_the_data(wheel):
-    with zipfile.ZipFile(wheel) as z:
+def test_wheel_contains_the_data():
+    with zipfile.ZipFile(_INSTALLED.result()["wheel"]) as z:
         assert z.read("jaxpen/spinning_sphere_reconstructed.csv") == CSV.read_bytes()
 
 
-def test_installed_package_loads_the_example(installed_python, tmp_path):
-    code = "import jaxpen; ds = jaxpen.load_example(); print(jaxpen.__file__, jaxpen.example_path(), ds.n)"
-    module, data, n = run([installed_python, "-c", code], cwd=tmp_path).stdout.split()
-    venv = installed_python.parent.parent.resolve()
+def test_installed_package_loads_the_example():
+    r = _INSTALLED.result()
+    module, data, n = r["example"]
+    venv = r["venv"].resolve()
     assert Path(module).resolve().is_relative_to(venv)  # the wheel's jaxpen, not the clone's
     assert Path(data).resolve().is_relative_to(venv)
     assert int(n) == data_rows(CSV)
 
 
-def test_installed_command_fits_the_shipped_data_from_any_directory(installed_python, tmp_path):
-    cmd = [installed_python.parent / "jaxpen", "fit", "--out", "out", "--no-figures"]
-    env = {"JAXPEN_CACHE": str(tmp_path / "cache"), "JAXPEN_EXPORT_CACHE": "1"}
-    out = run(cmd, cwd=tmp_path, **env).stdout
-    assert "Joint fit" in out and "converged = True" in out
-    assert data_rows(tmp_path / "out" / "predictions.csv") == data_rows(CSV)
-    first = json.loads((tmp_path / "out" / "fit.json").read_text())
-    # the traced fit kernel was kept; a corrupted entry is traced again, with the same numbers
-    (entry,) = (tmp_path / "cache" / "export").glob("*.jaxexport")
-    raw = entry.read_bytes()
-    entry.write_bytes(raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:])
-    run(cmd + ["--out", "again"], cwd=tmp_path, **env)
-    again = json.loads((tmp_path / "again" / "fit.json").read_text())
+def test_installed_command_fits_the_shipped_data_from_any_directory():
+    r = _INSTALLED.result()
+    work = r["work"]
+    assert "Joint fit" in r["stdout"] and "converged = True" in r["stdout"]
+    assert data_rows(work / "out" / "predictions.csv") == data_rows(CSV)
+    first = json.loads((work / "out" / "fit.json").read_text())
+    again = json.loads((work / "again" / "fit.json").read_text())
     assert again["values"] == first["values"] and again["stderr"] == first["stderr"]
-    assert entry.read_bytes() != raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:]
+    assert r["entry"].read_bytes() != r["corrupted"]  # rewritten

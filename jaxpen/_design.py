@@ -205,7 +205,7 @@ def _drop(x, h, omega, law, tol):
     return out.depth, (out.status == 0) & jnp.isfinite(out.depth)
 
 
-def _search(evaluate, grid, root):
+def _search(evaluate, grid, largest):
     """Bracket a root of f = log(depth / target) over a grid of the search variable.
 
     evaluate: points (n,) -> (f, ok) of shape (n,), ok False where the drop has no
@@ -215,10 +215,12 @@ def _search(evaluate, grid, root):
     target in a dip between grid points is still found. All passes are one
     vmapped evaluation inside one while loop, so the ODE solver is compiled once.
 
-    Returns dict: lo, hi (bracket of the smallest, or largest, root), sign (+1 when
-    f(lo) <= 0 <= f(hi), else -1), found, n_roots (solutions seen), any_ok, the
-    lowest depth found (s_min, f_min: the refined minimum) and the highest (s_max,
-    f_max, on the grid: the depth is highest at an end of the range)."""
+    largest: a boolean (data, so that both choices run one compiled program).
+    Returns dict: lo, hi (bracket of the smallest root, or with largest of the
+    largest), sign (+1 when f(lo) <= 0 <= f(hi), else -1), found, n_roots
+    (solutions seen), any_ok, the lowest depth found (s_min, f_min: the refined
+    minimum) and the highest (s_max, f_max, on the grid: the depth is highest at
+    an end of the range)."""
     n = grid.shape[0]
     frac = jnp.arange(n) / (n - 1)
 
@@ -242,14 +244,14 @@ def _search(evaluate, grid, root):
     neg = f <= 0
     pair = ok[:-1] & ok[1:] & (neg[:-1] != neg[1:])
     n_pairs = jnp.sum(pair)
-    j = jnp.argmax(pair) if root == "smallest" else n - 2 - jnp.argmax(pair[::-1])
+    j = jnp.where(largest, n - 2 - jnp.argmax(pair[::-1]), jnp.argmax(pair))
     # No sign change on the grid, but the refined minimum dips below the target:
     # two roots, either side of it.
     dip = need & (n_pairs == 0) & (f_best <= 0)
     s_l, s_r = grid[jnp.maximum(kc - 1, 0)], grid[jnp.minimum(kc + 1, n - 1)]
-    lo = jnp.where(n_pairs > 0, grid[j], s_l if root == "smallest" else s_best)
-    hi = jnp.where(n_pairs > 0, grid[j + 1], s_best if root == "smallest" else s_r)
-    sign = jnp.where(n_pairs > 0, jnp.where(f[j] <= 0, 1.0, -1.0), -1.0 if root == "smallest" else 1.0)
+    lo = jnp.where(n_pairs > 0, grid[j], jnp.where(largest, s_best, s_l))
+    hi = jnp.where(n_pairs > 0, grid[j + 1], jnp.where(largest, s_r, s_best))
+    sign = jnp.where(n_pairs > 0, jnp.where(f[j] <= 0, 1.0, -1.0), jnp.where(largest, 1.0, -1.0))
     f_hi = jnp.where(ok, f, -jnp.inf)
     k_max = jnp.argmax(f_hi)
     return dict(lo=lo, hi=hi, sign=sign, found=(n_pairs > 0) | dip, n_roots=n_pairs + 2 * dip,
@@ -330,7 +332,7 @@ def _unreachable_status(br, shallow, deep):
                      jnp.where(~br["any_ok"], _CODE[NO_VALID], jnp.where(br["f_min"] > 0, shallow, deep)))
 
 
-def _height_one(x, law, root, tol, guard):
+def _height_one(x, law, tol, guard):
     """design_height for one drop (a dict of scalars)."""
     status, xs = _input_status(x, "height", law)
     sg = jax.lax.stop_gradient(xs)
@@ -342,7 +344,7 @@ def _height_one(x, law, root, tol, guard):
         depth, ok = _grid_drop(sg, h_of(s), sg["omega"], law, tol)
         return jnp.where(ok, jnp.log(depth / sg["target"]), jnp.nan), ok
 
-    br = _search(jax.vmap(logratio), jnp.linspace(0.0, s_max, N_GRID_HEIGHT), root)
+    br = _search(jax.vmap(logratio), jnp.linspace(0.0, s_max, N_GRID_HEIGHT), sg["largest"] > 0)
     shallow = jnp.where(sg["omega"] == 0, _CODE[H_SHALLOW_REST], _CODE[H_SHALLOW_SPIN])
     status = jnp.where(status == 0, _unreachable_status(br, shallow, _CODE[H_DEEP]), status)
 
@@ -377,7 +379,7 @@ def _height_one(x, law, root, tol, guard):
     return _finish(status, sg, br, h, nu, h_of)
 
 
-def _spin_one(x, law, root, tol, guard):
+def _spin_one(x, law, tol, guard):
     """design_spin for one drop (a dict of scalars)."""
     status, xs = _input_status(x, "spin", law)
     sg = jax.lax.stop_gradient(xs)
@@ -390,7 +392,7 @@ def _spin_one(x, law, root, tol, guard):
         depth, ok = _grid_drop(sg, sg["h"], om_of(t), law, tol)
         return jnp.where(ok, jnp.log(depth / sg["target"]), jnp.nan), ok
 
-    br = _search(jax.vmap(logratio), jnp.linspace(0.0, t_max, N_GRID_SPIN), root)
+    br = _search(jax.vmap(logratio), jnp.linspace(0.0, t_max, N_GRID_SPIN), sg["largest"] > 0)
     deep = {"linear": S_DEEP_LINEAR, "saturating": S_DEEP_BOUNDED, "rational": S_DEEP_BOUNDED}.get(
         law.name, S_DEEP_OTHER)
     status = jnp.where(status == 0, _unreachable_status(br, _CODE[S_SHALLOW], _CODE[deep]), status)
@@ -421,11 +423,12 @@ def _spin_one(x, law, root, tol, guard):
     return _finish(status, sg, br, nu * scale_r, nu, om_of)
 
 
-@partial(jax.jit, static_argnames=("kind", "law", "root", "tol", "guard"))
-def _evaluate(x, kind, law, root, tol, guard):
-    """All drops of a flat batch (dict of 1-D arrays of one length)."""
+@partial(jax.jit, static_argnames=("kind", "law", "tol", "guard"))
+def _evaluate(x, kind, law, tol, guard):
+    """All drops of a flat batch (dict of 1-D arrays of one length; "largest": 1
+    where the largest root is wanted, else 0)."""
     one = _height_one if kind == "height" else _spin_one
-    fn = partial(one, law=law, root=root, tol=tol, guard=guard)
+    fn = partial(one, law=law, tol=tol, guard=guard)
     n = next(iter(x.values())).shape[0]
     return jax.lax.map(fn, x, batch_size=min(n, CHUNK))
 
@@ -497,7 +500,8 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     nb = n if traced else bucket(n)
     if nb > n:  # pad with copies of the first drop
         flat = {k: jnp.concatenate([a, jnp.broadcast_to(a[:1], (nb - n,))]) for k, a in flat.items()}
-    static = dict(kind=kind, law=law, root=root, tol=Tolerances(float(rtol), float(atol), int(max_steps)),
+    flat["largest"] = jnp.full(nb, float(root == "largest"))
+    static = dict(kind=kind, law=law, tol=Tolerances(float(rtol), float(atol), int(max_steps)),
                   guard=check and traced)
     r = _cache.call("design", _evaluate, static, (flat,), lambda leaves: Design(*leaves))
     r = jax.tree.map(lambda a: a[:n].reshape(shape), r)

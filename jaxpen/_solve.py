@@ -8,6 +8,7 @@ the depth is not tied to a step end. Derivatives come from the
 same event-terminated solve with the forward sensitivity equations beside y.
 """
 
+from functools import lru_cache, partial
 from typing import Callable, NamedTuple
 
 import diffrax
@@ -48,6 +49,7 @@ def _rhs_constant(t, y, p):
 CONSTANT = _Model(_rhs_constant, lambda p: p[1])
 
 
+@lru_cache  # one model per law: the jitted solve's static argument
 def decay_model(law):
     """Eq. 8 with spin decay: p = (Kv, Kz0, nu_i, rate, *law params).
 
@@ -115,6 +117,10 @@ def _t_end(Kv, Kz):
 NEWTON_STEPS = 2
 
 
+# jit: a program that solves the ODE in several places (depth, sensitivities, a
+# new batch size) traces the diffrax solve once per process, not once per place
+# (XLA inlines it; measured: a second grad program traces in 1.0 s instead of 1.5 s).
+@partial(jax.jit, static_argnames=("model", "tol", "sensitivities", "dense"))
 def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     """Solve from impact to the stop (v = 0 on a down-crossing); with
     sensitivities, Y = [y | dy/dv0 | dy/dp]. Returns (t_stop, Y(t_stop), ok, sol).

@@ -269,8 +269,15 @@ class FitResult:
                 bad = ", ".join(map(repr, sorted(set(labels[unknown].tolist()))))
                 raise ValueError(f"predict: {where}group(s) {bad} are not groups of this fit ({', '.join(groups)})")
             gidx = np.vectorize(groups.index, otypes=[int])(labels) if labels.size else np.zeros(shape, int)
-        out = Prediction(*_predict(jnp.asarray(self.values), jnp.asarray(self.covariance), x, jnp.asarray(gidx),
-                                   get_spin_law(self.spin_law), self.decay, len(groups)))
+        law = get_spin_law(self.spin_law)
+        if any(isinstance(v, jax.core.Tracer) for v in x.values()):
+            out = Prediction(*_predict(jnp.asarray(self.values), jnp.asarray(self.covariance), x, jnp.asarray(gidx),
+                                       law, self.decay, len(groups)))
+        else:  # flat and padded to a bucket size (depth_and_jacobian): a new shape compiles nothing new
+            depth, J, status = depth_and_jacobian(self.values, {k: np.ravel(v) for k, v in x.items()},
+                                                  np.ravel(gidx), law, self.decay, len(groups))
+            out = Prediction(depth.reshape(shape), delta_method(J, np.asarray(self.covariance)).reshape(shape),
+                             status.reshape(shape))
         return _checked(out, data if isinstance(data, Dataset) else None)
 
     # ---- fit.json -----------------------------------------------------------------

@@ -63,9 +63,10 @@ def test_bad_input_under_grad_raises_naming_the_problem():
         jax.grad(f)(1.5)
     # jit of grad: the depth is not returned, so its guard alone would be dropped
     # and the gradient silently 0; the inputs are guarded too
+    jit_grad = jax.jit(jax.grad(f))  # one program for both calls
     with pytest.raises(Exception, match=r"phi \(packing fraction\)"):
-        jax.block_until_ready(jax.jit(jax.grad(f))(1.5))
-    assert np.isfinite(jax.jit(jax.grad(f))(0.6))
+        jax.block_until_ready(jit_grad(1.5))
+    assert np.isfinite(jit_grad(0.6))
 
 
 def test_unchecked_status_masks_bad_drops():

@@ -277,7 +277,8 @@ def test_predict_matches_the_fit_and_composes_with_jit_and_vmap(noisy):
     drop = dict(d=c["d"][0], rho=c["rho"][0], rho_g=c["rho_g"][0], phi=c["phi"][0], omega=0.0, group="A")
     h = jnp.array([0.01, 0.1, 0.5])
     eager = res.predict({**drop, "h": h})
-    jitted = jax.jit(lambda hh: res.predict({**drop, "h": hh}).depth)(h)
+    jit_depth = jax.jit(lambda hh: res.predict({**drop, "h": hh}).depth)  # one program for both calls
+    jitted = jit_depth(h)
     mapped = jax.vmap(lambda hh: res.predict({**drop, "h": hh}).stderr)(h)
     np.testing.assert_allclose(jitted, eager.depth, rtol=1e-12)
     np.testing.assert_allclose(mapped, eager.stderr, rtol=1e-10)
@@ -288,7 +289,7 @@ def test_predict_matches_the_fit_and_composes_with_jit_and_vmap(noisy):
     with pytest.raises(jaxpen.DataError, match=r"index 1, column 'h'"):
         res.predict({**drop, "h": np.array([0.1, -0.1])})
     with pytest.raises(Exception, match="h \\(drop height"):
-        jax.jit(lambda hh: res.predict({**drop, "h": hh}).depth)(jnp.array([0.1, -0.1])).block_until_ready()
+        jit_depth(jnp.array([0.1, -0.1, 0.5])).block_until_ready()
 
 
 def test_cli_fit_and_predict_keep_every_row(noisy, tmp_path, capsys):

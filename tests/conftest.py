@@ -26,15 +26,43 @@ os.environ["JAXPEN_CACHE"] = os.path.join(tempfile.gettempdir(), f"jaxpen-tests-
 os.environ["JAXPEN_EXPORT_CACHE"] = "0"
 
 # The tests that start other interpreters (which compile everything again: 10-15 s
-# each) submit their commands here when their module is collected; the commands run
-# one at a time in the background, beside the in-process tests, which leave about
-# one of the two cores idle, and the tests then check what the commands returned.
-_background = ThreadPoolExecutor(max_workers=1)
+# each) hand their commands to a `Background` job, which runs in a background worker
+# (one job at a time) from the end of collection, beside the in-process tests; the
+# tests then check what the commands returned.
+_worker = ThreadPoolExecutor(max_workers=1)
 
 
-def in_background(fn, *args, **kwargs):
-    """A future of fn(*args, **kwargs), run in the background worker."""
-    return _background.submit(fn, *args, **kwargs)
+class Background:
+    """fn(*args, **kwargs), run in the background worker: started at the end of
+    collection when a selected test is marked with `uses`, else when first asked."""
+
+    def __init__(self, fn, *args, **kwargs):
+        self._call, self._future = (fn, args, kwargs), None
+
+    def start(self):
+        if self._future is None:
+            fn, args, kwargs = self._call
+            self._future = _worker.submit(fn, *args, **kwargs)
+
+    def result(self):
+        self.start()
+        return self._future.result()
+
+
+def uses(job):
+    """Decorator: the test needs the `Background` job (started after collection)."""
+    def mark(test):
+        test.background_job = job
+        return test
+    return mark
+
+
+def pytest_collection_finish(session):
+    if not session.config.option.collectonly:
+        for item in session.items:
+            job = getattr(getattr(item, "function", None), "background_job", None)
+            if job is not None:
+                job.start()
 
 
 def background_dir(name):

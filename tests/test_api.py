@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxpen
-from conftest import in_background
+from conftest import Background, uses
 
 GOOD = dict(d=0.02, rho=14920.0, rho_g=2500.0, phi=0.6, h=0.1, omega=5.0)
 KW = dict(Kv=0.39, Kz0=7.2, C=0.08)
@@ -106,12 +106,13 @@ print(repr(np.asarray(ode).tolist()), float(g))
 """
 
 
-_FOUR_DEVICES = in_background(
+_FOUR_DEVICES = Background(
     subprocess.run, [sys.executable, "-c", _SHARDED], capture_output=True, text=True, timeout=300,
     env=dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4",
              JAX_PLATFORMS="cpu"))
 
 
+@uses(_FOUR_DEVICES)
 def test_batches_split_across_four_host_devices():
     res = _FOUR_DEVICES.result()
     assert res.returncode == 0, res.stderr[-3000:]

@@ -5,7 +5,7 @@ No network: pip runs with --no-index, --no-deps and --no-build-isolation, so the
 build uses this environment's setuptools (>= 70.1, from the `test` extra) and the
 installed package uses this environment's dependencies. One wheel build, one venv
 and two fits, which the module's tests share; they run in the background from the
-session's start (conftest.in_background).
+end of collection (conftest.Background).
 """
 
 import csv
@@ -23,7 +23,7 @@ from shutil import copytree, ignore_patterns
 
 import pytest
 
-from conftest import background_dir, in_background
+from conftest import Background, background_dir, uses
 
 REPO = Path(__file__).resolve().parent.parent
 CSV = REPO / "data" / "spinning_sphere_reconstructed.csv"
@@ -90,8 +90,7 @@ def _install_and_fit(tmp):
     return dict(wheel=whl, venv=venv, example=example, work=work, stdout=first, entry=entry, corrupted=corrupted)
 
 
-# started at collection, run beside the other tests (conftest.in_background)
-_INSTALLED = in_background(_install_and_fit, background_dir("install"))
+_INSTALLED = Background(lambda: _install_and_fit(background_dir("install")))
 
 
 def data_rows(path):
@@ -100,11 +99,13 @@ def data_rows(path):
         return sum(1 for fields in csv.reader(f) if any(s.strip() for s in fields)) - 1
 
 
+@uses(_INSTALLED)
 def test_wheel_contains_the_data():
     with zipfile.ZipFile(_INSTALLED.result()["wheel"]) as z:
         assert z.read("jaxpen/spinning_sphere_reconstructed.csv") == CSV.read_bytes()
 
 
+@uses(_INSTALLED)
 def test_installed_package_loads_the_example():
     r = _INSTALLED.result()
     module, data, n = r["example"]
@@ -114,6 +115,7 @@ def test_installed_package_loads_the_example():
     assert int(n) == data_rows(CSV)
 
 
+@uses(_INSTALLED)
 def test_installed_command_fits_the_shipped_data_from_any_directory():
     r = _INSTALLED.result()
     work = r["work"]

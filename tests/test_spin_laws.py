@@ -99,12 +99,11 @@ def test_decay_gradients_match_finite_differences():
 
     x = (0.39, 7.2, 0.08, 0.8, tau, h, w)
     g = np.array(jax.grad(f, argnums=tuple(range(len(x))))(*x))
-    fd = []
-    for i, xi in enumerate(x):
-        step = 1e-4 * abs(xi)
-        hi, lo = list(x), list(x)
-        hi[i], lo[i] = xi + step, xi - step
-        fd.append((float(f(*hi, rtol=1e-13, atol=1e-13)) - float(f(*lo, rtol=1e-13, atol=1e-13))) / (2 * step))
+    # central differences at tight tolerance, the 2 x 7 shifted drops in one batch
+    steps = 1e-4 * np.abs(x)
+    shifted = np.array(x) + np.concatenate([np.diag(steps), -np.diag(steps)])
+    depth = np.asarray(f(*shifted.T, rtol=1e-13, atol=1e-13))
+    fd = (depth[:len(x)] - depth[len(x):]) / (2 * steps)
     np.testing.assert_allclose(g, fd, rtol=1e-6)
     assert np.all(g[:2] < 0) and g[4] < 0 and g[5] > 0  # drag, torque reduce depth; height adds
 

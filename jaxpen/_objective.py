@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _cache
-from ._api import bucket, pad, penetration
+from ._api import SMALL, bucket, pad, penetration
 from ._data import Dataset, configuration_keys
 from ._spin import SPIN_LAWS, SpinLaw, get_spin_law
 
@@ -326,12 +326,16 @@ def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     solver status (N,) for drops x (dict of (N,) arrays) in groups gidx (N,).
     method: "ode", or "exact" (the closed form, the same model to ~1e-11, for
     pictures and searches; not with spin decay). A concrete batch is padded to a
-    `bucket` size, so that batches of similar sizes share one compiled program."""
+    `bucket` size of at least SMALL, so that batches of similar sizes share one
+    compiled program."""
     static = dict(law=law, decay=decay, G=G, method=method)
     if any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves((values, x, gidx))):
         return _depth_and_jacobian(values, x, gidx, **static)
     n = np.shape(gidx)[0]
-    padded = pad({**{k: np.asarray(v, float) for k, v in x.items()}, "group": np.asarray(gidx)}, bucket(n))
+    # at least SMALL drops, as penetration's concrete batches: padding a few drops
+    # costs ~35 us each, a compile for each small size ~2 s
+    padded = pad({**{k: np.asarray(v, float) for k, v in x.items()}, "group": np.asarray(gidx)},
+                 max(SMALL, bucket(n)))
     gi = padded.pop("group")
     args = (jax.device_put(np.asarray(values, float)), padded, gi)
     out = _cache.call("depth and jacobian", _depth_and_jacobian, static, args, tuple)

@@ -284,6 +284,9 @@ def _shared_layout(problem):
     return _switch_law(laws), data, pos
 
 
+FIT_SMALL = 32  # a data set of fewer drops is fitted padded to this many: small fits share one kernel
+
+
 class Evaluator:
     """Host-side view of `_kernel` for one (problem, rows, free) triple: loss,
     gradient and Jacobian restricted to the free parameters, cached per theta.
@@ -294,7 +297,14 @@ class Evaluator:
         shared = _shared_layout(problem)
         law, data, self._pos = shared if shared else (problem.law, problem.data, np.arange(len(problem.names)))
         self._size = 2 * len(problem.groups) + len(data.lo)
-        self.args = (data, jax.device_put(np.asarray(rows, float)))
+        rows = np.asarray(rows, float)
+        self._n = n = rows.shape[0]
+        if n < FIT_SMALL:  # padded rows weigh 0: the same loss and Jacobian
+            drops = {f: getattr(data, f) for f in ("x", "group", "ref", "log_meas", "log_ref", "is_ratio", "weight")}
+            padded = pad(jax.tree.map(np.asarray, drops), FIT_SMALL)
+            data = data._replace(**jax.device_put(padded))
+            rows = np.concatenate([rows, np.zeros(FIT_SMALL - n)])
+        self.args = (data, jax.device_put(rows))
         self.static = dict(law=law, G=len(problem.groups), decay=problem.decay)
         self.free = np.asarray(free)
         self.calls = 0
@@ -307,7 +317,7 @@ class Evaluator:
             full = np.zeros(self._size)
             full[self._pos] = theta
             out = _cache.call("fit kernel", _kernel, self.static, (jax.device_put(full),) + self.args, tuple)
-            r, J, J_logd, self.depth, self.status = (np.asarray(a) for a in out)
+            r, J, J_logd, self.depth, self.status = (np.asarray(a)[:self._n] for a in out)
             cols = self._pos[self.free]
             self._key, self.r, self.J, self.J_logd = key, r, J[:, cols], J_logd[:, cols]
         return self

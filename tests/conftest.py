@@ -28,7 +28,7 @@ os.environ["JAXPEN_EXPORT_CACHE"] = "0"
 # The tests that start other interpreters (which compile everything again: 10-15 s
 # each) hand their commands to a `Background` job, which runs in a background worker
 # (one job at a time) from the end of collection, beside the in-process tests; the
-# tests then check what the commands returned.
+# tests, moved to the end of the session, then check what the commands returned.
 _worker = ThreadPoolExecutor(max_workers=1)
 
 
@@ -57,12 +57,20 @@ def uses(job):
     return mark
 
 
+def _job(item):
+    return getattr(getattr(item, "function", None), "background_job", None)
+
+
+def pytest_collection_modifyitems(items):
+    # the tests that wait for a background job run last, when it has long finished
+    items.sort(key=lambda item: _job(item) is not None)
+
+
 def pytest_collection_finish(session):
     if not session.config.option.collectonly:
         for item in session.items:
-            job = getattr(getattr(item, "function", None), "background_job", None)
-            if job is not None:
-                job.start()
+            if _job(item) is not None:
+                _job(item).start()
 
 
 def background_dir(name):

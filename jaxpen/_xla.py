@@ -17,12 +17,12 @@ FAST_COMPILE = "--xla_cpu_use_fusion_emitters=false"
 
 def with_fast_compile(flags):
     """XLA_FLAGS (a string, maybe empty) with `FAST_COMPILE` added, for the jaxlib
-    versions it was measured on (an XLA_FLAGS entry that XLA does not know aborts
-    the process), and unless `flags` sets the emitters itself."""
+    version it was measured on (0.10: an XLA_FLAGS entry that XLA does not know
+    aborts the process), and unless `flags` sets the emitters itself."""
     try:
         version = tuple(int(x) for x in importlib.metadata.version("jaxlib").split(".")[:2])
     except (importlib.metadata.PackageNotFoundError, ValueError):
         return flags
-    if not (0, 10) <= version < (0, 12) or "xla_cpu_use_fusion_emitters" in flags:
+    if version != (0, 10) or "xla_cpu_use_fusion_emitters" in flags:
         return flags
     return f"{flags} {FAST_COMPILE}".strip()

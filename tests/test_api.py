@@ -125,6 +125,18 @@ def test_batches_split_across_four_host_devices():
     assert abs(float(grad) / float(g1) - 1) < 1e-10
 
 
+def test_fast_compile_flag_is_added_only_where_measured(monkeypatch):
+    from jaxpen import _xla
+
+    monkeypatch.setattr(_xla.importlib.metadata, "version", lambda dist: "0.10.2")
+    assert _xla.with_fast_compile("") == _xla.FAST_COMPILE
+    assert _xla.with_fast_compile("--a=1") == f"--a=1 {_xla.FAST_COMPILE}"
+    assert _xla.with_fast_compile("--xla_cpu_use_fusion_emitters=true") == "--xla_cpu_use_fusion_emitters=true"
+    for other in ("0.9.0", "0.11.0", "1.0.0", "unparsable"):
+        monkeypatch.setattr(_xla.importlib.metadata, "version", lambda dist, v=other: v)
+        assert _xla.with_fast_compile("--a=1") == "--a=1", other
+
+
 def test_cli_predict(capsys):
     from jaxpen._cli import main
 

@@ -11,9 +11,9 @@ from scipy.integrate import solve_ivp
 
 from jaxpen._xla import with_fast_compile
 
-# The suite compiles some 800 programs: with XLA's faster-compiling CPU emitters, as
-# the command line uses (jaxpen/_xla.py), it takes a third less time. Set before
-# JAX starts its backend; the subprocess tests inherit it.
+# The suite compiles some 750 programs: with XLA's faster-compiling CPU emitters, as
+# the command line uses (jaxpen/_xla.py), their XLA time is 42 % less (measured; the
+# suite 263 -> 192 s). Set before JAX starts its backend; subprocesses inherit it.
 os.environ["XLA_FLAGS"] = with_fast_compile(os.environ.get("XLA_FLAGS", ""))
 
 import jaxpen  # noqa: E402

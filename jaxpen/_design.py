@@ -38,7 +38,7 @@ import numpy as np
 import optimistix as optx
 
 from . import _cache
-from ._api import CHUNK, _one_drop, bucket
+from ._api import CHUNK, _one_drop, bucket, pad
 from ._exact import exact_depth_tilde
 from ._scaling import length_scale
 from ._solve import Tolerances
@@ -488,23 +488,26 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     named = dict(named, **fixed, **spin_params)
     if tau is not None:
         named["tau"] = tau
-    arrays = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in named.values()))
+    # Traced (under jit/vmap/grad): no ValueError can be raised, so the checks run
+    # inside (equinox), and no padding (an outer vmap would multiply it). Concrete:
+    # numpy, so that no eager jax op compiles a program (a warm `jaxpen design`
+    # spent 0.3 s on 15 of them).
+    traced = any(isinstance(v, jax.core.Tracer) for v in named.values())
+    xp = jnp if traced else np
+    arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))
     shape = arrays[0].shape
     flat = {k: a.reshape(-1) for k, a in zip(named, arrays)}
     n = flat["target"].shape[0]
     if n == 0:
         raise ValueError(f"design_{kind}: empty batch")
-    # Traced (under jit/vmap/grad): no ValueError can be raised, so the checks run
-    # inside (equinox), and no padding (an outer vmap would multiply it).
-    traced = any(isinstance(a, jax.core.Tracer) for a in arrays)
-    nb = n if traced else bucket(n)
-    if nb > n:  # pad with copies of the first drop
-        flat = {k: jnp.concatenate([a, jnp.broadcast_to(a[:1], (nb - n,))]) for k, a in flat.items()}
-    flat["largest"] = jnp.full(nb, float(root == "largest"))
+    if not traced:
+        flat = pad(flat, bucket(n))  # copies of the first drop
+    flat["largest"] = xp.full(flat["target"].shape, float(root == "largest"))
     static = dict(kind=kind, law=law, tol=Tolerances(float(rtol), float(atol), int(max_steps)),
                   guard=check and traced)
     r = _cache.call("design", _evaluate, static, (flat,), lambda leaves: Design(*leaves))
-    r = jax.tree.map(lambda a: a[:n].reshape(shape), r)
+    cut = (lambda a: a[:n].reshape(shape)) if traced else (lambda a: jax.device_put(np.asarray(a)[:n].reshape(shape)))
+    r = jax.tree.map(cut, r)
     if not check:
         return r
     if not traced:

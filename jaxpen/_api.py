@@ -274,8 +274,8 @@ def penetration(
             flat = {k: guard(v) for k, v in flat.items()}
         out = _evaluate(flat, law, method, tol)
         out = jax.tree.map(lambda a: a.reshape(shape), out)
-    else:  # reshaped in numpy: an eager jax reshape would compile once per new shape
-        out = jax.tree.map(lambda a: jnp.asarray(a.reshape(shape)), _bucketed(flat, law, method, tol))
+    else:  # reshaped in numpy and device_put: an eager reshape or jnp.asarray compiles once per new shape
+        out = jax.tree.map(lambda a: jax.device_put(a.reshape(shape)), _bucketed(flat, law, method, tol))
     return _raise_or_flag(out, named) if check else out
 
 

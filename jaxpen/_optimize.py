@@ -101,11 +101,20 @@ def minimize(problem, theta0, rows, free, *, lbfgs=True, progress=False):
     |grad| at the end, converged, evaluator at the optimum)."""
     ev = Evaluator(problem, rows, free)
     theta, n_lbfgs = _lbfgs(ev, theta0, progress=progress) if lbfgs else (np.asarray(theta0, float), 0)
-    theta, n_lm, ok = _levenberg_marquardt(ev, theta)
-    gnorm = float(np.linalg.norm(ev.grad(theta)))
-    # Converged: LM's step fell below xtol and the gradient vanishes (relative to
-    # the loss); a flat, undetermined direction fails the second test.
-    ok = ok and gnorm <= 1e-6 * (1.0 + ev.loss(theta))
+    # Converged: LM stopped (a step below xtol, or flat steps) and the gradient
+    # vanishes (relative to the loss); a flat, undetermined direction fails the
+    # second test. LM can also stop on flat steps while its damping is large (after
+    # rejected trials), short of the minimum: one restart with fresh damping then
+    # finishes in a few steps (measured on compare's decay and rational fits, whose
+    # flag flipped with the last bits of the kernel's rounding).
+    n_lm = 0
+    for _ in range(2):
+        theta, n, ok = _levenberg_marquardt(ev, theta)
+        n_lm += n
+        gnorm = float(np.linalg.norm(ev.grad(theta)))
+        ok = ok and gnorm <= 1e-6 * (1.0 + ev.loss(theta))
+        if ok:
+            break
     its = {"lbfgs": n_lbfgs, "levenberg_marquardt": n_lm, "kernel_calls": ev.calls}
     return theta, its, gnorm, ok, ev(theta)
 

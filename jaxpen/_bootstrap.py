@@ -157,7 +157,7 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vma
     t0 = time.monotonic()
     G = len(problem.groups)
     theta_hat = theta_of(problem, result.values)
-    args = (jnp.asarray(theta_hat), jnp.asarray(result.vary), problem.data)
+    args = (*jax.device_put((theta_hat, np.asarray(result.vary))), problem.data)  # jnp.asarray would compile
     static = dict(law=problem.law, G=G, decay=problem.decay, n_iter=n_iter)
     samples = tuple(np.asarray(a, float) for a in samples)
     if vmapped:

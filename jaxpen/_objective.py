@@ -85,6 +85,12 @@ class Problem:
     def weighted(self):
         return self.ds.columns["sigma"] is not None
 
+    @property
+    def bounds(self):
+        """(lo, hi) of the spin parameters as host arrays: indexing `data`'s device
+        copies would compile a program per index."""
+        return np.asarray(self.data.lo), np.asarray(self.data.hi)
+
     def still_heights(self, group):
         """Number of distinct omega = 0 drop heights of a group: with fewer than two,
         its Kv and Kz0 are not separable from those drops."""
@@ -175,7 +181,7 @@ def natural_values(problem, theta, slope=False):
     `_to_natural` in numpy: eager jax ops would each compile a program."""
     theta = np.asarray(theta, float)
     G2 = 2 * len(problem.groups)
-    lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)
+    lo, hi = problem.bounds
     finite = np.isfinite(hi)
     t = theta[G2:]
     sig = 0.5 * (1.0 + np.tanh(0.5 * t))  # the logistic function, without overflow
@@ -190,7 +196,7 @@ def theta_of(problem, values):
     """theta for flat natural parameter values in `problem.names` order."""
     G = len(problem.groups)
     v = np.asarray(values, float)
-    return _to_theta(v[:G], v[G:2 * G], v[2 * G:], problem.data.lo, problem.data.hi)
+    return _to_theta(v[:G], v[G:2 * G], v[2 * G:], *problem.bounds)
 
 
 # ---- residuals --------------------------------------------------------------------
@@ -277,8 +283,7 @@ def _shared_layout(problem):
     spin = problem.names[2 * G:]
     pos = np.concatenate([np.arange(2 * G), [2 * G + names.index(n) for n in spin]])
     lo, hi = np.zeros(len(names)), np.ones(len(names))
-    lo[[names.index(n) for n in spin]] = np.asarray(problem.data.lo)
-    hi[[names.index(n) for n in spin]] = np.asarray(problem.data.hi)
+    lo[[names.index(n) for n in spin]], hi[[names.index(n) for n in spin]] = problem.bounds
     data = problem.data._replace(lo=jax.device_put(lo), hi=jax.device_put(hi),
                                  law=jax.device_put(np.int64(laws.index(problem.law))))
     return _switch_law(laws), data, pos

@@ -124,7 +124,7 @@ def default_start(problem):
     Kv = 1, Kz0 = 10 in every group, spin parameters in the middle of their range
     (or 0.1 above the bound on a half line)."""
     G = len(problem.groups)
-    lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)
+    lo, hi = problem.bounds
     mid = np.where(np.isfinite(hi), 0.5 * (lo + np.where(np.isfinite(hi), hi, 0.0)), lo + 0.1)
     return np.concatenate([np.ones(G), np.full(G, 10.0), mid])
 
@@ -133,7 +133,7 @@ def ranges(problem):
     """{name: (lo, hi)}: the open interval each parameter must lie in."""
     G = len(problem.groups)
     out = {n: (0.0, np.inf) for n in problem.names[:2 * G]}
-    lo, hi = np.asarray(problem.data.lo), np.asarray(problem.data.hi)  # host copies: indexing a jax array compiles
+    lo, hi = problem.bounds
     out.update(zip(problem.names[2 * G:], zip(map(float, lo), map(float, hi))))
     return out
 

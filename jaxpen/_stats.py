@@ -117,7 +117,7 @@ def bound_notes(problem, theta, free):
              "data push it out of any physical range (is a group's Kv and Kz0 separable with its drops?), so its "
              "standard error is undetermined" for j in np.flatnonzero(_runaway(problem, theta) & free)]
     why = {"linear": " (the linear law needs C nu < 1 for every drop)"}.get(problem.law.name, "")
-    los, his = np.asarray(problem.data.lo), np.asarray(problem.data.hi)  # host copies: indexing a jax array compiles
+    los, his = problem.bounds
     for i, name in enumerate(problem.names[2 * G:]):
         j = 2 * G + i
         at_edge = abs(theta[j]) > 10 if np.isfinite(his[i]) else theta[j] < -15

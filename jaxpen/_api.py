@@ -1,6 +1,8 @@
 """Public SI-unit predictions: broadcasting, batching over devices, input checks."""
 
-from functools import partial
+import os
+from concurrent.futures import ThreadPoolExecutor
+from functools import cache, partial
 from typing import NamedTuple
 
 import equinox as eqx
@@ -14,6 +16,7 @@ from ._exact import exact_depth_tilde
 from ._scaling import scale
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
 from ._spin import get_spin_law, kz_of_nu
+from ._xla import ELEMENTAL
 
 CHUNK = 1024  # drops per vmapped while loop: bounds memory; larger chunks measured slower (cache)
 
@@ -115,7 +118,9 @@ def _local(x, law, method, tol):
     return jax.lax.map(partial(_one_drop, law=law, method=method, tol=tol), x, batch_size=min(n, CHUNK))
 
 
-_evaluate_local = jax.jit(_local, static_argnames=("law", "method", "tol"))
+# the concrete blocks' program: the elemental emitters compile it 20 % faster and
+# run it 20-30 % faster (measured, benchmarks/bench_emitters.py; see _xla)
+_evaluate_local = jax.jit(_local, static_argnames=("law", "method", "tol"), compiler_options=ELEMENTAL)
 
 
 @partial(jax.jit, static_argnames=("law", "method", "tol"))
@@ -162,23 +167,57 @@ def pad(x, size):
 def _bucketed(flat, law, method, tol):
     """All drops of a concrete batch (numpy arrays) on two compiled sizes only: a
     batch of at most SMALL drops is padded (with copies of its first drop) to SMALL,
-    a larger one runs as a host loop of CHUNK-drop calls (the last one padded). A
-    new batch size then compiles nothing new; the padding costs at most one block
-    (~10 ms), the loop ~0.1 ms per call. With several devices the blocks go to them
-    in turn: dispatched separately they run at the same time, where one program
-    sharded over forced host devices ran its shards one after the other
-    (measured: 8192 drops on 2 host devices 46 ms, one half alone 33 ms)."""
+    a larger one runs as CHUNK-drop calls (the last one padded). A new batch size
+    then compiles nothing new; the padding costs at most one block (~10 ms).
+    On CPU the blocks run on a thread per core: XLA runs one program on one core,
+    and calls from several threads run at the same time (measured: 8192 drops
+    15.5 -> 7.6 us/drop on 2 cores), where calls dispatched from one thread, or
+    one program sharded over forced host devices, ran one after the other. With
+    several devices the blocks go to them in turn."""
     n = flat["d"].shape[0]
     size = SMALL if n <= SMALL else CHUNK
     devices = jax.devices()
-    parts = []
-    for j, start in enumerate(range(0, n, size)):
-        piece = pad({k: v[start:start + size] for k, v in flat.items()}, size)
+    static = dict(law=law, method=method, tol=tol)
+
+    def block(j):
+        piece = pad({k: v[j * size:(j + 1) * size] for k, v in flat.items()}, size)
         if len(devices) > 1:
             piece = jax.device_put(piece, devices[j % len(devices)])
-        parts.append(_cache.call("penetration", _evaluate_local, dict(law=law, method=method, tol=tol), (piece,),
-                                 lambda leaves: Penetration(*leaves)))
-    return jax.tree.map(lambda *a: np.concatenate([np.asarray(b) for b in a])[:n], *parts)  # numpy: see penetration
+        out = _cache.call("penetration", _evaluate_local, static, (piece,), lambda leaves: Penetration(*leaves),
+                          options=ELEMENTAL)
+        return [np.asarray(a) for a in out]  # waits for the block, in its thread
+
+    parts = run_parallel(block, range(-(-n // size)), (size, len(devices), law, method, tol))
+    return Penetration(*(np.concatenate(a)[:n] for a in zip(*parts)))  # numpy: see penetration
+
+
+_warm = set()  # keys of the programs run_parallel has called once
+
+
+def run_parallel(fn, items, key):
+    """[fn(item) for item in items] on the compute threads (`_pool`); fn calls
+    one compiled program, named by the hashable `key`. Its first call runs alone:
+    two threads would each trace and compile it."""
+    items = list(items)
+    out = []
+    if key not in _warm and items:
+        out.append(fn(items.pop(0)))
+        _warm.add(key)
+    return out + (list(_pool().map(fn, items)) if len(items) > 1 else [fn(i) for i in items])
+
+
+@cache
+def threads():
+    """Compute threads: one per core on CPU; one elsewhere (a GPU runs calls in
+    turn, and one thread's asynchronous dispatch already keeps it busy)."""
+    if jax.devices()[0].platform != "cpu":
+        return 1
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+@cache
+def _pool():
+    return ThreadPoolExecutor(threads(), "jaxpen")
 
 
 def _is_traced(a):

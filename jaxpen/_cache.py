@@ -51,9 +51,10 @@ def disable():
     _memory.clear()
 
 
-def call(name, fn, static, args, rebuild):
+def call(name, fn, static, args, rebuild, options=None):
     """fn(*args, **static) for a jitted fn, through the export cache when it is on
-    and no argument is traced; rebuild: flat output leaves -> fn's output."""
+    and no argument is traced; rebuild: flat output leaves -> fn's output;
+    options: the compiler_options fn was jitted with (a loaded kernel needs them)."""
     leaves, treedef = jax.tree.flatten(args)
     if _state["dir"] is None or any(isinstance(a, jax.core.Tracer) for a in leaves):
         return fn(*args, **static)
@@ -66,7 +67,7 @@ def call(name, fn, static, args, rebuild):
     key = hashlib.sha256(text.encode()).hexdigest()[:40]
     run = _memory.get(key)
     if run is None:
-        run = _load(key) or _export(key, fn, static, treedef, leaves)
+        run = _load(key, options) or _export(key, fn, static, treedef, leaves, options)
         _memory[key] = run
     return rebuild(run(*leaves))
 
@@ -94,7 +95,7 @@ def _path(key):
     return _state["dir"] / f"{key}.jaxexport"
 
 
-def _load(key):
+def _load(key, options):
     try:
         raw = _path(key).read_bytes()
         magic, stored_key, digest, payload = raw.split(b"\n", 3) if raw.startswith(_MAGIC) else (None,) * 4
@@ -103,10 +104,10 @@ def _load(key):
         exported = jax.export.deserialize(bytearray(payload))
     except Exception:  # a missing, unreadable or damaged entry: trace again
         return None
-    return jax.jit(exported.call)
+    return jax.jit(exported.call, compiler_options=options)
 
 
-def _export(key, fn, static, treedef, leaves):
+def _export(key, fn, static, treedef, leaves, options):
     def flat(*xs):
         return jax.tree.leaves(fn(*jax.tree.unflatten(treedef, xs), **static))
 
@@ -114,11 +115,11 @@ def _export(key, fn, static, treedef, leaves):
         exported = jax.export.export(jax.jit(flat))(*leaves)
         payload = bytes(exported.serialize())
     except Exception:  # not exportable (or no flatbuffers): run traced, as without the cache
-        return jax.jit(flat)
+        return jax.jit(flat, compiler_options=options)
     try:
         _state["dir"].mkdir(parents=True, exist_ok=True)
         with atomic_open(_path(key), "wb") as f:
             f.write(_MAGIC + key.encode() + b"\n" + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
     except OSError:  # a read-only or full cache: this run works, the next traces again
         pass
-    return jax.jit(exported.call)
+    return jax.jit(exported.call, compiler_options=options)

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _cache
-from ._api import SMALL, bucket, pad, penetration
+from ._api import SMALL, bucket, pad, penetration, run_parallel, threads
 from ._data import Dataset, configuration_keys
 from ._spin import SPIN_LAWS, SpinLaw, get_spin_law
 
@@ -290,6 +290,24 @@ def _shared_layout(problem):
 
 
 FIT_SMALL = 32  # a data set of fewer drops is fitted padded to this many: small fits share one kernel
+_PER_DROP = ("x", "group", "ref", "log_meas", "log_ref", "is_ratio", "weight")  # FitData's (N,) fields
+
+
+def _parts(ref, k):
+    """Parts of the drops for k compute threads: ([sorted rows of each], padded
+    size). Each part closed under `ref` (a ratio row and its reference drop), of about
+    equal size and at least FIT_SMALL drops each (a part of one thread runs as one
+    program on one core; two threads on two parts of the shipped 92 drops: the
+    kernel 4.8 -> 2.8 ms, measured). Every part is padded to one size: one compiled
+    program."""
+    n = ref.size
+    k = max(1, min(k, n // FIT_SMALL))
+    bins = [[] for _ in range(k)]
+    roots, sizes = np.unique(ref, return_counts=True)  # a reference row refers to itself
+    for root in roots[np.argsort(-sizes, kind="stable")]:
+        min(bins, key=len).extend(np.flatnonzero(ref == root))
+    parts = [np.sort(np.asarray(b, int)) for b in bins if b]
+    return parts, max(FIT_SMALL, max(p.size for p in parts))
 
 
 class Evaluator:
@@ -302,18 +320,25 @@ class Evaluator:
         shared = _shared_layout(problem)
         law, data, self._pos = shared if shared else (problem.law, problem.data, np.arange(len(problem.names)))
         self._size = 2 * len(problem.groups) + len(data.lo)
-        rows = np.asarray(rows, float)
-        self._n = n = rows.shape[0]
-        if n < FIT_SMALL:  # padded rows weigh 0: the same loss and Jacobian
-            drops = {f: getattr(data, f) for f in ("x", "group", "ref", "log_meas", "log_ref", "is_ratio", "weight")}
-            padded = pad(jax.tree.map(np.asarray, drops), FIT_SMALL)
-            data = data._replace(**jax.device_put(padded))
-            rows = np.concatenate([rows, np.zeros(FIT_SMALL - n)])
-        self.args = (data, jax.device_put(rows))
+        self.rows = np.asarray(rows, float)
         self.static = dict(law=law, G=len(problem.groups), decay=problem.decay)
+        parts, size = _parts(np.asarray(data.ref), threads())
+        self._parts = [self._part(data, idx, size) for idx in parts]
+        self._order = np.argsort(np.concatenate(parts))  # rows of the parts, in order -> rows
+        self._program = ("fit kernel", size, *self.static.values())  # run_parallel's key
         self.free = np.asarray(free)
         self.calls = 0
         self._key = None
+
+    def _part(self, data, idx, size):
+        """(rows idx, the kernel's data and row weights) of a part of the drops,
+        padded to `size` drops with rows of weight 0 (the same loss and Jacobian)."""
+        host = jax.tree.map(np.asarray, {f: getattr(data, f) for f in _PER_DROP})
+        part = jax.tree.map(lambda v: v[idx], host)
+        part["ref"] = np.searchsorted(idx, part["ref"])  # a part holds each of its rows' reference
+        part, rows = pad((part, self.rows[idx]), size)
+        rows[idx.size:] = 0.0
+        return idx, (data._replace(**jax.device_put(part)), jax.device_put(rows))
 
     def __call__(self, theta):
         key = np.asarray(theta).tobytes()
@@ -321,8 +346,14 @@ class Evaluator:
             self.calls += 1
             full = np.zeros(self._size)
             full[self._pos] = theta
-            out = _cache.call("fit kernel", _kernel, self.static, (jax.device_put(full),) + self.args, tuple)
-            r, J, J_logd, self.depth, self.status = (np.asarray(a)[:self._n] for a in out)
+            full = jax.device_put(full)
+
+            def run(part):
+                out = _cache.call("fit kernel", _kernel, self.static, (full,) + part[1], tuple)
+                return [np.asarray(a)[:part[0].size] for a in out]
+
+            outs = run_parallel(run, self._parts, self._program)
+            r, J, J_logd, self.depth, self.status = (np.concatenate(a)[self._order] for a in zip(*outs))
             cols = self._pos[self.free]
             self._key, self.r, self.J, self.J_logd = key, r, J[:, cols], J_logd[:, cols]
         return self

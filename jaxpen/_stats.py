@@ -70,7 +70,7 @@ def statistics(problem, ev, theta):
     e = ev(theta)
     free = ev.free
     dnat = natural_values(problem, theta, slope=True)[1][free]
-    n, k = int(np.sum(np.asarray(ev.args[1]) > 0)), int(free.sum())
+    n, k = int(np.sum(ev.rows > 0)), int(free.sum())
     rss = float(e.r @ e.r)
     names = [nm for nm, f in zip(problem.names, free) if f]
     notes = []

@@ -7,22 +7,33 @@ over the test suite's 800 programs) and give the same numbers to 1 ulp; they run
 the plain depth about 30 % faster and its Jacobian about 25 % slower (measured by
 ``python benchmarks/bench_emitters.py``). A command waits far longer for compiles
 than for runs, so the command line asks for them. A library must not change the
-XLA settings of its user's process, so ``import jaxpen`` leaves them alone.
+XLA settings of its user's process, so ``import jaxpen`` leaves them alone; it
+asks for the elemental emitters only in the one program where they are faster
+both ways, `penetration`'s concrete blocks (`ELEMENTAL`, a per-program option).
 """
 
 import importlib.metadata
+import os
 
 FAST_COMPILE = "--xla_cpu_use_fusion_emitters=false"
 
 
-def with_fast_compile(flags):
-    """XLA_FLAGS (a string, maybe empty) with `FAST_COMPILE` added, for the jaxlib
-    version it was measured on (0.10: an XLA_FLAGS entry that XLA does not know
-    aborts the process), and unless `flags` sets the emitters itself."""
+def _applies(flags):
+    """Whether to ask for the elemental emitters: on the jaxlib version they were
+    measured on (0.10: an XLA_FLAGS entry that XLA does not know aborts the
+    process), unless XLA_FLAGS `flags` sets the emitters itself."""
     try:
         version = tuple(int(x) for x in importlib.metadata.version("jaxlib").split(".")[:2])
     except (importlib.metadata.PackageNotFoundError, ValueError):
-        return flags
-    if version != (0, 10) or "xla_cpu_use_fusion_emitters" in flags:
-        return flags
-    return f"{flags} {FAST_COMPILE}".strip()
+        return False
+    return version == (0, 10) and "xla_cpu_use_fusion_emitters" not in flags
+
+
+def with_fast_compile(flags):
+    """XLA_FLAGS (a string, maybe empty) with `FAST_COMPILE` added where it applies."""
+    return f"{flags} {FAST_COMPILE}".strip() if _applies(flags) else flags
+
+
+# compiler_options of one program: the elemental emitters, unless the process's
+# XLA_FLAGS already decide (as the command line's do)
+ELEMENTAL = {"xla_cpu_use_fusion_emitters": False} if _applies(os.environ.get("XLA_FLAGS", "")) else None

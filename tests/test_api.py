@@ -10,6 +10,8 @@ import pytest
 
 import jaxpen
 from conftest import Background, uses
+from jaxpen import _api
+from jaxpen._xla import FAST_COMPILE
 
 GOOD = dict(d=0.02, rho=14920.0, rho_g=2500.0, phi=0.6, h=0.1, omega=5.0)
 KW = dict(Kv=0.39, Kz0=7.2, C=0.08)
@@ -102,14 +104,18 @@ from jaxpen._solve import Tolerances
 flat = {k: np.full(10, 0.5) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "C")}
 compiled = _api._evaluate.lower(flat, jaxpen.get_spin_law("linear"), "ode", Tolerances()).compile()
 assert all(len(s.device_set) == 4 for s in compiled.input_shardings[0][0].values())
+from jaxpen import _xla
+assert _api.ELEMENTAL == ({"xla_cpu_use_fusion_emitters": False} if _xla._applies("") else None)
 print(repr(np.asarray(ode).tolist()), float(g))
 """
 
 
 _FOUR_DEVICES = Background(
     subprocess.run, [sys.executable, "-c", _SHARDED], capture_output=True, text=True, timeout=300,
-    env=dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4",
-             JAX_PLATFORMS="cpu"))
+    # without the suite's process-wide emitters flag (conftest), so that the blocks'
+    # own compiler option (_xla.ELEMENTAL) is what this process runs
+    env=dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "").replace(FAST_COMPILE, "")
+             + " --xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu"))
 
 
 @uses(_FOUR_DEVICES)
@@ -123,6 +129,16 @@ def test_batches_split_across_four_host_devices():
     np.testing.assert_allclose(eval(values), local, rtol=1e-12)
     g1 = jax.grad(lambda C: jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, w, Kv=0.39, Kz0=7.2, C=C).sum())(0.08)
     assert abs(float(grad) / float(g1) - 1) < 1e-10
+
+
+def test_blocks_on_threads_give_the_numbers_of_single_blocks():
+    # 2,100 drops: three CHUNK-drop blocks, run on the block threads at once
+    h = np.geomspace(0.002, 2.0, 2100)
+    depth = lambda h, **kw: jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, 5.0, **KW, **kw)
+    together = depth(h)
+    one_at_a_time = np.concatenate([depth(h[i:i + _api.CHUNK]) for i in range(0, h.size, _api.CHUNK)])
+    np.testing.assert_array_equal(together, one_at_a_time)
+    np.testing.assert_allclose(together, depth(h, method="exact"), rtol=1e-8)
 
 
 def test_fast_compile_flag_is_added_only_where_measured(monkeypatch):

@@ -214,16 +214,16 @@ def _model(Kv, Kz0, spin, x, group, law, decay, method="ode", law_index=0):
                        Kv=Kv[group], Kz0=Kz0[group], spin_law=law, method=method, check=False, **kw)
 
 
-def _residuals_natural(Kv, Kz0, spin, data, law, decay):
+def _residuals_natural(Kv, Kz0, spin, data, law, decay, method="ode"):
     """Weighted residuals (N,), solver status (N,) and model depths [m] (N,)."""
-    out = _model(Kv, Kz0, spin, data.x, data.group, law, decay, law_index=data.law)
+    out = _model(Kv, Kz0, spin, data.x, data.group, law, decay, method, law_index=data.law)
     lp = jnp.log(out.depth)
     r = jnp.where(data.is_ratio, lp - lp[data.ref] - (data.log_meas - data.log_ref), lp - data.log_meas)
     return r * data.weight, out.status, out.depth
 
 
-@partial(jax.jit, static_argnames=("law", "G", "decay"))
-def _kernel(theta, data, rows, law, G, decay):
+@partial(jax.jit, static_argnames=("law", "G", "decay", "method"))
+def _kernel(theta, data, rows, law, G, decay, method="ode"):
     """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
     through the ODE solve, d log(depth) / d theta (N, P) for prediction errors, the
     model depths [m] (N,) and the solver status (N,).
@@ -231,7 +231,7 @@ def _kernel(theta, data, rows, law, G, decay):
 
     def res(t):
         Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
-        r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay)
+        r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay, method)
         logd = jnp.log(depth)
         r = r * jnp.sqrt(rows)  # rows: weights of the squared residuals (0 leaves a drop out)
         return (r, logd), (r, status, depth)  # aux: primal values, no second trace
@@ -316,12 +316,14 @@ class Evaluator:
     Laws that differ only in chi(nu) share one compiled kernel (`_shared_layout`):
     `jaxpen.compare` then compiles two (without and with spin decay), not six."""
 
-    def __init__(self, problem, rows, free):
+    def __init__(self, problem, rows, free, method="ode"):
         shared = _shared_layout(problem)
         law, data, self._pos = shared if shared else (problem.law, problem.data, np.arange(len(problem.names)))
         self._size = 2 * len(problem.groups) + len(data.lo)
         self.rows = np.asarray(rows, float)
         self.static = dict(law=law, G=len(problem.groups), decay=problem.decay)
+        if method != "ode":
+            self.static["method"] = method
         parts, size = _parts(np.asarray(data.ref), threads())
         self._parts = [self._part(data, idx, size) for idx in parts]
         self._order = np.argsort(np.concatenate(parts))  # rows of the parts, in order -> rows

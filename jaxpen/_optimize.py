@@ -97,10 +97,17 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
 
 def minimize(problem, theta0, rows, free, *, lbfgs=True, progress=False):
     """Minimise sum r^2 over the free entries of theta: optax L-BFGS from theta0,
-    then a Levenberg-Marquardt polish. Returns (theta, iterations by stage,
-    |grad| at the end, converged, evaluator at the optimum)."""
+    then a Levenberg-Marquardt polish on the ODE. Returns (theta, iterations by
+    stage, |grad| at the end, converged, evaluator at the optimum).
+
+    With constant spin, L-BFGS searches on the closed form (the ODE's model to
+    ~1e-11, a kernel 10x cheaper); the polish and every statistic are the ODE's.
+    On the shipped data: 37 ODE kernel calls -> 23 closed-form and 4 ODE calls,
+    the minimisation 0.10 -> 0.034 s, the optimum the same to 2e-10 in theta
+    (measured); it costs one more compile (~1 s)."""
     ev = Evaluator(problem, rows, free)
-    theta, n_lbfgs = _lbfgs(ev, theta0, progress=progress) if lbfgs else (np.asarray(theta0, float), 0)
+    search = Evaluator(problem, rows, free, method="exact") if lbfgs and not problem.decay else ev
+    theta, n_lbfgs = _lbfgs(search, theta0, progress=progress) if lbfgs else (np.asarray(theta0, float), 0)
     # Converged: LM stopped (a step below xtol, or flat steps) and the gradient
     # vanishes (relative to the loss); a flat, undetermined direction fails the
     # second test. LM can also stop on flat steps while its damping is large (after
@@ -115,7 +122,8 @@ def minimize(problem, theta0, rows, free, *, lbfgs=True, progress=False):
         ok = ok and gnorm <= 1e-6 * (1.0 + ev.loss(theta))
         if ok:
             break
-    its = {"lbfgs": n_lbfgs, "levenberg_marquardt": n_lm, "kernel_calls": ev.calls}
+    its = {"lbfgs": n_lbfgs, "levenberg_marquardt": n_lm, "kernel_calls": ev.calls,
+           "closed_form_calls": 0 if search is ev else search.calls}
     return theta, its, gnorm, ok, ev(theta)
 
 

@@ -81,13 +81,15 @@ def _install_and_fit(tmp):
     cmd = [venv / "bin" / "jaxpen", "fit", "--out", "out", "--no-figures"]
     env = {"JAXPEN_CACHE": str(work / "cache"), "JAXPEN_EXPORT_CACHE": "1"}
     first = run(cmd, cwd=work, **env).stdout
-    # the traced fit kernel was kept; a corrupted entry is traced again, with the same numbers
-    (entry,) = (work / "cache" / "export").glob("*.jaxexport")
-    raw = entry.read_bytes()
-    corrupted = raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:]
-    entry.write_bytes(corrupted)
+    # the traced fit kernels (the closed-form search's and the ODE's) were kept; a
+    # corrupted entry is traced again, with the same numbers
+    corrupted = {}
+    for entry in sorted((work / "cache" / "export").glob("*.jaxexport")):
+        raw = entry.read_bytes()
+        corrupted[entry] = raw[: len(raw) // 3] + b"\x00" * 64 + raw[len(raw) // 3 + 64:]
+        entry.write_bytes(corrupted[entry])
     run(cmd + ["--out", "again"], cwd=work, **env)
-    return dict(wheel=whl, venv=venv, example=example, work=work, stdout=first, entry=entry, corrupted=corrupted)
+    return dict(wheel=whl, venv=venv, example=example, work=work, stdout=first, corrupted=corrupted)
 
 
 _INSTALLED = Background(lambda: _install_and_fit(background_dir("install")))
@@ -124,4 +126,5 @@ def test_installed_command_fits_the_shipped_data_from_any_directory():
     first = json.loads((work / "out" / "fit.json").read_text())
     again = json.loads((work / "again" / "fit.json").read_text())
     assert again["values"] == first["values"] and again["stderr"] == first["stderr"]
-    assert r["entry"].read_bytes() != r["corrupted"]  # rewritten
+    assert len(r["corrupted"]) == 2
+    assert all(entry.read_bytes() != bad for entry, bad in r["corrupted"].items())  # rewritten

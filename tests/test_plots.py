@@ -1,6 +1,9 @@
 """A fit's figures: matplotlib Figures, saved as the five PNGs at >= 150 dpi, for a
 small synthetic fit."""
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -64,3 +67,28 @@ def test_figures_are_figures_and_save_as_five_pngs(fitted, tmp_path):
     # without a stepwise fit, Fig. 5 shows the joint law only and nothing breaks
     again = joint.save_figures(tmp_path / "figs2")
     assert len(again) == 5
+
+
+def test_figures_drawn_by_child_processes_are_the_same_bytes(fitted, tmp_path, monkeypatch):
+    """save draws on every core, in forked children; a child that fails leaves its
+    figure to this process. Every way gives the same PNG bytes."""
+    from jaxpen import _plots
+
+    joint, stepwise = fitted
+    figs = {k: v for k, v in joint.figures(baseline=stepwise).items() if k in (FILES[2], FILES[4])}
+    children = _plots.save(figs, tmp_path / "children")
+    parent, write = os.getpid(), _plots._write
+
+    def fails_in_children(fig, path, dpi):
+        if os.getpid() != parent:
+            (tmp_path / f"child-{os.getpid()}").touch()
+            raise OSError("a child fails")
+        write(fig, path, dpi)
+
+    monkeypatch.setattr(_plots, "_write", fails_in_children)
+    fallback = _plots.save(figs, tmp_path / "fallback")
+    assert len(list(tmp_path.glob("child-*"))) == (_plots.threads() > 1)  # one child drew beside this process
+    monkeypatch.setattr(_plots, "threads", lambda: 1)  # one core: no child
+    here = _plots.save(figs, tmp_path / "here")
+    for a, b, c in zip(children, fallback, here):
+        assert Path(a).read_bytes() == Path(b).read_bytes() == Path(c).read_bytes()

@@ -16,7 +16,7 @@ from ._exact import exact_depth_tilde
 from ._scaling import scale
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
 from ._spin import get_spin_law, kz_of_nu
-from ._xla import ELEMENTAL
+from ._xla import elemental
 
 CHUNK = 1024  # drops per vmapped while loop: bounds memory; larger chunks measured slower (cache)
 
@@ -118,9 +118,13 @@ def _local(x, law, method, tol):
     return jax.lax.map(partial(_one_drop, law=law, method=method, tol=tol), x, batch_size=min(n, CHUNK))
 
 
-# the concrete blocks' program: the elemental emitters compile it 20 % faster and
-# run it 20-30 % faster (measured, benchmarks/bench_emitters.py; see _xla)
-_evaluate_local = jax.jit(_local, static_argnames=("law", "method", "tol"), compiler_options=ELEMENTAL)
+@cache
+def block_program():
+    """(jitted program, compiler_options) of the concrete blocks: with the
+    elemental emitters it compiles 20 % faster and runs 20-30 % faster (measured,
+    benchmarks/bench_emitters.py; see _xla)."""
+    options = elemental()
+    return jax.jit(_local, static_argnames=("law", "method", "tol"), compiler_options=options), options
 
 
 @partial(jax.jit, static_argnames=("law", "method", "tol"))
@@ -183,8 +187,9 @@ def _bucketed(flat, law, method, tol):
         piece = pad({k: v[j * size:(j + 1) * size] for k, v in flat.items()}, size)
         if len(devices) > 1:
             piece = jax.device_put(piece, devices[j % len(devices)])
-        out = _cache.call("penetration", _evaluate_local, static, (piece,), lambda leaves: Penetration(*leaves),
-                          options=ELEMENTAL)
+        program, options = block_program()
+        out = _cache.call("penetration", program, static, (piece,), lambda leaves: Penetration(*leaves),
+                          options=options)
         return [np.asarray(a) for a in out]  # waits for the block, in its thread
 
     parts = run_parallel(block, range(-(-n // size)), (size, len(devices), law, method, tol))

@@ -108,8 +108,10 @@ def _load(key, options):
 
 
 def _export(key, fn, static, treedef, leaves, options):
+    inner = getattr(fn, "__wrapped__", fn)  # a jit's own function: compiler_options are for top-level jits
+
     def flat(*xs):
-        return jax.tree.leaves(fn(*jax.tree.unflatten(treedef, xs), **static))
+        return jax.tree.leaves(inner(*jax.tree.unflatten(treedef, xs), **static))
 
     try:
         exported = jax.export.export(jax.jit(flat))(*leaves)

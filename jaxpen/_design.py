@@ -35,7 +35,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from . import _cache
 from ._api import CHUNK, _one_drop, bucket, pad
@@ -261,6 +260,8 @@ def _search(evaluate, grid, largest):
 def _bisect(fn, lo, hi, args):
     """Root of fn(y, args) in [lo, hi] (fn(lo) <= 0 <= fn(hi) arranged by the caller),
     differentiable in args by the implicit function theorem."""
+    import optimistix as optx  # when traced only, as diffrax (_solve)
+
     solver = optx.Bisection(rtol=0.0, atol=_XTOL, flip=False)
     sol = optx.root_find(fn, solver, 0.5 * (lo + hi), args, options=dict(lower=lo, upper=hi),
                          max_steps=_MAX_BISECTIONS, throw=False)

@@ -11,11 +11,9 @@ same event-terminated solve with the forward sensitivity equations beside y.
 from functools import lru_cache, partial
 from typing import Callable, NamedTuple
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 
 from ._spin import kz_of_nu
 
@@ -97,6 +95,8 @@ def _stop_velocity(t, y, args, **kwargs):
 
 
 def _first_column_rms(err):
+    import optimistix as optx
+
     # The step size is chosen on y alone, so the sensitivities follow the steps of
     # the plain solve: the same depth with and without derivatives (to rounding).
     return optx.rms_norm(_state(err))
@@ -131,6 +131,11 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     right-hand side. A full step is as accurate as the steps the controller
     accepted (more so than the dense interpolant), and these few unrolled steps
     compile in half the time of diffrax's root find inside the event."""
+    # imported when a solve is traced: a process that runs kept kernels only (a
+    # warm command, _cache) never needs diffrax, 0.3-0.5 s of import
+    import diffrax
+    import optimistix as optx
+
     jump = None if model.jump is None else jnp.reshape(model.jump(p), (1,))
     y0 = jnp.stack([jnp.zeros_like(v0), v0])
     rhs, norm = model.rhs, optx.rms_norm

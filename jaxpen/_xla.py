@@ -9,7 +9,7 @@ the plain depth about 30 % faster and its Jacobian about 25 % slower (measured b
 than for runs, so the command line asks for them. A library must not change the
 XLA settings of its user's process, so ``import jaxpen`` leaves them alone; it
 asks for the elemental emitters only in the one program where they are faster
-both ways, `penetration`'s concrete blocks (`ELEMENTAL`, a per-program option).
+both ways, `penetration`'s concrete blocks (`elemental`, a per-program option).
 """
 
 import importlib.metadata
@@ -34,6 +34,9 @@ def with_fast_compile(flags):
     return f"{flags} {FAST_COMPILE}".strip() if _applies(flags) else flags
 
 
-# compiler_options of one program: the elemental emitters, unless the process's
-# XLA_FLAGS already decide (as the command line's do)
-ELEMENTAL = {"xla_cpu_use_fusion_emitters": False} if _applies(os.environ.get("XLA_FLAGS", "")) else None
+def elemental():
+    """compiler_options of one program for the elemental emitters; None where the
+    process's XLA_FLAGS already decide (as the command line's do) or where they
+    were not measured. Read when first needed: the command line sets XLA_FLAGS
+    after jaxpen is imported, before JAX starts its backend."""
+    return {"xla_cpu_use_fusion_emitters": False} if _applies(os.environ.get("XLA_FLAGS", "")) else None

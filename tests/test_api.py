@@ -105,7 +105,7 @@ flat = {k: np.full(10, 0.5) for k in ("d", "rho", "rho_g", "phi", "h", "omega", 
 compiled = _api._evaluate.lower(flat, jaxpen.get_spin_law("linear"), "ode", Tolerances()).compile()
 assert all(len(s.device_set) == 4 for s in compiled.input_shardings[0][0].values())
 from jaxpen import _xla
-assert _api.ELEMENTAL == ({"xla_cpu_use_fusion_emitters": False} if _xla._applies("") else None)
+assert _api.block_program()[1] == ({"xla_cpu_use_fusion_emitters": False} if _xla._applies("") else None)
 print(repr(np.asarray(ode).tolist()), float(g))
 """
 
@@ -113,7 +113,7 @@ print(repr(np.asarray(ode).tolist()), float(g))
 _FOUR_DEVICES = Background(
     subprocess.run, [sys.executable, "-c", _SHARDED], capture_output=True, text=True, timeout=300,
     # without the suite's process-wide emitters flag (conftest), so that the blocks'
-    # own compiler option (_xla.ELEMENTAL) is what this process runs
+    # own compiler option (_xla.elemental) is what this process runs
     env=dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "").replace(FAST_COMPILE, "")
              + " --xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu"))
 
@@ -148,6 +148,11 @@ def test_fast_compile_flag_is_added_only_where_measured(monkeypatch):
     assert _xla.with_fast_compile("") == _xla.FAST_COMPILE
     assert _xla.with_fast_compile("--a=1") == f"--a=1 {_xla.FAST_COMPILE}"
     assert _xla.with_fast_compile("--xla_cpu_use_fusion_emitters=true") == "--xla_cpu_use_fusion_emitters=true"
+    # the blocks' per-program option, read from XLA_FLAGS when first needed
+    monkeypatch.setenv("XLA_FLAGS", "")
+    assert _xla.elemental() == {"xla_cpu_use_fusion_emitters": False}
+    monkeypatch.setenv("XLA_FLAGS", _xla.with_fast_compile(""))  # as the command line sets it: already decided
+    assert _xla.elemental() is None
     for other in ("0.9.0", "0.11.0", "1.0.0", "unparsable"):
         monkeypatch.setattr(_xla.importlib.metadata, "version", lambda dist, v=other: v)
         assert _xla.with_fast_compile("--a=1") == "--a=1", other

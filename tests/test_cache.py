@@ -87,6 +87,21 @@ def test_a_new_version_key_never_reads_an_old_entry(cache, monkeypatch):
     assert traces and len(list(cache.glob("*.jaxexport"))) == 2
 
 
+def test_a_kernel_jitted_with_compiler_options_goes_through_the_cache(cache):
+    # (penetration's blocks ask for XLA's elemental emitters: a jit with options
+    # cannot be nested, so the export traces the function it wraps)
+    options = {"xla_cpu_use_fusion_emitters": False}
+    with_options = jax.jit(kernel.__wrapped__, static_argnames=("power",), compiler_options=options)
+    data = {"a": jnp.arange(3.0), "b": jnp.ones(3)}
+    call = lambda: _cache.call("options kernel", with_options, {"power": 3}, (jnp.asarray(2.0), data), tuple,
+                               options=options)
+    first = call()
+    fresh_process()
+    again = call()
+    assert not traces and len(list(cache.glob("*.jaxexport"))) == 1  # written, then loaded
+    assert float(first[0]) == float(again[0]) == 24.0
+
+
 def test_new_shapes_and_unwritable_folders(tmp_path):
     (tmp_path / "ro").write_text("a file where the folder should be")
     _cache.enable(tmp_path / "ro" / "export")

@@ -314,7 +314,9 @@ class Evaluator:
     """Host-side view of `_kernel` for one (problem, rows, free) triple: loss,
     gradient and Jacobian restricted to the free parameters, cached per theta.
     Laws that differ only in chi(nu) share one compiled kernel (`_shared_layout`):
-    `jaxpen.compare` then compiles two (without and with spin decay), not six."""
+    `jaxpen.compare` then compiles two (without and with spin decay), not six.
+    The drops run in parts on the compute threads (`_parts`); method "exact" is
+    the closed form (constant spin), for searches."""
 
     def __init__(self, problem, rows, free, method="ode"):
         shared = _shared_layout(problem)

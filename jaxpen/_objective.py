@@ -226,8 +226,9 @@ def _residuals_natural(Kv, Kz0, spin, data, law, decay, method="ode"):
 def _kernel(theta, data, rows, law, G, decay, method="ode"):
     """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
     through the ODE solve, d log(depth) / d theta (N, P) for prediction errors, the
-    model depths [m] (N,) and the solver status (N,).
-    Every stage of a fit calls this one compiled function."""
+    model depths [m] (N,) and the solver status (N,). Every stage of a fit calls
+    this compiled function; with method "exact" (the closed form, constant spin)
+    the fit's search does."""
 
     def res(t):
         Kv, Kz0, spin = _to_natural(t, G, data.lo, data.hi)
@@ -295,11 +296,12 @@ _PER_DROP = ("x", "group", "ref", "log_meas", "log_ref", "is_ratio", "weight")  
 
 def _parts(ref, k):
     """Parts of the drops for k compute threads: ([sorted rows of each], padded
-    size). Each part closed under `ref` (a ratio row and its reference drop), of about
-    equal size and at least FIT_SMALL drops each (a part of one thread runs as one
-    program on one core; two threads on two parts of the shipped 92 drops: the
-    kernel 4.8 -> 2.8 ms, measured). Every part is padded to one size: one compiled
-    program."""
+    size). Each part holds its ratio rows' reference drops (`ref`), the parts are
+    of about equal size, at most one per FIT_SMALL drops, and all are padded to
+    one size of at least FIT_SMALL: one compiled program. Two parts of the shipped
+    92 drops on two threads: a kernel call 4.8 -> 2.8 ms at theta = 0, no gain at
+    the optimum (2 ms calls, where the hand-over costs what it saves), `compare`
+    7.6 -> 5.7 s (measured)."""
     n = ref.size
     k = max(1, min(k, n // FIT_SMALL))
     bins = [[] for _ in range(k)]

@@ -131,12 +131,15 @@ def test_batches_split_across_four_host_devices():
     assert abs(float(grad) / float(g1) - 1) < 1e-10
 
 
-def test_blocks_on_threads_give_the_numbers_of_single_blocks():
-    # 2,100 drops: three CHUNK-drop blocks, run on the block threads at once
-    h = np.geomspace(0.002, 2.0, 2100)
+def test_blocks_on_threads_give_the_numbers_of_single_blocks(monkeypatch):
+    # Blocks of SMALL drops instead of CHUNK: the block program that other tests
+    # compile serves (a CHUNK one would compile for this test alone, 2.5 s), and
+    # 150 drops are three blocks, run on the block threads at once.
+    monkeypatch.setattr(_api, "CHUNK", _api.SMALL)
+    h = np.geomspace(0.002, 2.0, 150)
     depth = lambda h, **kw: jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, 5.0, **KW, **kw)
     together = depth(h)
-    one_at_a_time = np.concatenate([depth(h[i:i + _api.CHUNK]) for i in range(0, h.size, _api.CHUNK)])
+    one_at_a_time = np.concatenate([depth(h[i:i + _api.SMALL]) for i in range(0, h.size, _api.SMALL)])
     np.testing.assert_array_equal(together, one_at_a_time)
     np.testing.assert_allclose(together, depth(h, method="exact"), rtol=1e-8)
 

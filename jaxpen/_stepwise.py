@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _cache
 from ._api import penetration
 from ._objective import Evaluator, natural_values, theta_of
 from ._optimize import minimize, theta_start
@@ -59,9 +60,11 @@ def stepwise(problem, *, fixed=None, progress=False):
     gidx = np.asarray(problem.data.group)
     depth0 = ev1.depth[np.asarray(problem.data.ref)]
     target = depth0 * np.exp(np.log(c["delta"]) - problem.log_ref)
-    # host arrays, device_put: eager jax indexing and jnp.asarray would each compile
-    chi, inside = (np.asarray(a) for a in _chi_for_depth(*jax.device_put((target[use], Kv[gidx[use]], Kz0[gidx[use]])),
-                                                         {k: np.asarray(v)[use] for k, v in problem.data.x.items()}))
+    # host arrays, device_put: eager jax indexing and jnp.asarray would each compile;
+    # through the export cache: a warm command traced this search every run (0.37 s)
+    args = (*jax.device_put((target[use], Kv[gidx[use]], Kz0[gidx[use]])),
+            {k: np.asarray(v)[use] for k, v in problem.data.x.items()})
+    chi, inside = (np.asarray(a) for a in _cache.call("stepwise chi", _chi_for_depth, {}, args, tuple))
     rows = np.flatnonzero(use)
     excluded = [(problem.ds.row_label(i), "stepwise step 2: no chi in range reproduces this depth")
                 for i in rows[~inside]]

@@ -81,8 +81,8 @@ def _install_and_fit(tmp):
     cmd = [venv / "bin" / "jaxpen", "fit", "--out", "out", "--no-figures"]
     env = {"JAXPEN_CACHE": str(work / "cache"), "JAXPEN_EXPORT_CACHE": "1"}
     first = run(cmd, cwd=work, **env).stdout
-    # the traced fit kernels (the closed-form search's and the ODE's) were kept; a
-    # corrupted entry is traced again, with the same numbers
+    # the traced kernels (the fit's closed-form search and ODE, the stepwise chi
+    # search) were kept; a corrupted entry is traced again, with the same numbers
     corrupted = {}
     for entry in sorted((work / "cache" / "export").glob("*.jaxexport")):
         raw = entry.read_bytes()
@@ -126,5 +126,5 @@ def test_installed_command_fits_the_shipped_data_from_any_directory():
     first = json.loads((work / "out" / "fit.json").read_text())
     again = json.loads((work / "again" / "fit.json").read_text())
     assert again["values"] == first["values"] and again["stderr"] == first["stderr"]
-    assert len(r["corrupted"]) == 2
+    assert len(r["corrupted"]) == 3
     assert all(entry.read_bytes() != bad for entry, bad in r["corrupted"].items())  # rewritten

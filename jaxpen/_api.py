@@ -182,12 +182,12 @@ def _bucketed(flat, law, method, tol):
     size = SMALL if n <= SMALL else CHUNK
     devices = jax.devices()
     static = dict(law=law, method=method, tol=tol)
+    program, options = block_program()
 
     def block(j):
         piece = pad({k: v[j * size:(j + 1) * size] for k, v in flat.items()}, size)
         if len(devices) > 1:
             piece = jax.device_put(piece, devices[j % len(devices)])
-        program, options = block_program()
         out = _cache.call("penetration", program, static, (piece,), lambda leaves: Penetration(*leaves),
                           options=options)
         return [np.asarray(a) for a in out]  # waits for the block, in its thread

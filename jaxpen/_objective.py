@@ -281,10 +281,10 @@ def _shared_layout(problem):
         return None
     G = len(problem.groups)
     names = list(SHARED_PARAMS) + (["tau"] if problem.decay else [])
-    spin = problem.names[2 * G:]
-    pos = np.concatenate([np.arange(2 * G), [2 * G + names.index(n) for n in spin]])
+    at = [names.index(n) for n in problem.names[2 * G:]]  # the problem's spin parameters in the layout
+    pos = np.concatenate([np.arange(2 * G), 2 * G + np.asarray(at, int)])
     lo, hi = np.zeros(len(names)), np.ones(len(names))
-    lo[[names.index(n) for n in spin]], hi[[names.index(n) for n in spin]] = problem.bounds
+    lo[at], hi[at] = problem.bounds
     data = problem.data._replace(lo=jax.device_put(lo), hi=jax.device_put(hi),
                                  law=jax.device_put(np.int64(laws.index(problem.law))))
     return _switch_law(laws), data, pos
@@ -329,17 +329,18 @@ class Evaluator:
         if method != "ode":
             self.static["method"] = method
         parts, size = _parts(np.asarray(data.ref), threads())
-        self._parts = [self._part(data, idx, size) for idx in parts]
+        host = jax.tree.map(np.asarray, {f: getattr(data, f) for f in _PER_DROP})  # one copy for every part
+        self._parts = [self._part(data, host, idx, size) for idx in parts]
         self._order = np.argsort(np.concatenate(parts))  # rows of the parts, in order -> rows
         self._program = ("fit kernel", size, *self.static.values())  # run_parallel's key
         self.free = np.asarray(free)
         self.calls = 0
         self._key = None
 
-    def _part(self, data, idx, size):
+    def _part(self, data, host, idx, size):
         """(rows idx, the kernel's data and row weights) of a part of the drops,
-        padded to `size` drops with rows of weight 0 (the same loss and Jacobian)."""
-        host = jax.tree.map(np.asarray, {f: getattr(data, f) for f in _PER_DROP})
+        padded to `size` drops with rows of weight 0 (the same loss and Jacobian);
+        host: data's per-drop fields as numpy arrays."""
         part = jax.tree.map(lambda v: v[idx], host)
         part["ref"] = np.searchsorted(idx, part["ref"])  # a part holds each of its rows' reference
         part, rows = pad((part, self.rows[idx]), size)

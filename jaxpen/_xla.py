@@ -15,7 +15,8 @@ both ways, `penetration`'s concrete blocks (`elemental`, a per-program option).
 import importlib.metadata
 import os
 
-FAST_COMPILE = "--xla_cpu_use_fusion_emitters=false"
+_OPTION = "xla_cpu_use_fusion_emitters"  # False: the elemental emitters
+FAST_COMPILE = f"--{_OPTION}=false"
 
 
 def _applies(flags):
@@ -26,7 +27,7 @@ def _applies(flags):
         version = tuple(int(x) for x in importlib.metadata.version("jaxlib").split(".")[:2])
     except (importlib.metadata.PackageNotFoundError, ValueError):
         return False
-    return version == (0, 10) and "xla_cpu_use_fusion_emitters" not in flags
+    return version == (0, 10) and _OPTION not in flags
 
 
 def with_fast_compile(flags):
@@ -39,4 +40,4 @@ def elemental():
     process's XLA_FLAGS already decide (as the command line's do) or where they
     were not measured. Read when first needed: the command line sets XLA_FLAGS
     after jaxpen is imported, before JAX starts its backend."""
-    return {"xla_cpu_use_fusion_emitters": False} if _applies(os.environ.get("XLA_FLAGS", "")) else None
+    return {_OPTION: False} if _applies(os.environ.get("XLA_FLAGS", "")) else None

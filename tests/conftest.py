@@ -80,6 +80,16 @@ def background_dir(name):
     return path
 
 
+def central_differences(f, x, rel=1e-4):
+    """Central differences of f at the point x (a tuple of floats), the 2 x len(x)
+    shifted points evaluated in one batch: f takes arrays, one per argument, and
+    solves each drop on its own."""
+    steps = rel * np.abs(x)
+    shifted = np.array(x) + np.concatenate([np.diag(steps), -np.diag(steps)])  # + then - each argument
+    depth = np.asarray(f(*shifted.T))
+    return (depth[:len(x)] - depth[len(x):]) / (2 * steps)
+
+
 # A reference bed and sphere; tests set h and omega to reach chosen h~ and nu.
 D, RHO, RHO_G, PHI, G = 0.02, 8000.0, 2500.0, 0.6, 9.81
 L_REF = np.pi * RHO * D / (6 * RHO_G * PHI)

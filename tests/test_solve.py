@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxpen
-from conftest import D, PHI, RHO, RHO_G, scipy_depth_tilde, si_from_tilde
+from conftest import D, PHI, RHO, RHO_G, central_differences, scipy_depth_tilde, si_from_tilde
 
 C = 0.08
 
@@ -84,13 +84,8 @@ def test_gradients_against_finite_differences_and_exact(drop):
     g_rev = np.array(jax.grad(f_ode, argnums=argnums)(*x))
     g_fwd = np.array(jax.jacfwd(f_ode, argnums=argnums)(*x))
     g_exact = np.array(jax.grad(_depth_of("exact"), argnums=argnums)(*x))
-    # Central differences of the ODE solved at tight tolerance, float64: the 2 x 7
-    # shifted points in one batch (each drop is solved on its own).
-    f_tight = _depth_of("ode", rtol=1e-13, atol=1e-13)
-    steps = 1e-4 * np.abs(x)
-    shifted = np.array(x) + np.concatenate([np.diag(steps), -np.diag(steps)])  # + then - each argument
-    depth = np.asarray(f_tight(*shifted.T))
-    g_fd = (depth[:len(x)] - depth[len(x):]) / (2 * steps)
+    # Central differences of the ODE solved at tight tolerance, float64.
+    g_fd = central_differences(_depth_of("ode", rtol=1e-13, atol=1e-13), x)
     for name, a, b, tol in [("fd", g_rev, g_fd, 1e-6), ("exact", g_rev, g_exact, 1e-7), ("fwd", g_fwd, g_rev, 1e-12)]:
         rel = np.abs(a - b) / np.abs(b)
         assert np.all(rel < tol), (name, dict(zip(ARGS, rel)))

@@ -7,6 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import jaxpen
+from conftest import central_differences
 
 BOUNDED = ["saturating", "rational"]
 
@@ -99,11 +100,7 @@ def test_decay_gradients_match_finite_differences():
 
     x = (0.39, 7.2, 0.08, 0.8, tau, h, w)
     g = np.array(jax.grad(f, argnums=tuple(range(len(x))))(*x))
-    # central differences at tight tolerance, the 2 x 7 shifted drops in one batch
-    steps = 1e-4 * np.abs(x)
-    shifted = np.array(x) + np.concatenate([np.diag(steps), -np.diag(steps)])
-    depth = np.asarray(f(*shifted.T, rtol=1e-13, atol=1e-13))
-    fd = (depth[:len(x)] - depth[len(x):]) / (2 * steps)
+    fd = central_differences(lambda *a: f(*a, rtol=1e-13, atol=1e-13), x)  # at tight tolerance
     np.testing.assert_allclose(g, fd, rtol=1e-6)
     assert np.all(g[:2] < 0) and g[4] < 0 and g[5] > 0  # drag, torque reduce depth; height adds
 

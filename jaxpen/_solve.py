@@ -165,13 +165,19 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
         a = model.rhs(t_end + ds, _state(y), p)[1]  # dv/dt < 0 at a down-crossing
         return ds - _stop_velocity(None, y, None) / jnp.where(a < 0, a, -1.0)
 
-    ds = newton(0.0, y_end)
-    for _ in range(NEWTON_STEPS):
-        ds = newton(ds, step(ds))
-    # Without a stop the numbers are meaningless and masked by the caller, but
-    # kept finite: a NaN there would reach gradients through the mask.
-    ds = jnp.where(ok & jnp.isfinite(ds), ds, 0.0)
-    return t_end + ds, step(ds), ok, sol
+    def iterate(i, state):
+        # The last pass only steps to the stop. Without a stop the numbers are
+        # meaningless and masked by the caller, but kept finite: a NaN there would
+        # reach gradients through the mask.
+        ds, _ = state
+        last = i == NEWTON_STEPS
+        ds = jnp.where(last & ~(ok & jnp.isfinite(ds)), 0.0, ds)
+        y = step(ds)
+        return jnp.where(last, ds, newton(ds, y)), y
+
+    # A loop, not unrolled: one copy of the step in the program (compiles faster).
+    ds, y = jax.lax.fori_loop(0, NEWTON_STEPS + 1, iterate, (newton(0.0, y_end), y_end))
+    return t_end + ds, y, ok, sol
 
 
 def _solve_v0(model, v0, p, tol):

@@ -10,10 +10,19 @@ a header (magic, key, sha256 of the payload) and the serialized `Exported`; one 
 is missing, truncated, corrupt or of another key is ignored and written again, and a
 kernel that cannot be exported runs traced as usual. Nothing here can change a number:
 the exported program is the one `jax.jit` would compile.
+
+Beside each exported kernel the compiled program itself is kept (on one device),
+so that a warm process does not lower the exported module again nor look it up in
+XLA's cache: a warm `jaxpen fit` spent 0.8 s there (tracing, lowering and the
+cache's retrieval of its 9 programs). A compiled program is specific to the
+machine, so its key adds XLA's flags and the CPU's model and instruction-set flags
+to the kernel's; an entry that does not load falls back to the exported kernel.
 """
 
 import hashlib
 import importlib.metadata
+import os
+import platform
 from pathlib import Path
 
 import jax
@@ -21,7 +30,7 @@ import jax
 from ._io import atomic_open
 
 _MAGIC = b"jaxpen-export-1\n"
-_state = {"dir": None, "version": None}
+_state = {"dir": None, "version": None, "machine": None}
 _memory = {}  # key -> callable on flat leaves, for this process
 
 
@@ -39,10 +48,21 @@ def _version_key():
             f"x64={jax.config.jax_enable_x64};src={src.hexdigest()}")
 
 
+def _machine_key():
+    cpu = platform.processor()
+    try:  # Linux: the model and the instruction sets the compiler may have used
+        with open("/proc/cpuinfo") as f:
+            cpu = "".join(sorted({line for line in f if line.startswith(("model name", "flags"))}))
+    except OSError:
+        pass
+    return f"{platform.machine()};{cpu};XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}"
+
+
 def enable(directory):
     """Keep exported kernels in `directory` (created when first written)."""
     _state["dir"] = Path(directory)
     _state["version"] = _version_key()
+    _state["machine"] = _machine_key() if jax.device_count() == 1 else None
     _memory.clear()
 
 
@@ -67,7 +87,13 @@ def call(name, fn, static, args, rebuild, options=None):
     key = hashlib.sha256(text.encode()).hexdigest()[:40]
     run = _memory.get(key)
     if run is None:
-        run = _load(key, options) or _export(key, fn, static, treedef, leaves, options)
+        exe = None if _state["machine"] is None else hashlib.sha256(
+            repr((key, _state["machine"], sorted((options or {}).items()))).encode()).hexdigest()[:40]
+        run = exe and _load_compiled(exe, len(leaves))
+        if not run:
+            run = _load(key, options) or _export(key, fn, static, treedef, leaves, options)
+            if exe:
+                run = _compile(exe, run, leaves)
         _memory[key] = run
     return rebuild(run(*leaves))
 
@@ -91,20 +117,63 @@ class _Uncacheable(Exception):
     pass
 
 
-def _path(key):
-    return _state["dir"] / f"{key}.jaxexport"
+def _path(key, suffix=".jaxexport"):
+    return _state["dir"] / f"{key}{suffix}"
+
+
+def _read(path, key):
+    """An entry's payload, or None if it is missing, unreadable, damaged or another key's."""
+    try:
+        raw = path.read_bytes()
+    except OSError:
+        return None
+    magic, stored_key, digest, payload = raw.split(b"\n", 3) if raw.startswith(_MAGIC) else (None,) * 4
+    if stored_key is None or stored_key != key.encode() or hashlib.sha256(payload).hexdigest().encode() != digest:
+        return None
+    return payload
+
+
+def _write(path, key, payload):
+    try:
+        _state["dir"].mkdir(parents=True, exist_ok=True)
+        with atomic_open(path, "wb") as f:
+            f.write(_MAGIC + key.encode() + b"\n" + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+    except OSError:  # a read-only or full cache: this run works, the next traces again
+        pass
 
 
 def _load(key, options):
+    payload = _read(_path(key), key)
     try:
-        raw = _path(key).read_bytes()
-        magic, stored_key, digest, payload = raw.split(b"\n", 3) if raw.startswith(_MAGIC) else (None,) * 4
-        if stored_key is None or stored_key.decode() != key or hashlib.sha256(payload).hexdigest() != digest.decode():
-            return None
         exported = jax.export.deserialize(bytearray(payload))
-    except Exception:  # a missing, unreadable or damaged entry: trace again
+    except Exception:  # a missing or damaged entry: trace again
         return None
     return jax.jit(exported.call, compiler_options=options)
+
+
+def _load_compiled(key, n_args):
+    from jax.experimental import serialize_executable
+
+    payload = _read(_path(key, ".xla"), key)
+    try:
+        n_out, exe = payload.split(b"\n", 1)
+        return serialize_executable.deserialize_and_load(
+            exe, jax.tree.structure(((0,) * n_args, {})), jax.tree.structure([0] * int(n_out)))
+    except Exception:  # missing, damaged, or not loadable here: the exported kernel
+        return None
+
+
+def _compile(key, jitted, leaves):
+    """jitted's program for leaves, compiled (as its first call would) and kept."""
+    from jax.experimental import serialize_executable
+
+    compiled = jitted.lower(*leaves).compile()
+    try:
+        exe, _, out_tree = serialize_executable.serialize(compiled)
+    except Exception:  # a program XLA cannot serialize: kept as exported only
+        return compiled
+    _write(_path(key, ".xla"), key, str(out_tree.num_leaves).encode() + b"\n" + exe)
+    return compiled
 
 
 def _export(key, fn, static, treedef, leaves, options):
@@ -118,10 +187,5 @@ def _export(key, fn, static, treedef, leaves, options):
         payload = bytes(exported.serialize())
     except Exception:  # not exportable (or no flatbuffers): run traced, as without the cache
         return jax.jit(flat, compiler_options=options)
-    try:
-        _state["dir"].mkdir(parents=True, exist_ok=True)
-        with atomic_open(_path(key), "wb") as f:
-            f.write(_MAGIC + key.encode() + b"\n" + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
-    except OSError:  # a read-only or full cache: this run works, the next traces again
-        pass
+    _write(_path(key), key, payload)
     return jax.jit(exported.call, compiler_options=options)

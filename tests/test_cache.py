@@ -1,6 +1,7 @@
 """The export cache (jaxpen/_cache.py): a warm entry is used, and a deleted,
 truncated, corrupted or foreign entry, or a new version key, falls back to tracing
-with the same numbers. A cheap kernel stands in for the solver here; the fit
+with the same numbers; a damaged compiled entry, or one of another machine, falls
+back to the exported kernel. A cheap kernel stands in for the solver here; the fit
 kernel's own round trip through the cache is checked against the plain jit, and
 tests/test_install.py runs the installed command twice around a corrupted entry."""
 
@@ -42,21 +43,56 @@ def fresh_process():
     traces.clear()
 
 
-def test_a_warm_entry_is_used_without_tracing(cache):
+def loads(monkeypatch):
+    """The kinds of entry the next calls load: "compiled" or "exported"."""
+    loaded = []
+    for kind, name in (("compiled", "_load_compiled"), ("exported", "_load")):
+        def spy(*args, _f=getattr(_cache, name), _kind=kind):
+            out = _f(*args)
+            loaded.extend([_kind] if out else [])
+            return out
+        monkeypatch.setattr(_cache, name, spy)
+    return loaded
+
+
+def test_a_warm_entry_is_used_without_tracing(cache, monkeypatch):
     first = run()
-    assert len(list(cache.glob("*.jaxexport"))) == 1 and traces
+    assert len(list(cache.glob("*.jaxexport"))) == len(list(cache.glob("*.xla"))) == 1 and traces
     fresh_process()
+    loaded = loads(monkeypatch)
     again = run()
-    assert not traces  # loaded, not traced
+    assert not traces and loaded == ["compiled"]  # loaded, not traced
     np.testing.assert_array_equal(again[0], first[0])
     np.testing.assert_array_equal(again[1], first[1])
     assert float(first[0]) == 24.0  # sum(a * x^3) with a = 0, 1, 2 and x = 2
 
 
 @pytest.mark.parametrize("damage", ["delete", "truncate", "flip", "garbage", "foreign"])
-def test_a_damaged_entry_falls_back_to_tracing(cache, damage):
+def test_a_damaged_compiled_entry_falls_back_to_the_exported_kernel(cache, damage, monkeypatch):
     reference = run()
-    (entry,) = cache.glob("*.jaxexport")
+    damage_entry(cache, ".xla", damage)
+    fresh_process()
+    loaded = loads(monkeypatch)
+    got = run()
+    assert not traces and loaded == ["exported"]
+    np.testing.assert_array_equal(got[0], reference[0])
+    np.testing.assert_array_equal(got[1], reference[1])
+    fresh_process()
+    run()
+    assert loaded == ["exported", "compiled"]  # and the rewritten entry is good
+
+
+def test_another_machines_compiled_entry_is_never_read(cache, monkeypatch):
+    run()
+    monkeypatch.setitem(_cache._state, "machine", _cache._state["machine"] + ";another CPU")
+    fresh_process()
+    loaded = loads(monkeypatch)
+    np.testing.assert_array_equal(run(3.0)[1], 3.0 * np.ones(3))
+    assert loaded == ["exported"] and len(list(cache.glob("*.xla"))) == 2
+
+
+def damage_entry(cache, suffix, damage):
+    (entry,) = cache.glob("*" + suffix)
     raw = entry.read_bytes()
     if damage == "delete":
         entry.unlink()
@@ -69,6 +105,13 @@ def test_a_damaged_entry_falls_back_to_tracing(cache, damage):
     else:  # a valid entry of another kernel under this name
         other = _cache._MAGIC + b"0" * 40 + raw[len(_cache._MAGIC) + 40:]
         entry.write_bytes(other)
+
+
+@pytest.mark.parametrize("damage", ["delete", "truncate", "flip", "garbage", "foreign"])
+def test_a_damaged_entry_falls_back_to_tracing(cache, damage):
+    reference = run()
+    next(cache.glob("*.xla")).unlink()  # (else the compiled kernel is loaded first)
+    damage_entry(cache, ".jaxexport", damage)
     fresh_process()
     got = run()
     assert traces  # traced again

@@ -7,12 +7,19 @@ import jax
 import numpy as np
 import optax
 
+from . import _cache
 from ._objective import THETA_MAX, Evaluator, theta_of
 
 _LBFGS = optax.scale_by_lbfgs()  # memory 10
 # module level: compiled once per process and size, not per fit (eager, init alone
-# compiled 7 small programs)
+# compiled 7 small programs); through the export cache, since a warm command traced
+# and lowered them again (0.1-0.2 s)
 _lbfgs_init, _lbfgs_update = jax.jit(_LBFGS.init), jax.jit(_LBFGS.update)
+
+
+def _kept(name, fn, args, out):
+    """fn(*args) through the export cache; out: a pytree of fn's output structure."""
+    return _cache.call(name, fn, {}, args, lambda leaves: jax.tree.unflatten(jax.tree.structure(out), leaves))
 
 
 def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
@@ -24,13 +31,12 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     free = ev.free
     theta = np.array(theta0, float)
     x = jax.device_put(theta[free])
-    state = _lbfgs_init(x)
-    update = _lbfgs_update
+    state = _kept("lbfgs init", _lbfgs_init, (x,), jax.eval_shape(_LBFGS.init, x))
     f, last = ev.loss(theta), time.monotonic()
     it = 0
     for it in range(1, max_iter + 1):
         g = ev.grad(theta)
-        direction, state = update(jax.device_put(g), state, x)
+        direction, state = _kept("lbfgs update", _lbfgs_update, (jax.device_put(g), state, x), (x, state))
         direction = -np.asarray(direction)
         slope = float(g @ direction)
         if slope >= 0:  # not a descent direction (stale curvature): steepest descent

@@ -275,7 +275,10 @@ def save(figures, outdir, dpi=DPI):
     write = lambda name: _write(figures[name], paths[name], dpi)
     children = threads() - 1 if len(figures) > 1 and sys.platform.startswith("linux") else 0
     # Linux only: elsewhere a fork beside running threads is unsafe (macOS) or absent
-    for name in _share(list(figures), write, children):
+    # the largest first (by artists, a proxy of drawing time: fig6 takes ~4x fig5),
+    # so that the last figure to finish is a small one
+    queue = sorted(figures, key=lambda name: -sum(len(ax.get_children()) for ax in figures[name].axes))
+    for name in _share(queue, write, children):
         write(name)
     return [str(p) for p in paths.values()]
 

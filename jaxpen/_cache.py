@@ -16,9 +16,11 @@ so that a warm process does not lower the exported module again nor look it up i
 XLA's cache: a warm `jaxpen fit` spent 0.8 s there (tracing, lowering and the
 cache's retrieval of its 9 programs). A compiled program is specific to the
 machine, so its key adds XLA's flags and the CPU's model and instruction-set flags
-to the kernel's; an entry that does not load falls back to the exported kernel.
+to the kernel's; an entry that does not load falls back to the exported kernel, and
+one is written only after a copy loaded from its bytes ran and gave the same bits.
 """
 
+import contextlib
 import hashlib
 import importlib.metadata
 import os
@@ -26,6 +28,7 @@ import platform
 from pathlib import Path
 
 import jax
+import numpy as np
 
 from ._io import atomic_open
 
@@ -152,28 +155,51 @@ def _load(key, options):
 
 
 def _load_compiled(key, n_args):
-    from jax.experimental import serialize_executable
-
     payload = _read(_path(key, ".xla"), key)
     try:
         n_out, exe = payload.split(b"\n", 1)
-        return serialize_executable.deserialize_and_load(
-            exe, jax.tree.structure(((0,) * n_args, {})), jax.tree.structure([0] * int(n_out)))
+        return _load_compiled_bytes(exe, n_args, int(n_out))
     except Exception:  # missing, damaged, or not loadable here: the exported kernel
         return None
 
 
-def _compile(key, jitted, leaves):
-    """jitted's program for leaves, compiled (as its first call would) and kept."""
+def _load_compiled_bytes(exe, n_args, n_out):
     from jax.experimental import serialize_executable
 
-    compiled = jitted.lower(*leaves).compile()
+    return serialize_executable.deserialize_and_load(
+        exe, jax.tree.structure(((0,) * n_args, {})), jax.tree.structure([0] * n_out))
+
+
+def _compile(key, jitted, leaves):
+    """jitted's program for leaves, compiled (as its first call would) and kept.
+
+    A program that XLA's persistent cache returned serializes without its code
+    (jaxlib 0.10: loading it gives "Function ... not found" when run), so these
+    programs are compiled without writing that cache (they are kept here), and an
+    entry is written only once its loaded copy has run and returned the same bits."""
+    from jax.experimental import serialize_executable
+
+    with _no_xla_cache_write():
+        compiled = jitted.lower(*leaves).compile()
     try:
         exe, _, out_tree = serialize_executable.serialize(compiled)
-    except Exception:  # a program XLA cannot serialize: kept as exported only
+        loaded = _load_compiled_bytes(exe, len(leaves), out_tree.num_leaves)
+        same = all(np.asarray(a).tobytes() == np.asarray(b).tobytes()
+                   for a, b in zip(loaded(*leaves), compiled(*leaves), strict=True))
+    except Exception:  # a program XLA cannot serialize, or whose copy does not run
         return compiled
-    _write(_path(key, ".xla"), key, str(out_tree.num_leaves).encode() + b"\n" + exe)
+    if same:
+        _write(_path(key, ".xla"), key, str(out_tree.num_leaves).encode() + b"\n" + exe)
     return compiled
+
+
+def _no_xla_cache_write():
+    try:  # a thread-local setting; without it (another jax), the check above still holds
+        from jax._src import config
+
+        return config.persistent_cache_min_compile_time_secs(float("inf"))
+    except (ImportError, AttributeError, TypeError):
+        return contextlib.nullcontext()
 
 
 def _export(key, fn, static, treedef, leaves, options):

@@ -5,6 +5,7 @@ back to the exported kernel. A cheap kernel stands in for the solver here; the f
 kernel's own round trip through the cache is checked against the plain jit, and
 tests/test_install.py runs the installed command twice around a corrupted entry."""
 
+import contextlib
 from functools import partial
 
 import jax
@@ -167,3 +168,45 @@ def test_the_fit_kernel_through_the_cache_is_the_plain_jit(noisy_csv, tmp_path):
     assert len(list(tmp_path.glob("*.jaxexport"))) == 1
     np.testing.assert_array_equal(cached.r, plain.r)
     np.testing.assert_array_equal(cached.J, plain.J)
+
+
+@pytest.fixture
+def xla_cache(tmp_path):
+    """JAX's persistent compilation cache in a folder of this test (off after it)."""
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
+    before = {name: getattr(jax.config, name) for name in names}
+    cc.reset_cache()
+    jax.config.update(names[0], str(tmp_path / "xla"))
+    jax.config.update(names[1], 0.0)
+    yield
+    for name, value in before.items():
+        jax.config.update(name, value)
+    cc.reset_cache()
+
+
+def test_a_program_from_xlas_cache_is_not_kept_compiled(cache, xla_cache, monkeypatch):
+    # A program that XLA's persistent cache returns serializes without its code:
+    # jaxpen compiles its kernels without writing that cache, but an older jaxpen
+    # (or JAXPEN_EXPORT_CACHE=0) may have written one. Then no compiled entry is
+    # kept (its copy fails to run), and the exported kernel serves.
+    reference = run()
+    (entry,) = cache.glob("*.xla")
+    assert not list((cache.parent / "xla").glob("jit_call-*"))  # the exported kernel's program
+    monkeypatch.setattr(_cache, "_no_xla_cache_write", contextlib.nullcontext)
+    entry.unlink()
+    fresh_process()
+    run()  # compiled again, and written to XLA's cache
+    assert list((cache.parent / "xla").glob("jit_call-*"))
+    entry.unlink()
+    fresh_process()
+    got = run()  # from XLA's cache: not kept
+    assert not list(cache.glob("*.xla"))
+    fresh_process()
+    loaded = loads(monkeypatch)
+    again = run()
+    assert loaded == ["exported"] and not traces
+    for a in (got, again):
+        np.testing.assert_array_equal(a[0], reference[0])
+        np.testing.assert_array_equal(a[1], reference[1])

@@ -5,7 +5,6 @@ from concurrent.futures import ThreadPoolExecutor
 from functools import cache, partial
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -232,6 +231,8 @@ def _is_traced(a):
 def runtime_guard(status):
     """A function a -> a that raises at run time (equinox.branched_error_if) with the
     message of the first nonzero code in `status` (any shape) when there is one."""
+    import equinox as eqx  # when a check is traced: `import jaxpen` is 0.26 s lighter without it
+
     bad = jnp.ravel(status) > 0
     first = jnp.ravel(status)[jnp.argmax(bad)]
     return lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), MESSAGES)

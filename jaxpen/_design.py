@@ -31,7 +31,6 @@ import sys
 from functools import partial
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -324,6 +323,8 @@ def _guard(a, status, guard):
     check survives jax.grad under jit, which drops checks on unused primal outputs."""
     if not guard:
         return a
+    import equinox as eqx  # when traced (see _api.runtime_guard)
+
     return eqx.branched_error_if(a, status > 0, jnp.maximum(status - 1, 0), _TRACED)
 
 

@@ -2,19 +2,21 @@
 Levenberg-Marquardt polish, both on the one compiled forward-mode kernel."""
 
 import time
+from functools import cache
 
 import jax
 import numpy as np
-import optax
 
 from . import _cache
 from ._objective import THETA_MAX, Evaluator, theta_of
 
-_LBFGS = optax.scale_by_lbfgs()  # memory 10
-# module level: compiled once per process and size, not per fit (eager, init alone
-# compiled 7 small programs); through the export cache, since a warm command traced
-# and lowered them again (0.1-0.2 s)
-_lbfgs_init, _lbfgs_update = jax.jit(_LBFGS.init), jax.jit(_LBFGS.update)
+
+@cache  # once per process: compiled once per size, not per fit (eager, init alone
+def _lbfgs_transform():  # compiled 7 small programs); optax loads when first fitting
+    import optax
+
+    lbfgs = optax.scale_by_lbfgs()  # memory 10
+    return lbfgs, jax.jit(lbfgs.init), jax.jit(lbfgs.update)
 
 
 def _kept(name, fn, args, out):
@@ -31,12 +33,14 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     free = ev.free
     theta = np.array(theta0, float)
     x = jax.device_put(theta[free])
-    state = _kept("lbfgs init", _lbfgs_init, (x,), jax.eval_shape(_LBFGS.init, x))
+    lbfgs, init, update = _lbfgs_transform()
+    # through the export cache: a warm command traced and lowered them again (0.1-0.2 s)
+    state = _kept("lbfgs init", init, (x,), jax.eval_shape(lbfgs.init, x))
     f, last = ev.loss(theta), time.monotonic()
     it = 0
     for it in range(1, max_iter + 1):
         g = ev.grad(theta)
-        direction, state = _kept("lbfgs update", _lbfgs_update, (jax.device_put(g), state, x), (x, state))
+        direction, state = _kept("lbfgs update", update, (jax.device_put(g), state, x), (x, state))
         direction = -np.asarray(direction)
         slope = float(g @ direction)
         if slope >= 0:  # not a descent direction (stale curvature): steepest descent

@@ -11,9 +11,9 @@ same event-terminated solve with the forward sensitivity equations beside y.
 from functools import lru_cache, partial
 from typing import Callable, NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._spin import kz_of_nu
 
@@ -188,18 +188,18 @@ def _solve_v0(model, v0, p, tol):
 U0_REST = 1e-8  # u0 = 2 h~ below which d delta / d u0 is its limit at rest (see _depth_jvp)
 
 
-@eqx.filter_custom_jvp
-def _depth(u0, p, *, model, tol):
+@partial(jax.custom_jvp, nondiff_argnums=(2, 3))
+def _depth(u0, p, model, tol):
     return _solve_v0(model, jnp.sqrt(u0), p, tol)
 
 
-@_depth.def_jvp
-def _depth_jvp(primals, tangents, *, model, tol):
+@_depth.defjvp
+def _depth_jvp(model, tol, primals, tangents):
     # One solve of the state and its forward sensitivities, applied as a linear
     # map, so reverse mode (jax.grad) transposes that map instead of the solver's
     # while loop: grad and jacfwd both cost one solve.
     u0, p = primals
-    du0, dp = (jnp.zeros_like(x) if t is None else t for x, t in zip(primals, tangents))
+    du0, dp = tangents
     v0 = jnp.sqrt(u0)
     t, Y, ok, _ = _solve_to_stop(model, v0, p, tol, sensitivities=True)
     # Since v = 0 at the stop, d delta/dq = dz/dq at the (root-found) stop time:
@@ -216,7 +216,7 @@ def _depth_jvp(primals, tangents, *, model, tol):
     at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (Kz * z - 1.0))
     moving = u0 > U0_REST
     j_u0 = jnp.where(moving, j_v0 / (2.0 * jnp.where(moving, v0, 1.0)), at_rest)
-    return out, (j_u0 * du0 + j_p @ dp, jnp.zeros_like(out[1]), None)
+    return out, (j_u0 * du0 + j_p @ dp, jnp.zeros_like(out[1]), np.zeros(jnp.shape(ok), jax.dtypes.float0))
 
 
 def ode_depth_tilde(u0, Kv, Kz, *, tol=Tolerances()):
@@ -232,7 +232,7 @@ def ode_depth_tilde(u0, Kv, Kz, *, tol=Tolerances()):
         meaningless and must be masked by the caller. Only delta~ carries
         derivatives; t~_stop is treated as a constant by autodiff.
     """
-    return _depth(u0, jnp.stack([Kv, Kz]), model=CONSTANT, tol=tol)
+    return _depth(u0, jnp.stack([Kv, Kz]), CONSTANT, tol)
 
 
 def ode_decay_depth_tilde(u0, Kv, Kz0, nu0, rate, law, params, *, tol=Tolerances()):
@@ -242,7 +242,7 @@ def ode_decay_depth_tilde(u0, Kv, Kz0, nu0, rate, law, params, *, tol=Tolerances
     the `SpinLaw` law's parameters. Returns (delta~, t~_stop, ok) as
     `ode_depth_tilde`."""
     p = jnp.stack([Kv, Kz0, nu0, rate] + [params[k] for k in law.params])
-    return _depth(u0, p, model=decay_model(law), tol=tol)
+    return _depth(u0, p, decay_model(law), tol)
 
 
 def ode_trajectory_tilde(u0, Kv, Kz, *, n=200, tol=Tolerances()):

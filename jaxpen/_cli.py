@@ -84,14 +84,16 @@ def _fit(a):
     import jaxpen
 
     from ._data import write_predictions
+    from ._optimize import ode_search
 
     t0 = time.monotonic()
     ds, fixed = _dataset(a)
     print(f"fitting {ds.n} drops from {ds.path} ...", flush=True)
-    joint = jaxpen.fit(ds, spin_law=a.spin_law, decay=a.decay, fix=fixed, objective=a.objective, progress=True)
-    t_joint = time.monotonic()
-    stepwise = (jaxpen.fit_stepwise(ds, fix=fixed, objective=a.objective)
-                if a.spin_law == "linear" and not a.decay and joint._problem.has_ref.any() else None)
+    with ode_search():  # two fits in this process: no closed-form search kernel to compile
+        joint = jaxpen.fit(ds, spin_law=a.spin_law, decay=a.decay, fix=fixed, objective=a.objective, progress=True)
+        t_joint = time.monotonic()
+        stepwise = (jaxpen.fit_stepwise(ds, fix=fixed, objective=a.objective)
+                    if a.spin_law == "linear" and not a.decay and joint._problem.has_ref.any() else None)
     boot = joint.bootstrap(a.bootstrap, scheme=a.bootstrap_scheme) if a.bootstrap else None
     t_fits = time.monotonic()
     out = Path(a.out)

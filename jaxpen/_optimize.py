@@ -1,6 +1,7 @@
 """The optimiser: optax L-BFGS from generic starting values, then a
 Levenberg-Marquardt polish, both on the one compiled forward-mode kernel."""
 
+import contextlib
 import time
 from functools import cache
 
@@ -105,6 +106,22 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
     return theta, max_iter, False
 
 
+_closed_form_search = [True]
+
+
+@contextlib.contextmanager
+def ode_search():
+    """Within: L-BFGS searches on the ODE kernel too. For a process that fits once
+    (`jaxpen fit`), the closed-form kernel's compile costs more than it saves:
+    cold `jaxpen fit` 13.2 -> 11.9 s, warm 4.2 -> 4.1 s (medians of 3, alternating);
+    the same printed values."""
+    _closed_form_search[0] = False
+    try:
+        yield
+    finally:
+        _closed_form_search[0] = True
+
+
 def minimize(problem, theta0, rows, free, *, lbfgs=True, progress=False):
     """Minimise sum r^2 over the free entries of theta: optax L-BFGS from theta0,
     then a Levenberg-Marquardt polish on the ODE. Returns (theta, iterations by
@@ -116,7 +133,8 @@ def minimize(problem, theta0, rows, free, *, lbfgs=True, progress=False):
     the minimisation 0.10 -> 0.034 s, the optimum the same to 2e-10 in theta
     (measured); it costs one more compile (~1 s)."""
     ev = Evaluator(problem, rows, free)
-    search = Evaluator(problem, rows, free, method="exact") if lbfgs and not problem.decay else ev
+    closed_form = lbfgs and not problem.decay and _closed_form_search[0]
+    search = Evaluator(problem, rows, free, method="exact") if closed_form else ev
     theta, n_lbfgs = _lbfgs(search, theta0, progress=progress) if lbfgs else (np.asarray(theta0, float), 0)
     # Converged: LM stopped (a step below xtol, or flat steps) and the gradient
     # vanishes (relative to the loss); a flat, undetermined direction fails the

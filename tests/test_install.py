@@ -81,10 +81,10 @@ def _install_and_fit(tmp):
     cmd = [venv / "bin" / "jaxpen", "fit", "--out", "out", "--no-figures"]
     env = {"JAXPEN_CACHE": str(work / "cache"), "JAXPEN_EXPORT_CACHE": "1"}
     first = run(cmd, cwd=work, **env).stdout
-    # the traced kernels (the fit's closed-form search and ODE, the stepwise chi
-    # search, L-BFGS's init and update for the joint and the stepwise fit) were
-    # kept, exported and compiled; corrupted entries are traced and compiled again,
-    # with the same numbers
+    # the traced kernels (the fit's ODE kernel, the stepwise chi search, L-BFGS's
+    # init and update for the joint and the stepwise fit: the command searches on
+    # the ODE, with no closed-form kernel) were kept, exported and compiled;
+    # corrupted entries are traced and compiled again, with the same numbers
     corrupted = {}
     for entry in sorted((work / "cache" / "export").glob("*.*")):
         raw = entry.read_bytes()
@@ -128,5 +128,5 @@ def test_installed_command_fits_the_shipped_data_from_any_directory():
     first = json.loads((work / "out" / "fit.json").read_text())
     again = json.loads((work / "again" / "fit.json").read_text())
     assert again["values"] == first["values"] and again["stderr"] == first["stderr"]
-    assert sorted(entry.suffix for entry in r["corrupted"]) == [".jaxexport"] * 7 + [".xla"] * 7
+    assert sorted(entry.suffix for entry in r["corrupted"]) == [".jaxexport"] * 6 + [".xla"] * 6
     assert all(entry.read_bytes() != bad for entry, bad in r["corrupted"].items())  # rewritten

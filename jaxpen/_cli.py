@@ -64,8 +64,13 @@ def _dataset(a):
 def _compare(a):
     import jaxpen
 
+    from ._optimize import ode_search
+
     ds, fixed = _dataset(a)
-    comp = jaxpen.compare(ds, fix=fixed, folds=a.folds, objective=a.objective, progress=True)
+    # as in _fit: cold 28.6 -> 25.4 and 30.8 -> 27.8 s, warm 11.3 -> 11.7 and 11.6 ->
+    # 13.3 s (two alternating pairs); a new data set compiles anew, so cold is the rule
+    with ode_search():
+        comp = jaxpen.compare(ds, fix=fixed, folds=a.folds, objective=a.objective, progress=True)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     text = str(comp)

@@ -111,10 +111,10 @@ _closed_form_search = [True]
 
 @contextlib.contextmanager
 def ode_search():
-    """Within: L-BFGS searches on the ODE kernel too. For a process that fits once
-    (`jaxpen fit`), the closed-form kernel's compile costs more than it saves:
-    cold `jaxpen fit` 13.2 -> 11.9 s, warm 4.2 -> 4.1 s (medians of 3, alternating);
-    the same printed values."""
+    """Within: L-BFGS searches on the ODE kernel too. For a command run once
+    (`jaxpen fit`, `jaxpen compare`), the closed-form kernel's compile costs more
+    than it saves: cold `jaxpen fit` 13.2 -> 11.9 s, warm 4.2 -> 4.1 s (medians of
+    3, alternating); the same printed values."""
     _closed_form_search[0] = False
     try:
         yield

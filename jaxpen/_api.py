@@ -114,7 +114,10 @@ def _one_drop(x, law, method, tol):
 def _local(x, law, method, tol):
     """All drops of a flat batch on one device, in vmapped chunks of CHUNK drops."""
     n = next(iter(x.values())).shape[0]
-    return jax.lax.map(partial(_one_drop, law=law, method=method, tol=tol), x, batch_size=min(n, CHUNK))
+    one = partial(_one_drop, law=law, method=method, tol=tol)
+    # A batch of one chunk is a plain vmap, not a scan of length 1: under jvp a scan
+    # traces its body's primal too (the solver once more), and compiles slower.
+    return jax.vmap(one)(x) if n <= CHUNK else jax.lax.map(one, x, batch_size=CHUNK)
 
 
 @cache
@@ -126,8 +129,7 @@ def block_program():
     return jax.jit(_local, static_argnames=("law", "method", "tol"), compiler_options=options), options
 
 
-@partial(jax.jit, static_argnames=("law", "method", "tol"))
-def _evaluate(x, law, method, tol):
+def _evaluate_impl(x, law, method, tol):
     """All drops of a flat batch (dict of 1-D arrays of one length), split over
     every device when there are several (for traced input; see `_bucketed`)."""
     local = partial(_local, law=law, method=method, tol=tol)
@@ -147,6 +149,30 @@ def _evaluate(x, law, method, tol):
     }
     out = jax.vmap(local)(x)
     return jax.tree.map(lambda a: a.reshape(-1)[:n], out)
+
+
+_STATIC = ("law", "method", "tol")
+_evaluate = jax.jit(_evaluate_impl, static_argnames=_STATIC)
+
+
+@partial(jax.jit, static_argnames=_STATIC)
+def _evaluate_jvp(x, dx, law, method, tol):
+    return jax.jvp(partial(_evaluate_impl, law=law, method=method, tol=tol), (x,), (dx,))
+
+
+# Traced batches: the jitted batch, with its derivatives from the jitted jvp of the
+# same function. A jit between jax.grad and the depth's own custom_jvp would trace
+# the solver twice, once for a primal that is then dropped (a grad program with
+# spin decay: trace 2.65 -> 1.26 s, compile 2.77 -> 2.24 s, measured); here the
+# derivative's program traces the solve once, and eager use keeps compiled programs.
+@partial(jax.custom_jvp, nondiff_argnums=(1, 2, 3))
+def _traced(x, law, method, tol):
+    return _evaluate(x, law, method, tol)
+
+
+@_traced.defjvp
+def _traced_jvp(law, method, tol, primals, tangents):
+    return _evaluate_jvp(primals[0], tangents[0], law, method, tol)
 
 
 SMALL = 64  # padded length of a concrete batch of at most this many drops
@@ -317,7 +343,7 @@ def penetration(
             # dropped there, and a bad drop's gradient would silently be 0).
             guard = runtime_guard(_input_status(flat, law)[0])
             flat = {k: guard(v) for k, v in flat.items()}
-        out = _evaluate(flat, law, method, tol)
+        out = _traced(flat, law, method, tol)
         out = jax.tree.map(lambda a: a.reshape(shape), out)
     else:  # reshaped in numpy and device_put: an eager reshape or jnp.asarray compiles once per new shape
         out = jax.tree.map(lambda a: jax.device_put(a.reshape(shape)), _bucketed(flat, law, method, tol))

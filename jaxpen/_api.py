@@ -205,6 +205,14 @@ def _bucketed(flat, law, method, tol):
     several devices the blocks go to them in turn."""
     n = flat["d"].shape[0]
     size = SMALL if n <= SMALL else CHUNK
+    order = None
+    if method == "ode" and n > size:
+        # The lanes of a block step in lockstep until its slowest drop stops, and a
+        # drop's step count follows its h~ (10,000 random drops: 38-66 steps, a
+        # block's mean/max 0.69, 0.97 sorted by h~): blocks of similar h~ waste
+        # less (8.0 -> 6.9 us/drop, median of 10). Each drop's numbers are its own.
+        order = np.argsort(flat["h"] * flat["rho_g"] * flat["phi"] / (flat["rho"] * flat["d"]), kind="stable")
+        flat = {k: v[order] for k, v in flat.items()}
     devices = jax.devices()
     static = dict(law=law, method=method, tol=tol)
     program, options = block_program()
@@ -218,7 +226,11 @@ def _bucketed(flat, law, method, tol):
         return [np.asarray(a) for a in out]  # waits for the block, in its thread
 
     parts = run_parallel(block, range(-(-n // size)), (size, len(devices), law, method, tol))
-    return Penetration(*(np.concatenate(a)[:n] for a in zip(*parts)))  # numpy: see penetration
+    out = [np.concatenate(a)[:n] for a in zip(*parts)]
+    if order is not None:
+        for a in out:
+            a[order] = a.copy()
+    return Penetration(*out)  # numpy: see penetration
 
 
 _warm = set()  # keys of the programs run_parallel has called once

@@ -134,9 +134,10 @@ def test_batches_split_across_four_host_devices():
 def test_blocks_on_threads_give_the_numbers_of_single_blocks(monkeypatch):
     # Blocks of SMALL drops instead of CHUNK: the block program that other tests
     # compile serves (a CHUNK one would compile for this test alone, 2.5 s), and
-    # 150 drops are three blocks, run on the block threads at once.
+    # 150 drops are three blocks, run on the block threads at once; shuffled, so
+    # that sorting them by h~ into blocks and back is tested too.
     monkeypatch.setattr(_api, "CHUNK", _api.SMALL)
-    h = np.geomspace(0.002, 2.0, 150)
+    h = np.random.default_rng(0).permutation(np.geomspace(0.002, 2.0, 150))
     depth = lambda h, **kw: jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, h, 5.0, **KW, **kw)
     together = depth(h)
     one_at_a_time = np.concatenate([depth(h[i:i + _api.SMALL]) for i in range(0, h.size, _api.SMALL)])

@@ -151,28 +151,30 @@ def _evaluate_impl(x, law, method, tol):
     return jax.tree.map(lambda a: a.reshape(-1)[:n], out)
 
 
-_STATIC = ("law", "method", "tol")
-_evaluate = jax.jit(_evaluate_impl, static_argnames=_STATIC)
+def traced_batch(impl, static_names):
+    """(jit of impl, traced(x, **static)) for impl(x, **static) on a dict x of arrays.
+
+    traced is the jitted impl, with its derivatives from the jitted jvp of impl. A
+    jit between jax.grad and the depth's own custom_jvp would trace the solver
+    twice, once for a primal that is then dropped (a grad program of `penetration`
+    with spin decay: trace 2.65 -> 1.16 s, compile 2.77 -> 2.29 s, measured); here
+    a derivative's program traces the solve once, and eager use still runs
+    compiled programs. impl must not wrap its solves in a scan either (_local)."""
+    jitted = jax.jit(impl, static_argnames=static_names)
+    jvp = jax.jit(lambda x, dx, **st: jax.jvp(partial(impl, **st), (x,), (dx,)), static_argnames=static_names)
+
+    @partial(jax.custom_jvp, nondiff_argnums=(1,))
+    def run(x, static):
+        return jitted(x, **dict(static))
+
+    @run.defjvp
+    def run_jvp(static, primals, tangents):
+        return jvp(primals[0], tangents[0], **dict(static))
+
+    return jitted, lambda x, **static: run(x, tuple(sorted(static.items())))
 
 
-@partial(jax.jit, static_argnames=_STATIC)
-def _evaluate_jvp(x, dx, law, method, tol):
-    return jax.jvp(partial(_evaluate_impl, law=law, method=method, tol=tol), (x,), (dx,))
-
-
-# Traced batches: the jitted batch, with its derivatives from the jitted jvp of the
-# same function. A jit between jax.grad and the depth's own custom_jvp would trace
-# the solver twice, once for a primal that is then dropped (a grad program with
-# spin decay: trace 2.65 -> 1.26 s, compile 2.77 -> 2.24 s, measured); here the
-# derivative's program traces the solve once, and eager use keeps compiled programs.
-@partial(jax.custom_jvp, nondiff_argnums=(1, 2, 3))
-def _traced(x, law, method, tol):
-    return _evaluate(x, law, method, tol)
-
-
-@_traced.defjvp
-def _traced_jvp(law, method, tol, primals, tangents):
-    return _evaluate_jvp(primals[0], tangents[0], law, method, tol)
+_evaluate, _traced = traced_batch(_evaluate_impl, ("law", "method", "tol"))
 
 
 SMALL = 64  # padded length of a concrete batch of at most this many drops
@@ -355,7 +357,7 @@ def penetration(
             # dropped there, and a bad drop's gradient would silently be 0).
             guard = runtime_guard(_input_status(flat, law)[0])
             flat = {k: guard(v) for k, v in flat.items()}
-        out = _traced(flat, law, method, tol)
+        out = _traced(flat, law=law, method=method, tol=tol)
         out = jax.tree.map(lambda a: a.reshape(shape), out)
     else:  # reshaped in numpy and device_put: an eager reshape or jnp.asarray compiles once per new shape
         out = jax.tree.map(lambda a: jax.device_put(a.reshape(shape)), _bucketed(flat, law, method, tol))

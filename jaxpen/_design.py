@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _cache
-from ._api import CHUNK, _one_drop, bucket, pad
+from ._api import CHUNK, _one_drop, bucket, pad, traced_batch
 from ._exact import exact_depth_tilde
 from ._scaling import length_scale
 from ._solve import Tolerances
@@ -425,14 +425,17 @@ def _spin_one(x, law, tol, guard):
     return _finish(status, sg, br, nu * scale_r, nu, om_of)
 
 
-@partial(jax.jit, static_argnames=("kind", "law", "tol", "guard"))
-def _evaluate(x, kind, law, tol, guard):
+def _evaluate_impl(x, kind, law, tol, guard):
     """All drops of a flat batch (dict of 1-D arrays of one length; "largest": 1
     where the largest root is wanted, else 0)."""
     one = _height_one if kind == "height" else _spin_one
     fn = partial(one, law=law, tol=tol, guard=guard)
     n = next(iter(x.values())).shape[0]
-    return jax.lax.map(fn, x, batch_size=min(n, CHUNK))
+    return jax.vmap(fn)(x) if n <= CHUNK else jax.lax.map(fn, x, batch_size=CHUNK)  # see _api._local
+
+
+# traced input: derivatives from the jitted jvp (see _api.traced_batch)
+_evaluate, _traced = traced_batch(_evaluate_impl, ("kind", "law", "tol", "guard"))
 
 
 # --------------------------------------------------------------------------- public API
@@ -507,7 +510,8 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     flat["largest"] = xp.full(flat["target"].shape, float(root == "largest"))
     static = dict(kind=kind, law=law, tol=Tolerances(float(rtol), float(atol), int(max_steps)),
                   guard=check and traced)
-    r = _cache.call("design", _evaluate, static, (flat,), lambda leaves: Design(*leaves))
+    r = _traced(flat, **static) if traced else _cache.call("design", _evaluate, static, (flat,),
+                                                           lambda leaves: Design(*leaves))
     cut = (lambda a: a[:n].reshape(shape)) if traced else (lambda a: jax.device_put(np.asarray(a)[:n].reshape(shape)))
     r = jax.tree.map(cut, r)
     if not check:

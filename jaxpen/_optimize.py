@@ -65,13 +65,17 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     return theta, it
 
 
+_ROUNDING = 1e-14  # relative rounding of a loss summed over ~100 drops, with margin
+
+
 def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
     """Levenberg-Marquardt on the forward-mode Jacobian (Marquardt's diagonal
     scaling). Stops when a step is below xtol (relative to theta), or when two
     accepted steps in a row lower the loss by less than ftol (relative): a
     parameter running to the edge of its range (tau -> 0 is theta -> -inf) takes
-    full-size steps that no longer change the loss. Returns (theta, iterations,
-    converged)."""
+    full-size steps that no longer change the loss. Where no step can lower the
+    loss by more than its rounding, a step is taken if it lowers the gradient, and
+    LM stops when it does not. Returns (theta, iterations, converged)."""
     free = ev.free
     theta = np.array(theta0, float)
     lam = 1e-3
@@ -93,14 +97,22 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
             delta[act] = np.linalg.solve(A + lam * D, -g)
             trial = theta.copy()
             trial[free] = np.clip(trial[free] + delta, -THETA_MAX, THETA_MAX)
-            if ev.loss(trial) < f or lam > 1e16:
+            # The Gauss-Newton model lowers the loss by at most 2 |g . delta| (less
+            # at larger damping). Below the loss's rounding the loss cannot judge a
+            # step: the damping then rose 20 times in vain (20 kernel calls; the
+            # shipped fit after compiling 0.06 -> 0.12 s, when rounding fell that
+            # way). There the gradient judges it (the kernel returns both).
+            unresolved = -2.0 * float(g @ delta[act]) <= _ROUNDING * f
+            if ev.loss(trial) < f or lam > 1e16 or unresolved:
                 break
             lam *= 4.0
         small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
         f_new = ev.loss(trial)
-        if f_new < f:
+        if f_new < f or (unresolved and np.linalg.norm(ev.grad(trial)) < 2.0 * np.linalg.norm(grad)):
             theta, lam = trial, max(lam / 4.0, 1e-12)
             flat = flat + 1 if f - f_new <= ftol * f else 0
+        elif unresolved:  # neither the loss nor the gradient falls: the optimum, to rounding
+            return theta, it, True
         if small or lam > 1e16 or flat >= 2:
             return theta, it, True
     return theta, max_iter, False

@@ -129,9 +129,17 @@ def block_program():
     return jax.jit(_local, static_argnames=("law", "method", "tol"), compiler_options=options), options
 
 
-def _evaluate_impl(x, law, method, tol):
+def _evaluate_impl(x, law, method, tol, check=False):
     """All drops of a flat batch (dict of 1-D arrays of one length), split over
-    every device when there are several (for traced input; see `_bucketed`)."""
+    every device when there are several (for traced input; see `_bucketed`).
+    check: guard the inputs (see penetration)."""
+    if check:
+        # Guard the inputs too: under jit(grad) only values the backward pass needs
+        # survive, and the solver needs these (a guard on the depth alone is
+        # dropped there, and a bad drop's gradient would silently be 0). Here, not
+        # in penetration: eager jax.grad ran its checks op by op (57 small compiles).
+        guard = runtime_guard(_input_status(x, law)[0])
+        x = {k: guard(v) for k, v in x.items()}
     local = partial(_local, law=law, method=method, tol=tol)
     devices = jax.devices()
     if len(devices) == 1:
@@ -174,7 +182,7 @@ def traced_batch(impl, static_names):
     return jitted, lambda x, **static: run(x, tuple(sorted(static.items())))
 
 
-_evaluate, _traced = traced_batch(_evaluate_impl, ("law", "method", "tol"))
+_evaluate, _traced = traced_batch(_evaluate_impl, ("law", "method", "tol", "check"))
 
 
 SMALL = 64  # padded length of a concrete batch of at most this many drops
@@ -351,13 +359,7 @@ def penetration(
     if flat["d"].shape[0] == 0:
         raise ValueError("penetration: empty batch")
     if traced:
-        if check:
-            # Guard the inputs too: under jit(grad) only values the backward pass needs
-            # survive, and the solver needs these (a guard on the depth alone is
-            # dropped there, and a bad drop's gradient would silently be 0).
-            guard = runtime_guard(_input_status(flat, law)[0])
-            flat = {k: guard(v) for k, v in flat.items()}
-        out = _traced(flat, law=law, method=method, tol=tol)
+        out = _traced(flat, law=law, method=method, tol=tol, check=check)
         out = jax.tree.map(lambda a: a.reshape(shape), out)
     else:  # reshaped in numpy and device_put: an eager reshape or jnp.asarray compiles once per new shape
         out = jax.tree.map(lambda a: jax.device_put(a.reshape(shape)), _bucketed(flat, law, method, tol))

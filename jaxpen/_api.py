@@ -12,7 +12,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import _cache
 from ._exact import exact_depth_tilde
-from ._scaling import scale
+from ._scaling import length_scale, scale
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
 from ._spin import get_spin_law, kz_of_nu
 from ._xla import elemental
@@ -221,7 +221,8 @@ def _bucketed(flat, law, method, tol):
         # drop's step count follows its h~ (10,000 random drops: 38-66 steps, a
         # block's mean/max 0.69, 0.97 sorted by h~): blocks of similar h~ waste
         # less (8.0 -> 6.9 us/drop, median of 10). Each drop's numbers are its own.
-        order = np.argsort(flat["h"] * flat["rho_g"] * flat["phi"] / (flat["rho"] * flat["d"]), kind="stable")
+        h_tilde = flat["h"] / length_scale(flat["d"], flat["rho"], flat["rho_g"], flat["phi"])  # numpy in, numpy out
+        order = np.argsort(h_tilde, kind="stable")
         flat = {k: v[order] for k, v in flat.items()}
     devices = jax.devices()
     static = dict(law=law, method=method, tol=tol)

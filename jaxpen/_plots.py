@@ -273,8 +273,8 @@ def save(figures, outdir, dpi=DPI):
     outdir.mkdir(parents=True, exist_ok=True)
     paths = {name: outdir / name for name in figures}
     write = lambda name: _write(figures[name], paths[name], dpi)
-    children = threads() - 1 if len(figures) > 1 and sys.platform.startswith("linux") else 0
     # Linux only: elsewhere a fork beside running threads is unsafe (macOS) or absent
+    children = threads() - 1 if len(figures) > 1 and sys.platform.startswith("linux") else 0
     # the largest first (by artists, a proxy of drawing time: fig6 takes ~4x fig5),
     # so that the last figure to finish is a small one
     queue = sorted(figures, key=lambda name: -sum(len(ax.get_children()) for ax in figures[name].axes))

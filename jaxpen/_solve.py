@@ -129,8 +129,8 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     the stop inside that step is then found by Newton's method on the solver's own
     step map from that end, s -> v(one Tsit5 step of size s), with dv/dt from the
     right-hand side. A full step is as accurate as the steps the controller
-    accepted (more so than the dense interpolant), and these few unrolled steps
-    compile in half the time of diffrax's root find inside the event."""
+    accepted (more so than the dense interpolant), and these few steps (one
+    loop) compile in half the time of diffrax's root find inside the event."""
     # imported when a solve is traced: a process that runs kept kernels only (a
     # warm command, _cache) never needs diffrax, 0.3-0.5 s of import
     import diffrax

@@ -117,26 +117,48 @@ def _t_end(Kv, Kz):
 NEWTON_STEPS = 2
 
 
+def _on_unit_window(rhs):
+    """rhs in the time s = t / T, args (p, T): dy/ds = T f(T s, y, p).
+
+    diffrax rounds a step end to t1 within 100 ulp of it, and finds that bound
+    with 100 chained nextafter ops on t1: per drop, they were a third of the
+    ODE's compiled program and 20-35 % of its XLA compile (measured). On the
+    window s in [0, 1] they act on a constant. T is a constant of the solve
+    (no derivative through it): the trajectory, the stop and the sensitivities
+    are those of the ODE in t, whatever T is."""
+
+    def unit(s, y, args):
+        p, T = args
+        return T * rhs(T * s, y, p)
+
+    return unit
+
+
 # jit: a program that solves the ODE in several places (depth, sensitivities, a
 # new batch size) traces the diffrax solve once per process, not once per place
 # (XLA inlines it; measured: a second grad program traces in 1.0 s instead of 1.5 s).
 @partial(jax.jit, static_argnames=("model", "tol", "sensitivities", "dense"))
 def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     """Solve from impact to the stop (v = 0 on a down-crossing); with
-    sensitivities, Y = [y | dy/dv0 | dy/dp]. Returns (t_stop, Y(t_stop), ok, sol).
+    sensitivities, Y = [y | dy/dv0 | dy/dp]. Returns (t_stop, Y(t_stop), ok,
+    dense): dense is (diffrax solution, T) with dense, else None; y(t) is
+    solution.evaluate(t / T).
 
-    diffrax's event ends the solve at the end of the step in which v changes sign;
-    the stop inside that step is then found by Newton's method on the solver's own
-    step map from that end, s -> v(one Tsit5 step of size s), with dv/dt from the
-    right-hand side. A full step is as accurate as the steps the controller
-    accepted (more so than the dense interpolant), and these few steps (one
-    loop) compile in half the time of diffrax's root find inside the event."""
+    The solve runs on the integration window mapped onto s = t / T in [0, 1]
+    (`_on_unit_window`). diffrax's event ends it at the end of the step in which
+    v changes sign; the stop inside that step is then found by Newton's method
+    on the solver's own step map from that end, s -> v(one Tsit5 step of size
+    s), with dv/ds from the right-hand side. A full step is as accurate as the
+    steps the controller accepted (more so than the dense interpolant), and
+    these few steps (one loop) compile in half the time of diffrax's root find
+    inside the event."""
     # imported when a solve is traced: a process that runs kept kernels only (a
     # warm command, _cache) never needs diffrax, 0.3-0.5 s of import
     import diffrax
     import optimistix as optx
 
-    jump = None if model.jump is None else jnp.reshape(model.jump(p), (1,))
+    T = _t_end(p[0], model.kz_start(p))
+    jump = None if model.jump is None else jnp.reshape(model.jump(p) / T, (1,))
     y0 = jnp.stack([jnp.zeros_like(v0), v0])
     rhs, norm = model.rhs, optx.rms_norm
     if sensitivities:
@@ -146,23 +168,24 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
         # twice as fast as a 7-column one (measured, 1,024 drops).
         width = -(-(2 + p.shape[0]) // 4) * 4
         y0 = jnp.concatenate([y0[:, None], jnp.zeros((2, width - 1)).at[1, 0].set(1.0)], axis=1)
-    term, solver = diffrax.ODETerm(rhs), diffrax.Tsit5()
+    args = (p, T)
+    term, solver = diffrax.ODETerm(_on_unit_window(rhs)), diffrax.Tsit5()
     sol = diffrax.diffeqsolve(
-        term, solver, t0=0.0, t1=_t_end(p[0], model.kz_start(p)), dt0=None, y0=y0, args=p,
+        term, solver, t0=0.0, t1=1.0, dt0=None, y0=y0, args=args,
         saveat=diffrax.SaveAt(t1=True, dense=dense),
         stepsize_controller=diffrax.PIDController(rtol=tol.rtol, atol=tol.atol, norm=norm, jump_ts=jump),
         event=diffrax.Event(_stop_velocity, direction=False),
         adjoint=diffrax.ForwardMode(), max_steps=tol.max_steps, throw=False,
     )
     ok = sol.result == diffrax.RESULTS.event_occurred
-    t_end, y_end = sol.ts[0], sol.ys[0]
+    s_end, y_end = sol.ts[0], sol.ys[0]
 
     def step(ds):
-        t1 = t_end + ds
-        return solver.step(term, t_end, t1, y_end, p, solver.init(term, t_end, t1, y_end, p), False)[0]
+        s1 = s_end + ds
+        return solver.step(term, s_end, s1, y_end, args, solver.init(term, s_end, s1, y_end, args), False)[0]
 
     def newton(ds, y):
-        a = model.rhs(t_end + ds, _state(y), p)[1]  # dv/dt < 0 at a down-crossing
+        a = T * model.rhs(T * (s_end + ds), _state(y), p)[1]  # dv/ds < 0 at a down-crossing
         return ds - _stop_velocity(None, y, None) / jnp.where(a < 0, a, -1.0)
 
     def iterate(i, state):
@@ -177,7 +200,7 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
 
     # A loop, not unrolled: one copy of the step in the program (compiles faster).
     ds, y = jax.lax.fori_loop(0, NEWTON_STEPS + 1, iterate, (newton(0.0, y_end), y_end))
-    return t_end + ds, y, ok, sol
+    return T * (s_end + ds), y, ok, (sol, T) if dense else None
 
 
 def _solve_v0(model, v0, p, tol):
@@ -250,7 +273,7 @@ def ode_trajectory_tilde(u0, Kv, Kz, *, n=200, tol=Tolerances()):
 
     Returns (t~, z~, v~, ok), arrays of shape (n,) (ok is a scalar).
     """
-    t_stop, _, ok, sol = _solve_to_stop(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol, dense=True)
+    t_stop, _, ok, (sol, T) = _solve_to_stop(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol, dense=True)
     ts = jnp.linspace(0.0, t_stop, n)
-    ys = jax.vmap(sol.evaluate)(ts)
+    ys = jax.vmap(sol.evaluate)(ts / T)
     return ts, ys[:, 0], ys[:, 1], ok

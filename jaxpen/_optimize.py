@@ -78,7 +78,7 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
     LM stops when it does not. Returns (theta, iterations, converged)."""
     free = ev.free
     theta = np.array(theta0, float)
-    lam = 1e-3
+    lam, nu = 1e-3, 2.0
     flat = 0
     for it in range(1, max_iter + 1):
         e = ev(theta)
@@ -97,19 +97,28 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
             delta[act] = np.linalg.solve(A + lam * D, -g)
             trial = theta.copy()
             trial[free] = np.clip(trial[free] + delta, -THETA_MAX, THETA_MAX)
-            # The Gauss-Newton model lowers the loss by at most 2 |g . delta| (less
-            # at larger damping). Below the loss's rounding the loss cannot judge a
-            # step: the damping then rose 20 times in vain (20 kernel calls; the
-            # shipped fit after compiling 0.06 -> 0.12 s, when rounding fell that
-            # way). There the gradient judges it (the kernel returns both).
-            unresolved = -2.0 * float(g @ delta[act]) <= _ROUNDING * f
-            if ev.loss(trial) < f or lam > 1e16 or unresolved:
+            # The Gauss-Newton model lowers the loss by -(2 g . delta + delta A delta).
+            # Below the loss's rounding the loss cannot judge a step: the damping
+            # then rose 20 times in vain (20 kernel calls; the shipped fit after
+            # compiling 0.06 -> 0.12 s, when rounding fell that way). There the
+            # gradient judges it (the kernel returns both).
+            d = delta[act]
+            predicted = -(2.0 * float(g @ d) + float(d @ A @ d))
+            unresolved = -2.0 * float(g @ d) <= _ROUNDING * f
+            f_new = ev.loss(trial)
+            if f_new < f or lam > 1e16 or unresolved:
                 break
-            lam *= 4.0
+            lam, nu = lam * nu, 2.0 * nu
         small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
-        f_new = ev.loss(trial)
         if f_new < f or (unresolved and np.linalg.norm(ev.grad(trial)) < 2.0 * np.linalg.norm(grad)):
-            theta, lam = trial, max(lam / 4.0, 1e-12)
+            # Nielsen's damping update from the gain ratio rho = actual / predicted
+            # decrease (at most /4, the old fixed rate, for a good model): a poor
+            # model keeps or raises the damping. Lowered at every accepted step,
+            # the damping was rejected at the next one, two kernel calls a step
+            # for 40-100 steps in compare's decay fits (warm compare on the test
+            # data 6.1 -> 3.4 s, the same table).
+            rho = (f - f_new) / predicted if predicted > 0 else 1.0
+            theta, lam, nu = trial, max(lam * max(0.25, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-12), 2.0
             flat = flat + 1 if f - f_new <= ftol * f else 0
         elif unresolved:  # neither the loss nor the gradient falls: the optimum, to rounding
             return theta, it, True

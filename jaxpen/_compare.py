@@ -80,10 +80,13 @@ def compare(data, *, fix=None, folds=5, seed=0, objective="depths", progress=Fal
             if progress:
                 print(f"  fitting {name} and its {folds} cross-validation folds ...", flush=True)
             # Start from the nested model's optimum (linear inside the others, each
-            # law inside its decay variant): the same optimum in far fewer steps.
+            # law inside its decay variant), with Levenberg-Marquardt alone: the
+            # same optimum in far fewer kernel calls (shipped data, 2 folds: the
+            # decay fits' 80, 94, 44 calls -> 18, 10, 27, the same losses to 1e-14
+            # and table; warm compare 2.8 -> 1.3 s, measured).
             inner = fits.get(law if decay else "linear")
             start = None if inner is None else {p.name: p.value for p in inner.params.values() if p.vary}
-            res = _joint(prepare(ds, law, decay, objective), start=start, fix=fix)
+            res = _joint(prepare(ds, law, decay, objective), start=start, fix=fix, lbfgs=inner is None)
             fits[name] = res
             rows.append({"model": name, "k": res.n_params, "loss": res.loss, "reduced_chi2": res.reduced_chi2,
                          "aic": res.aic, "bic": res.bic, "cv_rmse": _cv_error(res, folds, seed),

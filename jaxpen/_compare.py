@@ -83,10 +83,16 @@ def compare(data, *, fix=None, folds=5, seed=0, objective="depths", progress=Fal
             # law inside its decay variant), with Levenberg-Marquardt alone: the
             # same optimum in far fewer kernel calls (shipped data, 2 folds: the
             # decay fits' 80, 94, 44 calls -> 18, 10, 27, the same losses to 1e-14
-            # and table; warm compare 2.8 -> 1.3 s, measured).
+            # and table; warm compare 2.8 -> 1.3 s, measured). Not converged so,
+            # it is fitted again with L-BFGS first (from a generic start, LM alone
+            # missed the rational + decay optimum: loss 177.9 against 106.3), and
+            # the lower loss kept.
+            problem = prepare(ds, law, decay, objective)
             inner = fits.get(law if decay else "linear")
             start = None if inner is None else {p.name: p.value for p in inner.params.values() if p.vary}
-            res = _joint(prepare(ds, law, decay, objective), start=start, fix=fix, lbfgs=inner is None)
+            res = _joint(problem, start=start, fix=fix, lbfgs=inner is None)
+            if not res.converged and inner is not None:
+                res = min(res, _joint(problem, start=start, fix=fix), key=lambda r: r.loss)
             fits[name] = res
             rows.append({"model": name, "k": res.n_params, "loss": res.loss, "reduced_chi2": res.reduced_chi2,
                          "aic": res.aic, "bic": res.bic, "cv_rmse": _cv_error(res, folds, seed),

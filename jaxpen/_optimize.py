@@ -103,8 +103,9 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
             # compiling 0.06 -> 0.12 s, when rounding fell that way). There the
             # gradient judges it (the kernel returns both).
             d = delta[act]
-            predicted = -(2.0 * float(g @ d) + float(d @ A @ d))
-            unresolved = -2.0 * float(g @ d) <= _ROUNDING * f
+            linear = -2.0 * float(g @ d)
+            predicted = linear - float(d @ A @ d)
+            unresolved = linear <= _ROUNDING * f
             f_new = ev.loss(trial)
             if f_new < f or lam > 1e16 or unresolved:
                 break

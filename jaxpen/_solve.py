@@ -184,8 +184,10 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
         s1 = s_end + ds
         return solver.step(term, s_end, s1, y_end, args, solver.init(term, s_end, s1, y_end, args), False)[0]
 
+    plain = _on_unit_window(model.rhs)  # y alone, without the sensitivities
+
     def newton(ds, y):
-        a = T * model.rhs(T * (s_end + ds), _state(y), p)[1]  # dv/ds < 0 at a down-crossing
+        a = plain(s_end + ds, _state(y), args)[1]  # dv/ds < 0 at a down-crossing
         return ds - _stop_velocity(None, y, None) / jnp.where(a < 0, a, -1.0)
 
     def iterate(i, state):

@@ -21,11 +21,12 @@ import tempfile
 # module -> layer, top to bottom: the table of the Architecture page (and tests/test_architecture.py)
 LAYERS = {
     "_cli": 0, "_cli_predict": 0,
-    "__init__": 1, "model": 1,
+    "__init__": 1, "model": 1, "priors": 1,
     "_compare": 2, "_plan": 2, "_fisher": 2,
     "_result": 3, "_predict": 3, "_report": 3, "_plots": 3, "_surface": 3, "_bootstrap": 3, "_profile": 3,
-    "_stepwise": 3,
-    "_objective": 4, "_optimize": 4, "_stats": 4, "_params": 4, "_special": 4,
+    "_stepwise": 3, "_posterior": 3, "_posterior_report": 3, "_posterior_plots": 3,
+    "_objective": 4, "_optimize": 4, "_stats": 4, "_params": 4, "_special": 4, "_sample": 4, "_priors": 4,
+    "_diagnostics": 4,
     "_api": 5, "_design": 5, "_design_search": 5,
     "_data": 6, "_plausible": 6,
     "_checks": 7,

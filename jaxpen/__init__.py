@@ -12,12 +12,13 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import model  # noqa: E402
+from . import model, priors  # noqa: E402
 from ._api import Penetration, penetration, penetration_depth  # noqa: E402
 from ._compare import Comparison, compare  # noqa: E402
 from ._data import EXAMPLE_FIXED, DataError, Dataset, load_csv, load_example  # noqa: E402
 from ._design import Design, design_height, design_spin  # noqa: E402
 from ._plan import Plan, plan, predicted_stderr  # noqa: E402
+from ._posterior import Posterior  # noqa: E402
 from ._predict import Prediction  # noqa: E402
 from ._result import FitResult, Param, fit, fit_stepwise  # noqa: E402
 from ._spin import SPIN_LAWS, SpinLaw  # noqa: E402
@@ -28,9 +29,9 @@ except _metadata.PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
 __all__ = [
-    "__version__", "model",
+    "__version__", "model", "priors",
     "penetration", "penetration_depth", "Penetration",
-    "fit", "fit_stepwise", "FitResult", "Param", "Prediction",
+    "fit", "fit_stepwise", "FitResult", "Param", "Prediction", "Posterior",
     "compare", "Comparison", "plan", "Plan", "predicted_stderr",
     "design_height", "design_spin", "Design",
     "load_csv", "load_example", "EXAMPLE_FIXED", "Dataset", "DataError",

@@ -1,6 +1,7 @@
-"""Output files that are never half-written."""
+"""Output files that are never half-written, and the JSON documents jaxpen writes."""
 
 import csv
+import math
 import os
 import tempfile
 from contextlib import contextmanager, suppress
@@ -49,3 +50,26 @@ def write_csv(path, header, rows):
         w.writerow(list(header))
         for row in rows:
             w.writerow([v if isinstance(v, str) else repr(float(v)) for v in row])
+
+
+def json_safe(x):
+    """x (nested dicts, lists, numbers) with every non-finite float as None: strict JSON."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+READERS = {}  # a JSON document's "format" -> the function reading it (a module registers its own)
+
+
+def read_document(d, where):
+    """The object a jaxpen JSON document `d` (a dict with a "format" entry) holds,
+    read by its format's registered reader; ValueError naming `where` otherwise."""
+    fmt = d.get("format") if isinstance(d, dict) else None
+    if fmt not in READERS:
+        raise ValueError(f"{where}: not a jaxpen document of formats {sorted(READERS)} (\"format\": {fmt!r})")
+    return READERS[fmt](d, where)

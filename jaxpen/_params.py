@@ -198,18 +198,19 @@ class Layout:
         return theta
 
     def natural(self, theta, slope=False):
-        """Natural values (P,) of theta; with slope, also d natural / d theta (P,)
-        (the map is elementwise). numpy: eager jax ops would each compile."""
+        """Natural values (..., P) of theta (..., P); with slope, also d natural / d
+        theta (..., P) (the map is elementwise). numpy: eager jax ops would each compile."""
         theta = np.asarray(theta, float)
         G2 = 2 * self.G
         finite = np.isfinite(self.hi)
-        t = theta[G2:]
+        t = theta[..., G2:]
         sig = 0.5 * (1.0 + np.tanh(0.5 * t))  # the logistic function, without overflow
         width = np.where(finite, self.hi - self.lo, 1.0)
-        values = np.concatenate([np.exp(theta[:G2]), np.where(finite, self.lo + width * sig, self.lo + np.exp(t))])
+        per_group = np.exp(theta[..., :G2])
+        values = np.concatenate([per_group, np.where(finite, self.lo + width * sig, self.lo + np.exp(t))], axis=-1)
         if not slope:
             return values
-        return values, np.concatenate([values[:G2], np.where(finite, width * sig * (1.0 - sig), np.exp(t))])
+        return values, np.concatenate([per_group, np.where(finite, width * sig * (1.0 - sig), np.exp(t))], axis=-1)
 
 
 def to_natural(theta, G, lo, hi):

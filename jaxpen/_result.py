@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._data import DataError, Dataset, load_csv
-from ._io import atomic_open
+from ._io import READERS, atomic_open, json_safe
 from ._objective import prepare
 from ._optimize import minimize
 from ._params import PER_GROUP, Layout
@@ -209,6 +209,31 @@ class FitResult:
         self._joint_only("the bootstrap")
         return bootstrap(self.problem, self, int(B), scheme=scheme, seed=seed)
 
+    def sample(self, draws=1000, chains=4, *, priors=None, seed=0, warmup=1000):
+        """The posterior of this fit's parameters by NUTS (blackjax; the `bayes`
+        extra), on the fit's own likelihood: its objective and weights, with the
+        noise scale ("noise") a free parameter, as the fit's covariance scales by
+        the residual variance.
+
+        draws, chains: draws kept per chain after `warmup` steps of Stan's window
+        adaptation (a dense mass matrix); the chains are vmapped and start from the
+        fit, over-dispersed by twice its standard errors. priors: {name:
+        `jaxpen.priors` distribution} replacing the defaults
+        (`jaxpen.priors.default_priors`) for the named parameters, on the natural
+        scale or (internal=True) the fit's internal one; a fixed parameter stays
+        fixed. seed: the random seed. Returns a `Posterior`, whose warnings (also
+        given through `warnings.warn`) name any parameter with R-hat >= 1.01 or
+        ESS < 400, and divergent transitions."""
+        import warnings
+
+        from ._posterior import sample_fits
+
+        self._joint_only("sample")
+        post = sample_fits([self], draws=draws, chains=chains, priors=priors, seed=seed, warmup=warmup)[0]
+        for note in post.warnings:
+            warnings.warn(note, UserWarning, stacklevel=2)
+        return post
+
     def profile(self, name, *, level=0.95):
         """The profile likelihood of parameter `name`: the least loss with it held
         at each value and the other free parameters refitted, and its `level`
@@ -306,13 +331,13 @@ class FitResult:
             "extra": {k: np.asarray(v).tolist() for k, v in self.extra.items()},
             "data": self.data.to_dict(),
         }
-        return _finite_or_none(out)
+        return json_safe(out)
 
     def to_json(self, path, **sections):
         """Write fit.json at `path`. sections: more top-level entries, e.g.
         stepwise=result.to_dict() or bootstrap=boot.to_dict() (as `jaxpen fit`)."""
         out = self.to_dict()
-        out.update(_finite_or_none(sections))
+        out.update(json_safe(sections))
         with atomic_open(path) as f:
             json.dump(out, f, indent=1)
 
@@ -322,6 +347,17 @@ class FitResult:
         try:
             with open(path) as f:
                 d = json.load(f)
+        except OSError as e:
+            raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
+        except ValueError as e:
+            raise ValueError(f"{path}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None
+        return cls.from_dict(d, path)
+
+    @classmethod
+    def from_dict(cls, d, where="<dict>"):
+        """The `FitResult` of a `to_dict` mapping; ValueError naming `where` (a file)
+        for one that is not complete."""
+        try:
             if not isinstance(d, dict) or d.get("format") != FORMAT:
                 raise ValueError(f"no \"format\": \"{FORMAT}\" entry")
             if d.get("version") != VERSION:
@@ -351,10 +387,8 @@ class FitResult:
             res.__dict__["_problem_cache"] = problem  # prepared once, for the layout and the arrays
             res.__dict__["_profiles"] = _read_intervals(d.get("intervals", []), res)
             return res
-        except OSError as e:
-            raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
         except (ValueError, KeyError, TypeError, AttributeError, DataError) as e:
-            raise ValueError(f"{path}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None
+            raise ValueError(f"{where}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None
 
 
 def _read_intervals(entries, res):
@@ -372,16 +406,6 @@ def _read_intervals(entries, res):
 
 def _float(x):
     return math.nan if x is None else float(x)
-
-
-def _finite_or_none(x):
-    if isinstance(x, dict):
-        return {k: _finite_or_none(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite_or_none(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 # ---- fitting ----------------------------------------------------------------------
@@ -471,3 +495,6 @@ def fit_stepwise(data: DataLike, *, fix: Mapping[str, float] | None = None, obje
                     warnings=tuple(ds.warnings) + tuple(st.pop("warnings")), excluded=tuple(st.pop("excluded")), **st)
     object.__setattr__(res, "_problem_cache", problem)
     return res
+
+
+READERS[FORMAT] = FitResult.from_dict

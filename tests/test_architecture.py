@@ -15,10 +15,12 @@ PACKAGE = Path(__file__).resolve().parent.parent / "jaxpen"
 # layer and those below it.
 LAYERS = (
     {"_cli", "_cli_predict"},                             # the command line
-    {"__init__", "model"},                                # the public namespaces
+    {"__init__", "model", "priors"},                                # the public namespaces
     {"_compare", "_plan", "_fisher"},                     # studies on fits
-    {"_result", "_predict", "_report", "_plots", "_surface", "_bootstrap", "_profile", "_stepwise"},  # a fit, its views
-    {"_objective", "_optimize", "_stats", "_params", "_special"},  # the fit's machinery
+    {"_result", "_predict", "_report", "_plots", "_surface", "_bootstrap", "_profile", "_stepwise",
+     "_posterior", "_posterior_report", "_posterior_plots"},  # a fit, its views, its posterior
+    {"_objective", "_optimize", "_stats", "_params", "_special",
+     "_sample", "_priors", "_diagnostics"},               # the fit's machinery, the sampler
     {"_api", "_design", "_design_search"},                # SI prediction and inverse design
     {"_data", "_plausible"},                              # data sets
     {"_checks"},                                          # the input-check table

@@ -1,0 +1,148 @@
+"""NUTS on a fit's own likelihood: the log posterior density and its compiled,
+vmapped sampler (blackjax, an optional dependency: the `bayes` extra).
+
+The sampled coordinates z are the fit's internal theta of the free parameters
+(`_params.Layout`), then log noise. The likelihood is the fit's: the weighted
+residuals r (`_objective`, the fit's objective and weights) are Gaussian with
+standard deviation noise, a free parameter, as the fit's covariance scales by
+s^2 = loss / (n - k):
+
+    log p(z) = -sum r^2 / (2 noise^2) - n log noise + log prior(natural(z)) + log |d natural / d z|
+
+The gradient of r comes from forward mode (a Jacobian of a few columns, through
+the closed form or the ODE): `_residuals` is a custom JVP whose tangent is
+J @ t, linear in t, so reverse mode (jax.grad, as NUTS needs) transposes it
+without differentiating the solver backwards. Where the model is invalid (no
+stopping point, a failed solve) the density is -inf, never an error: warm-up
+wanders far.
+"""
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._objective import FitData, _residuals_natural
+from ._params import THETA_MAX, to_natural
+from ._priors import log_density as prior_log_density
+
+
+def blackjax():
+    """The blackjax module, or ImportError saying how to install it."""
+    try:
+        import blackjax as bj
+    except ImportError:
+        raise ImportError("a posterior needs blackjax (the bayes extra): pip install 'jaxpen[bayes]'") from None
+    return bj
+
+
+class Target(NamedTuple):
+    """What the log density reads (arrays; a leading batch axis under `run`).
+
+    data: the fit's `FitData` (N drops). base: (P,) theta of the fit (the fixed
+    parameters' entries are used). free: (F,) positions of the free parameters in
+    theta. kind, a, b (K,), internal (K,) bool: the priors of the F free
+    parameters and the noise (K = F + 1), as `_priors.as_arrays` gives them.
+    """
+
+    data: FitData
+    base: jnp.ndarray
+    free: jnp.ndarray
+    kind: jnp.ndarray
+    a: jnp.ndarray
+    b: jnp.ndarray
+    internal: jnp.ndarray
+
+
+def _plain(theta, data, law, G, decay, method):
+    Kv, Kz0, spin = to_natural(theta, G, data.lo, data.hi)
+    return _residuals_natural(Kv, Kz0, spin, data, law, decay, method)[0]
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(2, 3, 4, 5))
+def _residuals(theta, data, law, G, decay, method):
+    """Weighted residuals (N,) at theta (P,); its derivative is in theta only."""
+    return _plain(theta, data, law, G, decay, method)
+
+
+@_residuals.defjvp
+def _residuals_jvp(law, G, decay, method, primals, tangents):
+    theta, data = primals
+    f = lambda t: (_plain(t, data, law, G, decay, method),) * 2
+    J, r = jax.jacfwd(f, has_aux=True)(theta)
+    return r, J @ tangents[0]
+
+
+def _log_jacobian(theta, G, lo, hi):
+    """(P,) log |d natural / d theta| of the map `to_natural`."""
+    t = theta[2 * G:]
+    finite = jnp.isfinite(hi)
+    width = jnp.where(finite, hi - lo, 1.0)
+    shared = jnp.where(finite, jnp.log(width) - jax.nn.softplus(-t) - jax.nn.softplus(t), t)
+    return jnp.concatenate([theta[:2 * G], shared])
+
+
+def log_density(z, target, law, G, decay, method):
+    """The log posterior density (up to a constant) at z (K,): -inf where the
+    model is invalid or a prior is zero."""
+    theta = target.base.at[target.free].set(z[:-1])
+    log_noise = z[-1]
+    r = _residuals(theta, target.data, law, G, decay, method)
+    loglik = -0.5 * jnp.sum(r**2) * jnp.exp(-2.0 * log_noise) - r.shape[0] * log_noise
+    Kv, Kz0, spin = to_natural(theta, G, target.data.lo, target.data.hi)
+    natural = jnp.concatenate([Kv, Kz0, spin])[target.free]
+    log_jac = _log_jacobian(theta, G, target.data.lo, target.data.hi)[target.free]
+    x = jnp.where(target.internal, z, jnp.append(natural, jnp.exp(log_noise)))
+    jac = jnp.where(target.internal, 0.0, jnp.append(log_jac, log_noise))
+    lp = loglik + jnp.sum(prior_log_density(x, target.kind, target.a, target.b) + jac)
+    bounded = jnp.all(jnp.abs(z[:-1]) < THETA_MAX)  # the internal scale's edge: no data determine a value there
+    return jnp.where(jnp.isfinite(lp) & bounded, lp, -jnp.inf)
+
+
+@partial(jax.jit, static_argnames=("law", "G", "decay", "method", "warmup", "draws"))
+def run(keys, z0, z_fit, target, *, law, G, decay, method, warmup, draws):
+    """NUTS with Stan's window adaptation (a dense mass matrix) for B fits of C
+    chains each: keys (B, C, key), z0 (B, C, K) starts, z_fit (B, K) the fits
+    (a chain whose start has no density starts there), target: a `Target` with
+    leading axis B. Returns (positions (B, C, draws, K), integration steps
+    (B, C, draws), divergent (B, C, draws), acceptance rate (B, C, draws), step
+    size (B, C))."""
+    bj = blackjax()
+
+    def one_fit(keys, z0, z_fit, target):
+        ld = lambda z: log_density(z, target, law, G, decay, method)
+        adapt = bj.window_adaptation(bj.nuts, ld, is_mass_matrix_diagonal=False)
+
+        def chain(key, z):
+            z = jnp.where(jnp.isfinite(ld(z)), z, z_fit)
+            k_warm, k_draw = jax.random.split(key)
+            (state, params), _ = adapt.run(k_warm, z, num_steps=warmup)
+            step = bj.nuts(ld, **params).step
+
+            def body(st, k):
+                st, info = step(k, st)
+                return st, (st.position, info.num_integration_steps, info.is_divergent, info.acceptance_rate)
+
+            _, out = jax.lax.scan(body, state, jax.random.split(k_draw, draws))
+            return out + (params["step_size"],)
+
+        return jax.vmap(chain)(keys, z0)
+
+    return jax.vmap(one_fit)(keys, z0, z_fit, target)
+
+
+def stack(targets):
+    """One `Target` with a leading axis from a list of them."""
+    return jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *targets)
+
+
+def starts(rng, z_fit, sd, chains):
+    """(chains, K) starting points: the fit plus 2 sd of Gaussian jitter (sd (K,), the
+    fit's standard errors on the internal scale), over-dispersed for R-hat."""
+    return z_fit + 2.0 * sd * rng.standard_normal((chains, z_fit.size))
+
+
+def as_numpy(out):
+    return tuple(np.asarray(a) for a in out)

@@ -24,7 +24,7 @@ from ._diagnostics import ess, rhat
 from ._io import atomic_open, json_safe, read_document
 from ._objective import _model
 from ._predict import extrapolated, inputs
-from ._priors import NOISE, Prior, as_arrays, resolve
+from ._priors import Prior, as_arrays, resolve
 from ._runtime import SMALL, bucket, pad
 
 FORMAT = "jaxpen-posterior"
@@ -37,6 +37,56 @@ def _check_counts(draws, chains, warmup):
     for name, v, least in (("draws", draws, 4), ("chains", chains, 1), ("warmup", warmup, 50)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < least:
             raise ValueError(f"sample: {name} must be an integer >= {least}, got {v!r}")
+
+
+def _target(fit, pri):
+    """(Target, z at the fit (K,), sd of z (K,)) of a joint fit and its priors."""
+    L = fit.layout
+    free = np.flatnonzero(L.free)
+    theta = L.inside(L.theta(fit.values))
+    slope = L.natural(theta, slope=True)[1]
+    dof = fit.n_points - fit.n_params
+    noise = math.sqrt(fit.loss / dof) if dof > 0 and fit.loss > 0 else 1.0
+    z = np.append(theta[free], math.log(noise))
+    sd = np.append(np.nan_to_num(fit.stderr[free] / slope[free], nan=0.5), 1.0 / math.sqrt(2 * max(dof, 1)))
+    target = _sample.Target(fit.problem.data, *jax.device_put((theta, free, *as_arrays(pri.values()))))
+    return target, z, np.minimum(sd, 1.0)
+
+
+class LogPosterior(NamedTuple):
+    """A fit's log posterior density, for a sampler of one's own.
+
+    fn: z (K,) -> log density (up to a constant; -inf where the model is invalid
+    or a prior is zero), a pure JAX function (jit, vmap, grad). names: the K
+    coordinates' parameters; z is their internal scale (theta, then log noise).
+    start: z at the fit (K,). to_natural: z (..., K) -> natural values (..., K)."""
+
+    fn: object
+    names: tuple
+    start: np.ndarray
+    to_natural: object
+
+
+def log_posterior(fit, priors=None):
+    """The `LogPosterior` that `FitResult.sample` samples (the same likelihood and
+    priors), to use with another sampler."""
+    if fit.method != "joint":
+        raise ValueError("log_posterior: the posterior uses the joint fit's likelihood; pass the result of jaxpen.fit")
+    L = fit.layout
+    pri = resolve(L, fit.weighted, priors)
+    target, z, _ = _target(fit, pri)
+    static = dict(law=fit.problem.law, G=L.G, decay=L.decay, method="ode" if L.decay else "exact")
+    fn = lambda zz: _sample.log_density(zz, target, **static)
+    return LogPosterior(fn, tuple(pri), z, lambda zz: _natural(fit, np.asarray(zz, float)))
+
+
+def _natural(fit, z):
+    """Natural values (..., K) of internal draws z (..., K) of a fit's posterior."""
+    L = fit.layout
+    free = np.flatnonzero(L.free)
+    theta = np.broadcast_to(L.theta(fit.values), z.shape[:-1] + (L.size,)).copy()
+    theta[..., free] = z[..., :-1]
+    return np.concatenate([L.natural(theta)[..., free], np.exp(z[..., -1:])], axis=-1)
 
 
 def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000):
@@ -55,21 +105,13 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000)
             raise ValueError("sample: the fits of one batch must share their parameters, fixed values, objective "
                              "and number of drops")
     pri = resolve(L, first.weighted, priors)
-    names = tuple(pri)
-    free = np.flatnonzero(L.free)
-    kind, a, b, internal = as_arrays(pri.values())
     rng = np.random.default_rng(seed)
     targets, z_fit, z0 = [], [], []
     for f in fits:
-        theta = L.inside(L.theta(f.values))
-        slope = L.natural(theta, slope=True)[1]
-        dof = f.n_points - f.n_params
-        noise = math.sqrt(f.loss / dof) if dof > 0 and f.loss > 0 else 1.0
-        z = np.append(theta[free], math.log(noise))
-        sd = np.append(np.nan_to_num(f.stderr[free] / slope[free], nan=0.5), 1.0 / math.sqrt(2 * max(dof, 1)))
-        targets.append(_sample.Target(f.problem.data, theta, free, kind, a, b, internal))
+        target, z, sd = _target(f, pri)
+        targets.append(target)
         z_fit.append(z)
-        z0.append(_sample.starts(rng, z, np.minimum(sd, 1.0), chains))
+        z0.append(_sample.starts(rng, z, sd, chains))
     keys = jax.random.split(jax.random.PRNGKey(seed), len(fits) * chains).reshape(len(fits), chains, -1)
     t0 = time.perf_counter()
     out = _sample.as_numpy(_sample.run(keys, jnp.asarray(np.array(z0)), jnp.asarray(np.array(z_fit)),
@@ -81,7 +123,7 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000)
         pos, steps, divergent, accept, step_size = (o[i] for o in out)
         info = {"steps": steps, "divergent": divergent, "acceptance": accept, "step_size": step_size,
                 "warmup": int(warmup), "seed": int(seed), "seconds": seconds / len(fits)}
-        posteriors.append(Posterior(f, names, pos, pri, info))
+        posteriors.append(Posterior(f, tuple(pri), pos, pri, info))
     return posteriors
 
 
@@ -150,14 +192,8 @@ class Posterior:
 
     @cached_property
     def samples(self):
-        L = self.fit.layout
-        free = np.flatnonzero(L.free)
-        theta = np.broadcast_to(L.theta(self.fit.values), self.internal.shape[:2] + (L.size,)).copy()
-        theta[..., free] = self.internal[..., :-1]
-        natural = L.natural(theta)
-        out = {n: natural[..., i] for n, i in zip(self.names, free)}
-        out[NOISE] = np.exp(self.internal[..., -1])
-        return out
+        natural = _natural(self.fit, self.internal)
+        return {n: natural[..., i] for i, n in enumerate(self.names)}
 
     @cached_property
     def rhat(self):
@@ -231,9 +267,8 @@ class Posterior:
         shape = np.shape(gidx)
         L = fit.layout
         flat_i = np.linspace(0, self.chains * self.draws - 1, min(max_draws, self.chains * self.draws)).astype(int)
-        free = np.flatnonzero(L.free)
         theta = np.broadcast_to(L.theta(fit.values), (flat_i.size, L.size)).copy()
-        theta[:, free] = self.internal.reshape(-1, self.internal.shape[-1])[flat_i, :-1]
+        theta[:, L.free] = self.internal.reshape(-1, self.internal.shape[-1])[flat_i, :-1]
         values = L.natural(theta)
         n = int(np.prod(shape))
         xs = pad({**{k: np.ravel(np.asarray(v, float)) for k, v in x.items()}, "group": np.ravel(gidx)},

@@ -13,7 +13,7 @@ from ._design import MESSAGES as DESIGN_MESSAGES
 from ._exact import exact_depth_tilde, lambertw0
 from ._objective import OBJECTIVES
 from ._params import Layout
-from ._posterior import PosteriorPrediction, sample_fits
+from ._posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
 from ._scaling import Scaled, impact_speed, length_scale, scale, spin_ratio
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_trajectory_tilde
 from ._spin import get_spin_law, kz_of_nu
@@ -24,5 +24,5 @@ __all__ = [
     "exact_depth_tilde", "lambertw0",
     "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Bootstrap", "UnitWarning", "example_path",
-    "sample_fits", "PosteriorPrediction",
+    "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction",
 ]

@@ -1,6 +1,7 @@
 """The model one level below the fitting API: the scaling of Eq. 2, the
 dimensionless solvers, the closed form, the spin-law helpers, the parameter
-layout, the status-message tables, and the less common result types.
+layout, the status-message tables, the less common result types, and the
+sampler's pieces for simulation studies and samplers of one's own.
 
 Everything here is in the dimensionless variables of the paper (z~ = z / L,
 t~ = t / T) unless a docstring says SI; `jaxpen.penetration` is the SI front end.
@@ -10,6 +11,7 @@ from ._api import MESSAGES
 from ._bootstrap import Bootstrap
 from ._data import UnitWarning, example_path
 from ._design import MESSAGES as DESIGN_MESSAGES
+from ._diagnostics import ess, rhat
 from ._exact import exact_depth_tilde, lambertw0
 from ._objective import OBJECTIVES
 from ._params import Layout
@@ -24,5 +26,5 @@ __all__ = [
     "exact_depth_tilde", "lambertw0",
     "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Bootstrap", "UnitWarning", "example_path",
-    "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction",
+    "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",
 ]

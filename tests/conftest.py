@@ -182,3 +182,13 @@ def far_start(groups):
 def noisy_fit(noisy_csv):
     """The joint fit of `noisy_csv` from far starting values (shared by test_fit and test_plan)."""
     return jaxpen.fit(noisy_csv, start=far_start(["A", "B"]))
+
+
+# ---- the posterior of noisy_fit (test_posterior, test_cli share its compiled sampler:
+# the same drops, chains, draws and warm-up steps)
+SAMPLE = dict(chains=4, draws=500, warmup=500)
+
+
+@pytest.fixture(scope="session")
+def noisy_posterior(noisy_fit):
+    return noisy_fit.sample(**SAMPLE, seed=0)

@@ -1,0 +1,272 @@
+"""The posterior by NUTS against independent oracles: the diagnostics against an
+AR(1) chain's known effective sample size, the priors against scipy.stats, the
+log density's gradient against central differences, and a one-parameter
+posterior against quadrature (the noise integrated out in closed form, the model
+depths from the ODE solver rather than the sampler's closed form). Then the
+`Posterior`'s views: agreement with the fit, predictions, figures, posterior.json
+and the errors of bad input."""
+
+import json
+import math
+import sys
+
+import jax
+import numpy as np
+import pytest
+from conftest import SAMPLE, columns
+from scipy import stats
+from scipy.special import gammaln
+
+import jaxpen
+from jaxpen import priors
+from jaxpen._priors import as_arrays, log_density
+
+# ---- diagnostics -------------------------------------------------------------------
+
+
+def ar1(rng, phi, chains, draws):
+    x = np.empty((chains, draws))
+    x[:, 0] = rng.standard_normal(chains) / math.sqrt(1 - phi**2)
+    eps = rng.standard_normal((chains, draws))
+    for t in range(1, draws):
+        x[:, t] = phi * x[:, t - 1] + eps[:, t]
+    return x
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, 0.9])
+def test_ess_of_an_ar1_chain_is_its_known_value(phi):
+    # an AR(1) chain's integrated autocorrelation time is (1 + phi) / (1 - phi)
+    x = ar1(np.random.default_rng(1), phi, 4, 5000)
+    want = x.size * (1 - phi) / (1 + phi)
+    assert jaxpen.model.ess(x) == pytest.approx(want, rel=0.12)
+    assert jaxpen.model.rhat(x) < 1.01
+
+
+def test_rhat_sees_chains_that_disagree():
+    x = np.random.default_rng(2).standard_normal((4, 1000))
+    x[0] += 1.0  # one chain 1 sd off: split chains' means (1, 1, 0 x 6) vary by 3/14, W = 1, so
+    assert jaxpen.model.rhat(x) == pytest.approx(math.sqrt(1 + 3 / 14), abs=0.02)  # R-hat = sqrt(1 + B / (N W))
+    y = np.random.default_rng(3).standard_normal((4, 1000))
+    y[0] *= 3.0  # one chain wider: the folded (tail) R-hat sees it
+    assert jaxpen.model.rhat(y) > 1.05
+    assert math.isnan(jaxpen.model.rhat(np.ones((4, 100)))) and math.isnan(jaxpen.model.ess(np.ones((4, 100))))
+
+
+# ---- priors --------------------------------------------------------------------------
+
+PRIORS = [(priors.uniform(0.2, 1.5), stats.uniform(0.2, 1.3)),
+          (priors.loguniform(1e-3, 10.0), stats.loguniform(1e-3, 10.0)),
+          (priors.normal(-0.5, 2.0), stats.norm(-0.5, 2.0)),
+          (priors.lognormal(8.0, 0.4), stats.lognorm(0.4, scale=8.0))]
+
+
+def test_prior_densities_are_scipys():
+    x = np.array([1e-4, 0.1, 0.5, 1.0, 7.0, 12.0, -0.3])
+    for prior, ref in PRIORS:
+        kind, a, b, _ = as_arrays([prior] * x.size)
+        got = np.asarray(log_density(x, kind, a, b))
+        want = ref.logpdf(x)
+        assert np.allclose(got[np.isfinite(want)], want[np.isfinite(want)], rtol=1e-10), prior
+        assert np.all(np.isneginf(got[~np.isfinite(want)])), prior
+        draws = prior.sample(np.random.default_rng(0), 4000)
+        assert stats.kstest(draws, ref.cdf).pvalue > 1e-3, prior
+
+
+@pytest.mark.parametrize("args, message", [
+    (("uniform", 1.0, 1.0), "needs a < b"),
+    (("loguniform", 0.0, 1.0), "needs 0 < a"),
+    (("normal", 0.0, -1.0), "positive spread"),
+    (("lognormal", -1.0, 1.0), "positive median"),
+    (("gamma", 1.0, 1.0), "prior kind must be one of"),
+    (("normal", math.inf, 1.0), "must be finite"),
+])
+def test_a_bad_prior_is_refused(args, message):
+    with pytest.raises(ValueError, match=message):
+        priors.Prior(*args)
+
+
+def test_the_defaults_respect_each_laws_range(noisy_fit):
+    d = priors.default_priors(noisy_fit.layout, noisy_fit.weighted)
+    assert list(d) == [n for n, f in zip(noisy_fit.names, noisy_fit.vary) if f] + ["noise"]
+    lo, hi = noisy_fit.layout.ranges()["C"]
+    assert (d["C"].kind, d["C"].a, d["C"].b) == ("uniform", lo, hi)  # C nu < 1 for every drop
+    sat = jaxpen.fit(columns(["A"], noise=0.01, seed=1), spin_law="saturating", fix={"C": 0.06})
+    ds = priors.default_priors(sat.layout, True)
+    assert "C" not in ds and (ds["chi_max"].a, ds["chi_max"].b) == (0.0, 1.0)
+
+
+@pytest.mark.parametrize("given, message", [
+    ({"Kv[Z]": priors.normal(0, 1)}, r"unknown or unfitted parameter 'Kv\[Z\]'"),
+    ({"C": 0.06}, "must be a jaxpen.priors distribution"),
+    ({"C": priors.uniform(2.0, 3.0)}, r"puts no weight on its valid range \(0, "),
+])
+def test_bad_priors_are_refused_naming_the_parameter(noisy_fit, given, message):
+    with pytest.raises(ValueError, match=message):
+        noisy_fit.sample(**SAMPLE, priors=given)
+
+
+def test_a_fixed_parameter_stays_fixed():
+    fit = jaxpen.fit(columns(["A"], noise=0.01, seed=1), fix={"Kv[A]": 0.39})
+    with pytest.raises(ValueError, match=r"Kv\[A\] is fixed \(= 0.39\) and stays fixed"):
+        fit.sample(**SAMPLE, priors={"Kv[A]": priors.lognormal(0.4, 0.1)})
+
+
+# ---- the log density ----------------------------------------------------------------
+
+def test_the_log_density_gradient_is_central_differences(noisy_fit):
+    lp = jaxpen.model.log_posterior(noisy_fit)
+    z = lp.start + 0.05
+    grad = np.asarray(jax.grad(lp.fn)(z))
+    f = jax.jit(jax.vmap(lp.fn))
+    h = 1e-5
+    shifted = z + np.concatenate([np.eye(z.size), -np.eye(z.size)]) * h
+    v = np.asarray(f(shifted))
+    fd = (v[:z.size] - v[z.size:]) / (2 * h)
+    assert np.allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.abs(grad).max())
+    assert np.allclose(lp.to_natural(lp.start)[:-1], [noisy_fit.value(n) for n in lp.names[:-1]], rtol=1e-12)
+
+
+def test_an_invalid_model_has_no_density(noisy_fit):
+    lp = jaxpen.model.log_posterior(noisy_fit, priors={"C": priors.normal(0.06, 1.0, internal=True)})
+    z = np.array(lp.start)
+    assert np.isfinite(lp.fn(z))
+    z[lp.names.index("noise")] = -np.inf  # a NaN likelihood: -inf, not NaN, not an error
+    assert np.isneginf(lp.fn(z))
+
+
+# ---- a one-parameter posterior against quadrature ------------------------------------
+
+N_REPLICAS = 4
+
+
+def quadrature(fit):
+    """Posterior mean and sd of C, and the mean of the noise, by quadrature: with
+    the noise's prior flat in log (loguniform, truncation negligible), integrating
+    it out leaves p(C | data) ~ p(C) RSS(C)^(-n/2), and given C, noise^2 is
+    inverse-gamma((n)/2, RSS/2); the depths come from the ODE solver."""
+    c = fit.data.columns
+    lo, hi = fit.layout.ranges()["C"]
+    grid = np.linspace(lo, hi, 801)[1:-1]
+    Kv = np.where(fit.data.group == "A", fit.value("Kv[A]"), fit.value("Kv[B]"))
+    Kz0 = np.where(fit.data.group == "A", fit.value("Kz0[A]"), fit.value("Kz0[B]"))
+    n = c["d"].size
+    args = [np.broadcast_to(c[k], (grid.size, n)).ravel() for k in ("d", "rho", "rho_g", "phi", "h", "omega")]
+    depth = np.asarray(jaxpen.penetration_depth(*args, Kv=np.tile(Kv, grid.size), Kz0=np.tile(Kz0, grid.size),
+                                                C=np.repeat(grid, n), method="ode")).reshape(grid.size, n)
+    r = (np.log(depth) - np.log(c["delta"])) * c["delta"] / c["sigma"]
+    rss = np.sum(r**2, axis=1)
+    logp = -0.5 * n * np.log(rss)
+    w = np.exp(logp - logp.max())
+    w /= w.sum()
+    mean = np.sum(w * grid)
+    sd = math.sqrt(np.sum(w * (grid - mean) ** 2))
+    # E[noise | C] = sqrt(RSS / 2) Gamma((n - 1) / 2) / Gamma(n / 2)
+    noise = np.sum(w * np.sqrt(rss / 2) * np.exp(gammaln((n - 1) / 2) - gammaln(n / 2)))
+    return mean, sd, noise
+
+
+@pytest.fixture(scope="module")
+def one_parameter():
+    """N_REPLICAS data sets of the test design (1 % noise) with Kv, Kz0 fixed at the
+    truth, C free, and their posteriors in one batch (sample_fits)."""
+    from conftest import TRUTH
+    fix = {f"Kv[{g}]": TRUTH[g][0] for g in "AB"} | {f"Kz0[{g}]": TRUTH[g][1] for g in "AB"}
+    fits = [jaxpen.fit(columns(["A", "B"], noise=0.01, seed=10 + i), fix=fix) for i in range(N_REPLICAS)]
+    return fits, jaxpen.model.sample_fits(fits, **SAMPLE, seed=4)
+
+
+def test_a_one_parameter_posterior_is_the_quadratures(one_parameter):
+    for fit, post in zip(*one_parameter):
+        mean, sd, noise = quadrature(fit)
+        C = post.samples["C"].ravel()
+        mc = sd / math.sqrt(post.ess["C"])  # the Monte Carlo error of the mean
+        assert abs(C.mean() - mean) < 5 * mc, (C.mean(), mean, mc)
+        assert C.std() == pytest.approx(sd, rel=0.08)
+        assert post.samples["noise"].mean() == pytest.approx(noise, rel=0.03)
+        assert not post.warnings and post.rhat["C"] < 1.01
+
+
+# ---- the posterior of a fit ----------------------------------------------------------
+
+def test_the_posterior_converges_and_agrees_with_the_fit(noisy_posterior, noisy_fit):
+    post = noisy_posterior
+    assert post.names == tuple(n for n, f in zip(noisy_fit.names, noisy_fit.vary) if f) + ("noise",)
+    assert post.samples["C"].shape == (SAMPLE["chains"], SAMPLE["draws"])
+    for name in post.names:
+        assert post.rhat[name] < 1.01 and post.ess[name] >= 400, name
+    for name in post.names[:-1]:
+        p = noisy_fit.params[name]
+        assert abs(post.median(name) - p.value) < p.stderr, name
+        assert np.std(post.samples[name]) == pytest.approx(p.stderr, rel=0.25), name
+        lo, hi = post.interval(name, 0.95)
+        assert lo < p.value < hi
+    assert post.median("noise") == pytest.approx(noisy_fit.residual_scatter, rel=0.3)
+    assert post.warnings == () and int(np.sum(post.info["divergent"])) == 0
+    text = str(post)
+    assert "R-hat" in text and "Kz0[B]" in text and "uniform(0, " in text and "Warnings:\n  none" in text
+
+
+def test_posterior_predictions(noisy_posterior, noisy_fit):
+    cols = {"d": 0.025, "rho": 8160.0, "rho_g": 2500.0, "phi": 0.6, "h": [0.05, 0.2], "omega": [0.0, 20.0],
+            "group": "A"}
+    fitted = noisy_fit.predict(cols)
+    pred = noisy_posterior.predict(cols)
+    assert pred.depth.shape == (2,) and np.all(pred.status == 0) and pred.warnings == ()
+    assert np.allclose(pred.depth, fitted.depth, rtol=5e-3)
+    assert np.all((pred.low < fitted.depth) & (fitted.depth < pred.high))
+    assert np.all((pred.predictive_low < pred.low) & (pred.high < pred.predictive_high))
+    width = (pred.high - pred.low) / (2 * 1.96)  # the band's width is about the delta method's
+    assert np.allclose(width, fitted.stderr, rtol=0.3)
+    # a drop no posterior draw stops (C nu >= 1): NaN with its status, and said
+    with pytest.warns(UserWarning, match="do not stop under some posterior draws"):
+        far = noisy_posterior.predict({**cols, "h": 0.2, "omega": 2000.0})
+    assert np.all(far.status != 0) and np.all(np.isnan(far.depth))
+    assert any("do not stop" in w for w in far.warnings) and far.extrapolated.all()
+
+
+def test_posterior_json_round_trip(noisy_posterior, tmp_path):
+    path = tmp_path / "posterior.json"
+    noisy_posterior.to_json(path)
+    back = jaxpen.Posterior.from_json(path)
+    assert back.names == noisy_posterior.names
+    for name in back.names:
+        assert np.array_equal(back.samples[name], noisy_posterior.samples[name])
+        assert back.rhat[name] == noisy_posterior.rhat[name]
+    assert back.priors == noisy_posterior.priors and back.fit.values.tolist() == noisy_posterior.fit.values.tolist()
+    d = json.loads(path.read_text())
+    assert d["format"] == "jaxpen-posterior" and len(d["samples"]["C"]) == SAMPLE["chains"]
+    d["internal"] = d["internal"][0]
+    path.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="posterior.json: not a complete jaxpen posterior.json"):
+        jaxpen.Posterior.from_json(path)
+    path.write_text("{}")
+    with pytest.raises(ValueError, match="no \"format\""):
+        jaxpen.Posterior.from_json(path)
+
+
+def test_posterior_figures(noisy_posterior, tmp_path):
+    figs = noisy_posterior.figures()
+    K = len(noisy_posterior.names)
+    assert sum(ax.get_visible() for ax in figs["posterior_corner"].axes) == K * (K + 1) // 2
+    assert len(figs["posterior_trace"].axes) == K
+    paths = noisy_posterior.save_figures(tmp_path, formats=("png", "pdf"))
+    assert sorted(p.rsplit("/", 1)[1] for p in paths) == ["posterior_corner.pdf", "posterior_corner.png",
+                                                           "posterior_trace.pdf", "posterior_trace.png"]
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"draws": 2}, "draws must be an integer >= 4"),
+    ({"chains": 0}, "chains must be an integer >= 1"),
+    ({"warmup": 10.5}, "warmup must be an integer >= 50"),
+])
+def test_bad_sampler_arguments_are_refused(noisy_fit, kw, message):
+    with pytest.raises(ValueError, match=message):
+        noisy_fit.sample(**{**SAMPLE, **kw})
+
+
+def test_sampling_needs_the_joint_fit_and_blackjax(noisy_fit, noisy_csv, monkeypatch):
+    with pytest.raises(ValueError, match="call it on the result of jaxpen.fit"):
+        jaxpen.fit_stepwise(noisy_csv).sample(**SAMPLE)
+    monkeypatch.setitem(sys.modules, "blackjax", None)
+    with pytest.raises(ImportError, match=r"pip install 'jaxpen\[bayes\]'"):
+        jaxpen.model.sample_fits([noisy_fit], **{**SAMPLE, "draws": 7})  # a new shape: traced again

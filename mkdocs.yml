@@ -54,6 +54,7 @@ nav:
       - Getting started: getting-started.md
       - Data format: data.md
       - Fitting: fitting.md
+      - The posterior: posterior.md
       - Comparison, design and planning: studies.md
   - Background:
       - The model: physics.md

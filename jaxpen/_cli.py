@@ -1,4 +1,5 @@
-"""Command line: `jaxpen fit`, `jaxpen compare`, `jaxpen predict`, `jaxpen design`, `jaxpen plan`."""
+"""Command line: `jaxpen fit`, `jaxpen sample`, `jaxpen compare`, `jaxpen predict`, `jaxpen design`,
+`jaxpen plan`."""
 
 import argparse
 import contextlib
@@ -11,6 +12,7 @@ import warnings
 from pathlib import Path
 
 from ._cli_predict import add_predict_parser, check_predict_args, law_params, predict_main
+from ._cli_sample import add_sample_parser, sample_main
 from ._io import write_text
 
 
@@ -91,6 +93,16 @@ def _show_warning(cmd, message, category, filename, lineno, file=None, line=None
     print(f"jaxpen {cmd}: warning: {message}", file=sys.stderr if file is None else file)
 
 
+def _joint_fit(a, ds, fixed):
+    """The joint fit of `fit` and `sample`."""
+    import jaxpen
+
+    # search="ode": a process that fits once or twice (fit's stepwise fit) pays more for the closed-form search
+    # kernel's compile than its search saves
+    return jaxpen.fit(ds, spin_law=a.spin_law, decay=a.decay, fix=fixed, objective=a.objective, search="ode",
+                      progress=True)
+
+
 def _fit(a):
     import jaxpen
 
@@ -99,9 +111,7 @@ def _fit(a):
     t0 = time.monotonic()
     ds, fixed = _dataset(a)
     print(f"fitting {ds.n} drops from {ds.path} ...", flush=True)
-    # search="ode": two fits in this process, no closed-form search kernel to compile
-    joint = jaxpen.fit(ds, spin_law=a.spin_law, decay=a.decay, fix=fixed, objective=a.objective, search="ode",
-                       progress=True)
+    joint = _joint_fit(a, ds, fixed)
     t_joint = time.monotonic()
     stepwise = (jaxpen.fit_stepwise(ds, fix=fixed, objective=a.objective, search="ode")
                 if a.spin_law == "linear" and not a.decay and joint.problem.has_ref.any() else None)
@@ -338,13 +348,14 @@ def main(argv=None):
     fi.add_argument("--no-figures", action="store_true", help="skip the figures")
     fi.add_argument("--no-intervals", action="store_true",
                     help="skip the profile-likelihood intervals in fit.json and the report (they take a second or so)")
+    sa = add_sample_parser(sub)
     co = sub.add_parser("compare", help="fit every spin law, with and without spin decay, and compare them")
     co.add_argument("csv", nargs="?", help="data file (default: the shipped reconstructed data set)")
     co.add_argument("--out", default="out", help="output folder (default: out)")
     co.add_argument("--folds", type=int, default=5, help="folds of the cross-validated prediction error")
     co.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a parameter fixed (as for fit)")
     co.add_argument("--no-figures", action="store_true", help="skip compare_laws.png")
-    for q in (fi, co):
+    for q in (fi, co, sa):
         q.add_argument("--format", default="png", metavar="FMT[,FMT]",
                        help=f"figure file formats, a comma list of {', '.join(_FORMATS)} (default: png)")
         q.add_argument("--objective", choices=["depths", "ratios"], default="depths",
@@ -359,10 +370,12 @@ def main(argv=None):
     with _use_compilation_cache(), warnings.catch_warnings():  # main() from Python leaves the library as it was
         warnings.showwarning = functools.partial(_show_warning, a.cmd)
         try:
-            if a.cmd in ("fit", "compare"):
+            if a.cmd in ("fit", "compare", "sample"):
                 a.format = _formats(a.format)
             if a.cmd == "fit":
                 _fit(a)
+            elif a.cmd == "sample":
+                return sample_main(a, _dataset, _joint_fit)
             elif a.cmd == "compare":
                 _compare(a)
             elif a.cmd == "design":

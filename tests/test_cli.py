@@ -1,13 +1,14 @@
 """The command line off the happy path: `jaxpen predict` under a fit.json, no silent
 spin-law defaults, predictions without measured depths, `jaxpen plan`'s required
-spin range and --extrapolate, `jaxpen fit`'s intervals and figure formats, and
-warnings shown as the command's own."""
+spin range and --extrapolate, `jaxpen fit`'s intervals and figure formats, `jaxpen
+sample`'s outputs and --prior flags, and warnings shown as the command's own."""
 
 import csv
 import json
 
 import numpy as np
 import pytest
+from conftest import SAMPLE
 
 import jaxpen
 from jaxpen._cli import _FORMATS, main
@@ -242,3 +243,62 @@ def test_the_formats_are_those_figures_save_in():
     from jaxpen._style import FORMATS
 
     assert _FORMATS == FORMATS
+
+
+# ---- jaxpen sample -------------------------------------------------------------------
+
+def test_sample_writes_the_posterior_of_the_fit(capsys, noisy_csv, noisy_posterior, tmp_path):
+    out = tmp_path / "post"
+    counts = [x for k, v in SAMPLE.items() for x in (f"--{k}", v)]  # noisy_posterior's: its compiled sampler
+    rc, text, err = run(capsys, "sample", noisy_csv, "--out", out, *counts, "--seed", "0")
+    assert rc == 0, err
+    for name in ("fit.json", "posterior.txt", "posterior.json", "posterior_corner.png", "posterior_trace.png"):
+        assert (out / name).is_file(), name
+    post = jaxpen.Posterior.from_json(out / "posterior.json")
+    want = noisy_posterior
+    assert post.names == want.names and (post.chains, post.draws, post.info["warmup"]) == (4, 500, 500)
+    # the fit of `jaxpen fit`, the same as noisy_fit's from far starting values but for the last digits
+    np.testing.assert_allclose(jaxpen.FitResult.from_json(out / "fit.json").values, want.fit.values, rtol=1e-7)
+    # a start that differs in those digits gives chains of other draws: the same posterior within its
+    # Monte Carlo error (some 0.05 sd apart in medians)
+    for name in want.names:
+        assert abs(post.median(name) - want.median(name)) < 0.25 * np.std(want.samples[name]), name
+    summary = (out / "posterior.txt").read_text()
+    assert summary.startswith("jaxpen posterior of ") and summary.rstrip("\n") in text
+    assert f"wrote {out / 'fit.json'}, {out / 'posterior.txt'}, {out / 'posterior.json'}, posterior_corner.png" in text
+
+
+@pytest.mark.parametrize("prior, message", [
+    ("chi_max=uniform", "--prior expects NAME=KIND:A,B"),
+    ("chi_max:uniform:0.2,1", "--prior expects NAME=KIND:A,B"),
+    ("C=gauss:0,1", "--prior expects NAME=KIND:A,B"),
+    ("C=normal:0,1:log", "--prior expects NAME=KIND:A,B"),
+    ("C=normal:zero,1", "--prior 'C=normal:zero,1': A and B must be numbers"),
+    ("C=uniform:1,0.2", "--prior 'C=uniform:1,0.2': uniform(1, 0.2): needs a < b"),
+])
+def test_a_malformed_prior_is_refused_before_fitting(capsys, monkeypatch, prior, message):
+    monkeypatch.setattr(jaxpen, "fit", lambda *a, **kw: pytest.fail("fitted"))
+    rc, out, err = run(capsys, "sample", "--prior", "noise=loguniform:1e-3,10", "--prior", prior)
+    assert rc == 2 and out == "" and err.startswith(f"jaxpen sample: error: {message}"), err
+    if "expects" in message:
+        assert "e.g. 'chi_max=uniform:0.2,1'" in err and "':internal'" in err
+
+
+def test_sample_refuses_an_unknown_prior_and_a_missing_blackjax(capsys, monkeypatch, noisy_fit, tmp_path):
+    import jaxpen._cli
+    import jaxpen._sample
+
+    monkeypatch.setattr(jaxpen._cli, "_joint_fit", lambda a, ds, fixed: noisy_fit)
+    monkeypatch.setattr(jaxpen.FitResult, "sample", lambda *a, **kw: pytest.fail("sampled"))
+    rc, out, err = run(capsys, "sample", "--prior", "Kq[A]=normal:1,2:internal", "--out", tmp_path / "p")
+    assert rc == 2 and "jaxpen sample: error: priors: unknown or unfitted parameter 'Kq[A]'" in err
+    assert "'Kv[A]'" in err and not (tmp_path / "p").exists()  # nothing written
+
+    def missing():
+        raise ImportError("a posterior needs blackjax (the bayes extra): pip install 'jaxpen[bayes]'")
+
+    monkeypatch.setattr(jaxpen._sample, "blackjax", missing)
+    monkeypatch.setattr(jaxpen, "fit", lambda *a, **kw: pytest.fail("fitted"))
+    rc, out, err = run(capsys, "sample")
+    assert rc == 2 and out == ""
+    assert err == "jaxpen sample: error: a posterior needs blackjax (the bayes extra): pip install 'jaxpen[bayes]'\n"

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 CLI_PAGE = ROOT / "docs" / "cli.md"
 MARKER = "<!-- generated: do not edit below -->"
-SUBCOMMANDS = ("fit", "compare", "predict", "design", "plan")
+SUBCOMMANDS = ("fit", "sample", "compare", "predict", "design", "plan")
 
 # a fence that opens with ```python (possibly indented, in a list), up to the fence
 # that closes it at the same indentation

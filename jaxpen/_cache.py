@@ -106,10 +106,12 @@ def use(directory):
         _active.reset(token)
 
 
-def call(name, fn, static, args, rebuild, options=None):
+def call(name, fn, static, args, rebuild, options=None, keep_compiled=True):
     """fn(*args, **static) for a jitted fn, through the export cache when one is
     active and no argument is traced; rebuild: flat output leaves -> fn's output;
-    options: the compiler_options fn was jitted with (a loaded kernel needs them).
+    options: the compiler_options fn was jitted with (a loaded kernel needs them);
+    keep_compiled: also keep the compiled program (else only the exported one,
+    which XLA's own persistent cache then compiles).
 
     A static argument is keyed by its `cache_key` attribute where it has one (a
     str; None: it cannot be keyed, and fn runs traced as without the cache), else
@@ -126,7 +128,7 @@ def call(name, fn, static, args, rebuild, options=None):
     key = hashlib.sha256(text.encode()).hexdigest()[:40]
     run = store.memory.get(key)
     if run is None:
-        exe = None if store.machine is None else hashlib.sha256(
+        exe = None if store.machine is None or not keep_compiled else hashlib.sha256(
             repr((key, store.machine, sorted((options or {}).items()))).encode()).hexdigest()[:40]
         run = exe and _load_compiled(store, exe, len(leaves))
         if not run:

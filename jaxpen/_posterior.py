@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _sample
+from . import _cache, _sample
 from ._diagnostics import ess, rhat
 from ._io import atomic_open, json_safe, read_document
 from ._objective import _model
@@ -114,9 +114,12 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000)
         z0.append(_sample.starts(rng, z, sd, chains))
     keys = jax.random.split(jax.random.PRNGKey(seed), len(fits) * chains).reshape(len(fits), chains, -1)
     t0 = time.perf_counter()
-    out = _sample.as_numpy(_sample.run(keys, jnp.asarray(np.array(z0)), jnp.asarray(np.array(z_fit)),
-                                       _sample.stack(targets), law=first.problem.law, G=L.G, decay=L.decay,
-                                       method="ode" if L.decay else "exact", warmup=warmup, draws=draws))
+    static = dict(law=first.problem.law, G=L.G, decay=L.decay, method="ode" if L.decay else "exact",
+                  warmup=warmup, draws=draws)
+    args = (keys, jnp.asarray(np.array(z0)), jnp.asarray(np.array(z_fit)), _sample.stack(targets))
+    # through the export cache (the command line's): a warm process does not trace it. Its
+    # compiled program is not kept: jaxlib 0.10.2 crashes running the deserialised one
+    out = _sample.as_numpy(_cache.call("posterior sampler", _sample.run, static, args, tuple, keep_compiled=False))
     seconds = time.perf_counter() - t0
     posteriors = []
     for i, f in enumerate(fits):

@@ -49,7 +49,7 @@ def _version_key():
     src = hashlib.sha256()
     for path in sorted(Path(__file__).parent.glob("*.py")):
         src.update(path.name.encode() + b"\0" + path.read_bytes())
-    return (f"{';'.join(versions)};{jax.default_backend()};devices={jax.device_count()};"
+    return (f"{';'.join(versions)};{jax.default_backend()};devices={jax.local_device_count()};"
             f"x64={jax.config.jax_enable_x64};src={src.hexdigest()}")
 
 
@@ -77,7 +77,7 @@ class Store:
 
     @classmethod
     def open(cls, directory):
-        return cls(Path(directory), _version_key(), _machine_key() if jax.device_count() == 1 else None)
+        return cls(Path(directory), _version_key(), _machine_key() if jax.local_device_count() == 1 else None)
 
 
 # The active store, or None (off). A context variable, so that a `use` in one

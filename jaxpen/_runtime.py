@@ -55,7 +55,7 @@ def across_devices(fn, x):
     device when there are several: padded to a multiple of the device count with
     copies of the first entry and laid out as (device, entry), so that GSPMD gives
     each device its own row."""
-    devices = jax.devices()
+    devices = jax.local_devices()  # this process's: a multi-controller run splits the work by process
     if len(devices) == 1:
         return fn(x)
     n = next(iter(x.values())).shape[0]
@@ -112,7 +112,7 @@ def run_blocks(flat, run, key, sort_key=None):
     if sort_key is not None and n > size:
         order = np.argsort(sort_key(flat), kind="stable")
         flat = {k: v[order] for k, v in flat.items()}
-    devices = jax.devices()
+    devices = jax.local_devices()  # this process's: a multi-controller run splits the work by process
 
     def block(j):
         piece = pad({k: v[j * size:(j + 1) * size] for k, v in flat.items()}, size)
@@ -155,7 +155,7 @@ def threads():
     """Compute threads: one per core on CPU, where XLA runs one program on one core
     and calls from several threads run at the same time; one elsewhere (a GPU runs
     calls in turn, and one thread's asynchronous dispatch already keeps it busy)."""
-    if jax.devices()[0].platform != "cpu":
+    if jax.local_devices()[0].platform != "cpu":
         return 1
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
@@ -176,3 +176,25 @@ def guard(status, messages):
     bad = jnp.ravel(status) > 0
     first = jnp.ravel(status)[jnp.argmax(bad)]
     return lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), messages)
+
+
+def map_replicas(fn, n):
+    """fn(i) for i in range(n), each a float array of one shape (m,), as an (n, m)
+    array, split over the processes of a multi-controller JAX run
+    (`jax.distributed.initialize`): process p computes the i with i % P == p and
+    every process returns the whole array, gathered in order. One process (no
+    distributed run) computes them all. A replica must depend on i only (seed it
+    by i), so that any number of processes gives what one gives."""
+    P, p = jax.process_count(), jax.process_index()
+    mine = list(range(p, n, P))
+    out = [np.asarray(fn(i), float) for i in mine]
+    if P == 1:
+        return np.array(out)
+    from jax.experimental import multihost_utils
+
+    per = -(-n // P)  # every process sends as many rows (the last ones padding)
+    width = multihost_utils.broadcast_one_to_all(np.array(out[0].size if out else 0))
+    local = np.full((per, int(width)), np.nan)
+    local[:len(out)] = np.reshape(out, (len(out), int(width))) if out else local[:0]
+    gathered = np.asarray(multihost_utils.process_allgather(local))  # (P, per, m): row k of process q is i = q + k P
+    return np.array([gathered[i % P, i // P] for i in range(n)])

@@ -16,6 +16,7 @@ from ._exact import exact_depth_tilde, lambertw0
 from ._objective import OBJECTIVES
 from ._params import Layout
 from ._posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
+from ._runtime import map_replicas
 from ._scaling import Scaled, impact_speed, length_scale, scale, spin_ratio
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_trajectory_tilde
 from ._spin import get_spin_law, kz_of_nu
@@ -26,5 +27,5 @@ __all__ = [
     "exact_depth_tilde", "lambertw0",
     "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Bootstrap", "UnitWarning", "example_path",
-    "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",
+    "map_replicas", "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",
 ]

@@ -10,7 +10,10 @@ docs/physics.md. For each parameter it reports the coverage of the
 z = (value - truth) / stderr, the RMS error and its ratio to the baseline's, and
 marks the "depths" objective PASS/MISS against the targets below.
 
-Run:  python benchmarks/calibration.py [--R 200] [--seed 0] [--quick]
+Run:  python benchmarks/calibration.py [--R 200] [--seed 0] [--quick] [--distributed]
+--distributed splits the replicas over the processes of a multi-controller JAX run
+(`jaxpen.model.map_replicas`; see docs/performance.md for a cluster); the numbers
+are those of one process.
 --quick runs R = 10 as a smoke check and does not overwrite the JSON; otherwise
 the numbers go to benchmarks/results/calibration.json.
 """
@@ -20,6 +23,7 @@ import json
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.special import expit, lambertw
@@ -117,7 +121,15 @@ def main():
     ap.add_argument("--R", type=int, default=200, help="replicas")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="R = 10 smoke check; no JSON written")
+    ap.add_argument("--distributed", nargs="?", const="auto", metavar="HOST:PORT,N,I",
+                    help="split the replicas over the processes of a multi-controller JAX run: the cluster "
+                         "(SLURM, Open MPI, ...) found from the environment, or process I of N with the "
+                         "coordinator at HOST:PORT")
     a = ap.parse_args()
+    if a.distributed:
+        where = {} if a.distributed == "auto" else dict(zip(("coordinator_address", "num_processes", "process_id"),
+                                                           a.distributed.split(",")))
+        jax.distributed.initialize(**{k: v if k == "coordinator_address" else int(v) for k, v in where.items()})
     R = 10 if a.quick else a.R
     t_start = time.perf_counter()
 
@@ -141,27 +153,36 @@ def main():
 
     noise = np.random.default_rng(a.seed).standard_normal((R, n))
     objectives = ("depths", "ratios")
-    fits = {o: {"values": np.empty((R, len(names))), "stderr": np.empty((R, len(names))),
-                "converged": np.zeros(R, bool), "seconds": np.empty(R)} for o in objectives}
     base = Baseline(cols, groups)
-    base_values, base_ok, base_seconds = np.empty((R, len(names))), np.zeros(R, bool), np.empty(R)
-    for i in range(R):
+    k = len(names)
+
+    def replica(i):
+        """One replica's row: per objective (values, stderr, converged, seconds), then
+        the baseline's (values, converged, seconds)."""
         delta = true_depth * np.exp(NOISE * noise[i])
         data = jaxpen.Dataset.from_columns({**cols, "delta": delta, "sigma": NOISE * delta})
+        row = []
         for o in objectives:
             t = time.perf_counter()
             res = jaxpen.fit(data, objective=o)
-            fits[o]["seconds"][i] = time.perf_counter() - t
             assert list(res.names) == names, res.names
-            fits[o]["values"][i], fits[o]["stderr"][i], fits[o]["converged"][i] = res.values, res.stderr, res.converged
+            row += [res.values, res.stderr, [res.converged, time.perf_counter() - t]]
         t = time.perf_counter()
-        base_values[i], base_ok[i] = base.fit(np.log(delta))
-        base_seconds[i] = time.perf_counter() - t
+        values, ok = base.fit(np.log(delta))
+        return np.concatenate(row + [values, [ok, time.perf_counter() - t]])
+
+    rows = jaxpen.model.map_replicas(replica, R)  # over the processes of a --distributed run
+    fits = {}
+    for j, o in enumerate(objectives):
+        r = rows[:, j * (2 * k + 2):(j + 1) * (2 * k + 2)]
+        fits[o] = {"values": r[:, :k], "stderr": r[:, k:2 * k], "converged": r[:, 2 * k] > 0, "seconds": r[:, -1]}
+    base_values, base_ok, base_seconds = rows[:, -k - 2:-2], rows[:, -2] > 0, rows[:, -1]
+    if jax.process_index() != 0:  # the first process reports
+        return
     rms_base = np.sqrt(np.mean((base_values - truth) ** 2, axis=0))
     # Same likelihood, two optimisers: they should agree far inside one stderr.
     agree = np.max(np.abs(fits["depths"]["values"] - base_values) / fits["depths"]["stderr"])
 
-    k = len(names)
     t_cov = {f"{z:g}": float(2 * student_t.cdf(z, n - k) - 1) for z in (Z68, Z95)}
     se_binom = {"68": float(np.sqrt(0.6827 * 0.3173 / R)), "95": float(np.sqrt(0.95 * 0.05 / R))}
     print(f"baseline (scipy least_squares, closed form): converged {base_ok.sum()}/{R}, "

@@ -25,7 +25,7 @@ from ._io import atomic_open, json_safe, read_document
 from ._objective import _model
 from ._predict import extrapolated, inputs
 from ._priors import Prior, as_arrays, resolve
-from ._runtime import SMALL, bucket, pad
+from ._runtime import SMALL, bucket, is_traced, pad
 
 FORMAT = "jaxpen-posterior"
 VERSION = 1
@@ -267,6 +267,9 @@ class Posterior:
         `FitResult.predict`."""
         fit = self.fit
         x, gidx, ds = inputs(fit, data)
+        if is_traced(x):
+            raise TypeError("Posterior.predict takes concrete columns (it summarises draws); for a "
+                            "differentiable prediction use FitResult.predict or FitResult.model")
         shape = np.shape(gidx)
         L = fit.layout
         flat_i = np.linspace(0, self.chains * self.draws - 1, min(max_draws, self.chains * self.draws)).astype(int)

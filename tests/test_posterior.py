@@ -222,6 +222,8 @@ def test_posterior_predictions(noisy_posterior, noisy_fit):
         far = noisy_posterior.predict({**cols, "h": 0.2, "omega": 2000.0})
     assert np.all(far.status != 0) and np.all(np.isnan(far.depth))
     assert any("do not stop" in w for w in far.warnings) and far.extrapolated.all()
+    with pytest.raises(TypeError, match="takes concrete columns"):
+        jax.jit(lambda h: noisy_posterior.predict({**cols, "h": h}).depth)(0.1)
 
 
 def test_posterior_json_round_trip(noisy_posterior, tmp_path):

@@ -1,10 +1,16 @@
 """Time to answer: every row of the time-to-answer table in one run.
 
 Run:  pip install -e '.[bench]' && python benchmarks/bench_time.py [--repeats 3] [--pytest]
+          [--large-n 1000,10000,100000] [--only cli,pytest,batch,devices,ode,fit,large-n]
 
 Rows (wall time of whole commands in fresh processes, the median of --repeats):
-  jaxpen fit --out DIR (shipped data, figures): cold (an empty JAXPEN_CACHE each
-      time) and warm (the cache a cold run filled);
+  jaxpen fit --out DIR (shipped data, figures): cold (a fresh HOME and an empty
+      JAXPEN_CACHE each time: nothing cached anywhere, matplotlib's font cache
+      included) and warm (the HOME and cache a cold run filled);
+  against benchmarks/scipy_fit_script.py, the same fit (solve_ivp with an event
+      inside least_squares) and one figure, run cold (a fresh HOME) and warm (that
+      HOME again) beside each jaxpen run: jaxpen / scipy cold and warm, and the
+      script's values against those of the cold run's fit.json;
   jaxpen compare: cold (--compare-repeats, default 1: it takes minutes);
   jaxpen predict (one drop), jaxpen design, jaxpen plan: warm;
   python -m pytest (with --pytest);
@@ -16,7 +22,17 @@ Rows (wall time of whole commands in fresh processes, the median of --repeats):
       (max relative error against the Lambert-W depth); jaxpen also on two forced
       host devices;
   joint fit after compiling against scipy least_squares over solve_ivp
-      (benchmarks/bench_fit.py --skip-cli).
+      (benchmarks/bench_fit.py --skip-cli);
+  jaxpen.fit at --large-n drops (one bed, the saturating law, data simulated at
+      LARGE_TRUTH with 1.5 % lognormal noise and a sigma column), a fresh process
+      per n: the second call's seconds, seconds per drop against the smallest n's,
+      and the process's peak RSS.
+--only runs some sections (the summary shows their rows); the JSON holds what ran
+and is written only with --out. Targets: those of the table in the rows printed
+(jaxpen fit <= 1.0x the scipy script cold and <= 0.4x warm; the batched ODE >= 2x
+faster than numba on both cores and >= 200x the scipy loop; pytest <= 120 s; the
+100k fit's time per drop <= 3x the 1k fit's, peak RSS <= 4 GB; and the absolute
+targets of the command lines).
 """
 
 import argparse
@@ -44,31 +60,65 @@ PLAN = ["plan", "--n", "20", "--values", "Kv=0.39,Kz0=7.2,C=0.08", "--noise", "0
         "--sphere", "0.08,1150", "--bed", "2500,0.6", "--h-range", "0.002,0.412", "--omega-range", "0,10"]
 
 
+SCIPY_SCRIPT = HERE / "scipy_fit_script.py"
+# what would point matplotlib (or anything else) at caches outside HOME
+HOME_OVERRIDES = ("MPLCONFIGDIR", "XDG_CACHE_HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME")
+
+
 def wall(cmd, env=None, cwd=None):
+    """(seconds, stdout) of cmd in a fresh process; env: variables to set, None
+    values to remove."""
+    full = dict(os.environ)
+    for k, v in (env or {}).items():
+        if v is None:
+            full.pop(k, None)
+        else:
+            full[k] = v
     t = time.perf_counter()
-    p = subprocess.run(cmd, env=dict(os.environ, **(env or {})), cwd=cwd, capture_output=True, text=True)
+    p = subprocess.run(cmd, env=full, cwd=cwd, capture_output=True, text=True)
     el = time.perf_counter() - t
     if p.returncode != 0:
         raise RuntimeError(f"{cmd} exited {p.returncode}:\n{p.stderr[-2000:]}")
     return el, p.stdout
 
 
+def home_env(home):
+    """A HOME of its own (made empty if new) with JAXPEN_CACHE in it: a run under a
+    new one finds nothing cached anywhere (XLA and export caches, matplotlib's)."""
+    home.mkdir(parents=True, exist_ok=True)
+    return {"HOME": str(home), "JAXPEN_CACHE": str(home / ".cache" / "jaxpen"), **dict.fromkeys(HOME_OVERRIDES)}
+
+
+def scipy_values(text):
+    """{name: value} of the "name = value" lines scipy_fit_script.py prints."""
+    return {m.group(1): float(m.group(2)) for m in re.finditer(r"^(\S+\[\S+\]|C) = (\S+)", text, re.M)}
+
+
 def cli_rows(tmp, repeats, compare_repeats):
-    rows = {}
-    cold, warm = [], []
+    """Wall times of the command lines; each repeat runs the scipy script and jaxpen
+    fit cold (each in a fresh HOME of its own), then both warm, interleaved so that
+    a load on the machine falls on both alike."""
+    rows = {k: [] for k in ("fit cold", "fit warm", "scipy script cold", "scipy script warm")}
+    agree = []
     for i in range(repeats):
-        cache = tmp / f"cache{i}"
-        cold.append(wall([EXE, "fit", "--out", str(tmp / f"cold{i}")], {"JAXPEN_CACHE": str(cache)})[0])
-        warm.append(wall([EXE, "fit", "--out", str(tmp / f"warm{i}")], {"JAXPEN_CACHE": str(cache)})[0])
-    rows["fit cold"], rows["fit warm"] = cold, warm
+        jenv, senv = home_env(tmp / f"home{i}"), home_env(tmp / f"scipyhome{i}")
+        el, out = wall([sys.executable, str(SCIPY_SCRIPT), "--out", str(tmp / f"scipy_cold{i}")], senv)
+        rows["scipy script cold"].append(el)
+        rows["fit cold"].append(wall([EXE, "fit", "--out", str(tmp / f"cold{i}")], jenv)[0])
+        rows["scipy script warm"].append(wall([sys.executable, str(SCIPY_SCRIPT), "--out",
+                                               str(tmp / f"scipy_warm{i}")], senv)[0])
+        rows["fit warm"].append(wall([EXE, "fit", "--out", str(tmp / f"warm{i}")], jenv)[0])
+        fj = json.loads((tmp / f"cold{i}" / "fit.json").read_text())
+        sv = scipy_values(out)
+        agree.append(max(abs(sv[n] / v - 1) for n, v in zip(fj["parameters"], fj["values"])))
     rows["compare cold"] = [wall([EXE, "compare", "--out", str(tmp / f"cmp{i}")],
-                                 {"JAXPEN_CACHE": str(tmp / f"cmpcache{i}")})[0] for i in range(compare_repeats)]
+                                 home_env(tmp / f"cmphome{i}"))[0] for i in range(compare_repeats)]
     for name, args in (("predict warm", PREDICT), ("design warm", DESIGN), ("plan warm", PLAN)):
-        env = {"JAXPEN_CACHE": str(tmp / "cache0")}
+        env = home_env(tmp / "home0")
         wall([EXE, *args] + (["--out", str(tmp / "plan")] if name.startswith("plan") else []), env)  # fill
         rows[name] = [wall([EXE, *args] + (["--out", str(tmp / "plan")] if name.startswith("plan") else []),
                            env)[0] for _ in range(repeats)]
-    return rows
+    return rows, {"max_rel_diff": agree, "scipy": sv, "jaxpen": dict(zip(fj["parameters"], fj["values"]))}
 
 
 BATCH_SCRIPT = r"""
@@ -101,6 +151,52 @@ for _ in range(3):
     t = time.perf_counter(); f(); ts.append(time.perf_counter() - t)
 print(json.dumps({"devices": jax.device_count(), "us_per_drop": min(ts) / h.size * 1e6}))
 """
+
+
+LARGE_TRUTH = {"Kv": 0.45, "Kz0": 9.0, "C": 0.07, "chi_max": 0.75}
+LARGE_SCRIPT = r"""
+import json, resource, sys, time
+import numpy as np, jaxpen
+n, truth = int(sys.argv[1]), json.loads(sys.argv[2])
+rng = np.random.default_rng(0)
+spheres = np.array([(0.02, 14920.0), (0.025, 8160.0), (0.03, 7710.0), (0.08, 1150.0)])  # the paper's, d and rho
+s = spheres[rng.integers(len(spheres), size=n)]
+cols = {"group": ["bed"] * n, "d": s[:, 0], "rho": s[:, 1], "rho_g": np.full(n, 2500.0), "phi": np.full(n, 0.6),
+        "h": np.exp(rng.uniform(np.log(0.002), np.log(0.4), n)), "omega": rng.uniform(0.0, 20.0, n)}
+spin = {k: v for k, v in truth.items() if k not in ("Kv", "Kz0")}
+true = np.asarray(jaxpen.penetration_depth(cols["d"], cols["rho"], cols["rho_g"], cols["phi"], cols["h"],
+                                           cols["omega"], Kv=truth["Kv"], Kz0=truth["Kz0"],
+                                           spin_law="saturating", **spin))
+cols["delta"] = true * np.exp(0.015 * rng.standard_normal(n))
+cols["sigma"] = 0.015 * cols["delta"]
+t = time.perf_counter()
+data = jaxpen.Dataset.from_columns(cols)
+t_data = time.perf_counter() - t
+ts = []
+for _ in range(2):
+    t = time.perf_counter()
+    f = jaxpen.fit(data, spin_law="saturating")
+    ts.append(time.perf_counter() - t)
+names = {"Kv": "Kv[bed]", "Kz0": "Kz0[bed]"}
+print(json.dumps({"n": n, "first_s": ts[0], "second_s": ts[1], "dataset_s": t_data, "converged": bool(f.converged),
+                  "iterations": f.iterations, "values": dict(zip(f.names, map(float, f.values))),
+                  "max_rel_err": max(abs(f.value(names.get(k, k)) / v - 1) for k, v in truth.items()),
+                  "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}, default=str))
+"""
+
+
+def large_n_rows(sizes):
+    """jaxpen.fit at each n in a fresh process: {n: its JSON line}."""
+    out = {}
+    for n in sizes:
+        print(f"  n = {n} ...", flush=True)
+        out[n] = json.loads(wall([sys.executable, "-c", LARGE_SCRIPT, str(n), json.dumps(LARGE_TRUTH)])[1]
+                            .strip().splitlines()[-1])
+    ref = out[min(out)]
+    for r in out.values():
+        r["s_per_drop"] = r["second_s"] / r["n"]
+        r["per_drop_ratio"] = r["s_per_drop"] / (ref["second_s"] / ref["n"])
+    return out
 
 
 def batch_rows():
@@ -165,66 +261,132 @@ def fit_row():
             "scipy_s": float(scipy.group(1))}
 
 
+SECTIONS = ("cli", "pytest", "batch", "devices", "ode", "fit", "large-n")
+GB = 1e9
+
+
+def summary(res):
+    """(name, value, target, met) per row of what ran; met None where there is no target."""
+    rows = []
+    if "cli" in res:
+        med = {k: statistics.median(v) for k, v in res["cli"].items() if v}
+        r_cold = med["fit cold"] / med["scipy script cold"]
+        r_warm = med["fit warm"] / med["scipy script warm"]
+        agree = max(res["scipy_agreement"]["max_rel_diff"])
+        rows += [
+            ("jaxpen fit, fresh HOME and cache", f"{med['fit cold']:.1f} s", "<= 12 s", med["fit cold"] <= 12),
+            ("jaxpen fit, warm", f"{med['fit warm']:.1f} s", "<= 4 s", med["fit warm"] <= 4),
+            ("scipy script (fit + 1 figure), fresh HOME", f"{med['scipy script cold']:.1f} s", "", None),
+            ("scipy script, warm", f"{med['scipy script warm']:.1f} s", "", None),
+            ("  jaxpen fit cold / scipy script cold", f"{r_cold:.2f}x", "<= 1.0x", r_cold <= 1.0),
+            ("  jaxpen fit warm / scipy script warm", f"{r_warm:.2f}x", "<= 0.4x", r_warm <= 0.4),
+            ("  scipy script values vs jaxpen fit", f"{agree:.1e} rel", "<= 1e-4", agree <= 1e-4),
+        ]
+        if "compare cold" in med:
+            rows.append(("jaxpen compare, empty cache", f"{med['compare cold']:.1f} s", "<= 30 s",
+                         med["compare cold"] <= 30))
+        rows += [
+            ("jaxpen predict one drop, warm", f"{med['predict warm']:.1f} s", "<= 2.5 s", med["predict warm"] <= 2.5),
+            ("jaxpen design, warm", f"{med['design warm']:.1f} s", "<= 2.5 s", med["design warm"] <= 2.5),
+            ("jaxpen plan, warm (no target)", f"{med['plan warm']:.1f} s", "", None),
+        ]
+    if "pytest" in res:
+        rows.append(("python -m pytest", f"{res['pytest']:.0f} s", "<= 120 s", res["pytest"] <= 120))
+    if "batch" in res:
+        overhead = max(v["overhead"] for v in res["batch"]["sizes"].values())
+        rows.append(("new batch size, worst overhead", f"{overhead:.3f} s", "<= 0.2 s, no compile", overhead <= 0.2))
+    if "ode" in res:
+        ode = res["ode"]
+        t_j, t_n2 = ode["jaxpen"]["s"], ode["numba 2 thread(s)"]["s"]
+        rows += [
+            ("batched ODE 10k: jaxpen", f"{t_j / 1e4 * 1e6:.1f} us/drop (err {ode['jaxpen']['max_err']:.1e})", "",
+             None),
+            ("  numba 2 threads, same accuracy",
+             f"{t_n2 / 1e4 * 1e6:.1f} us/drop (tol {ode['numba 2 thread(s)']['tol']:.0e})", "", None),
+            ("  numba 2 threads / jaxpen", f"{t_n2 / t_j:.2f}x", ">= 2x", t_n2 / t_j >= 2),
+            ("  numba 1 thread", f"{ode['numba 1 thread(s)']['s'] / 1e4 * 1e6:.1f} us/drop", "", None),
+            ("  scipy loop / jaxpen", f"{ode['scipy']['s'] / t_j:.0f}x", ">= 200x", ode["scipy"]["s"] / t_j >= 200),
+        ]
+    if "devices" in res:
+        rows.append(("  jaxpen on 1 / 2 host devices", f"{res['devices'][1]['us_per_drop']:.1f} / "
+                     f"{res['devices'][2]['us_per_drop']:.1f} us/drop", "", None))
+    if "fit" in res:
+        rows.append(("joint fit after compiling: scipy / jaxpen", f"{res['fit']['ratio']:.1f}x "
+                     f"({res['fit']['scipy_s']:.2f} s / {res['fit']['jaxpen_s']:.3f} s)", ">= 50x",
+                     res["fit"]["ratio"] >= 50))
+    if "large_n" in res:
+        big = res["large_n"]
+        n0, n1 = min(big), max(big)
+        for n, r in big.items():
+            rows.append((f"jaxpen.fit saturating, n = {n:,}, 2nd call",
+                         f"{r['second_s']:.2f} s, {r['s_per_drop'] * 1e6:.1f} us/drop", "", None))
+            if n > n0:  # the target is the largest n's (100k) against the smallest's (1k)
+                rows.append((f"  per drop vs n = {n0:,}", f"{r['per_drop_ratio']:.2f}x", "<= 3x" if n == n1 else "",
+                             r["per_drop_ratio"] <= 3 if n == n1 else None))
+            rows.append(("  peak RSS", f"{r['peak_rss_bytes'] / GB:.2f} GB", "<= 4 GB", r["peak_rss_bytes"] <= 4 * GB))
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--compare-repeats", type=int, default=1)
     ap.add_argument("--pytest", action="store_true", help="also time `python -m pytest` (several minutes)")
-    ap.add_argument("--out", default=str(HERE / "results" / "bench_time.json"))
+    ap.add_argument("--large-n", default="1000,10000,100000", help="drop counts of the large-n fit rows")
+    ap.add_argument("--only", help=f"comma list of sections to run, of {', '.join(SECTIONS)} (default: all; "
+                                   "pytest only with --pytest or named here); the JSON is then written only to --out")
+    ap.add_argument("--out", help="JSON file (default: benchmarks/results/bench_time.json for a full run)")
     a = ap.parse_args()
+    only = SECTIONS if a.only is None else tuple(x.strip() for x in a.only.split(","))
+    bad = [x for x in only if x not in SECTIONS]
+    if bad:
+        ap.error(f"--only: unknown section(s) {bad}; choose of {SECTIONS}")
+    run = set(only) - ({"pytest"} if a.only is None and not a.pytest else set())
+    sizes = sorted({int(float(x)) for x in a.large_n.split(",")})
+    out = a.out or (str(HERE / "results" / "bench_time.json") if a.only is None else None)
     if EXE is None:
         sys.exit("no `jaxpen` command found (pip install -e .)")
     res = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        print("command line ...", flush=True)
-        res["cli"] = cli_rows(Path(tmp), a.repeats, a.compare_repeats)
-    if a.pytest:
+    t0 = time.perf_counter()
+    if "cli" in run:
+        with tempfile.TemporaryDirectory() as tmp:
+            print("command line (and the scipy script) ...", flush=True)
+            res["cli"], res["scipy_agreement"] = cli_rows(Path(tmp), a.repeats, a.compare_repeats)
+    if "pytest" in run:
         print("pytest ...", flush=True)
         res["pytest"] = wall([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=HERE.parent)[0]
-    print("batch sizes ...", flush=True)
-    res["batch"] = batch_rows()
-    print("devices ...", flush=True)
-    res["devices"] = device_rows()
-    print("batched ODE ...", flush=True)
-    res["ode"] = ode_rows()
-    print("fit ...", flush=True)
-    res["fit"] = fit_row()
+    if "batch" in run:
+        print("batch sizes ...", flush=True)
+        res["batch"] = batch_rows()
+    if "devices" in run:
+        print("devices ...", flush=True)
+        res["devices"] = device_rows()
+    if "ode" in run:
+        print("batched ODE ...", flush=True)
+        res["ode"] = ode_rows()
+    if "fit" in run:
+        print("fit ...", flush=True)
+        res["fit"] = fit_row()
+    if "large-n" in run:
+        print("large-n fits ...", flush=True)
+        res["large_n"] = large_n_rows(sizes)
+    res["wall_s"] = time.perf_counter() - t0
 
-    med = {k: statistics.median(v) for k, v in res["cli"].items()}
-    ode = res["ode"]
-    t_j = ode["jaxpen"]["s"]
-    overhead = max(v["overhead"] for v in res["batch"]["sizes"].values())
-    rows = [
-        ("jaxpen fit, empty cache", f"{med['fit cold']:.1f} s", "<= 12 s", med["fit cold"] <= 12),
-        ("jaxpen fit, warm", f"{med['fit warm']:.1f} s", "<= 4 s", med["fit warm"] <= 4),
-        ("jaxpen compare, empty cache", f"{med['compare cold']:.1f} s", "<= 30 s", med["compare cold"] <= 30),
-        ("jaxpen predict one drop, warm", f"{med['predict warm']:.1f} s", "<= 2.5 s", med["predict warm"] <= 2.5),
-        ("jaxpen design, warm", f"{med['design warm']:.1f} s", "<= 2.5 s", med["design warm"] <= 2.5),
-        ("jaxpen plan, warm (no target)", f"{med['plan warm']:.1f} s", "-", True),
-    ]
-    if "pytest" in res:
-        rows.append(("python -m pytest", f"{res['pytest']:.0f} s", "<= 150 s", res["pytest"] <= 150))
-    rows += [
-        ("new batch size, worst overhead", f"{overhead:.3f} s", "<= 0.2 s, no compile", overhead <= 0.2),
-        ("batched ODE 10k: jaxpen", f"{t_j / 1e4 * 1e6:.1f} us/drop (err {ode['jaxpen']['max_err']:.1e})", "", True),
-        ("  numba 2 threads, same accuracy",
-         f"{ode['numba 2 thread(s)']['s'] / 1e4 * 1e6:.1f} us/drop (tol {ode['numba 2 thread(s)']['tol']:.0e})",
-         "jaxpen <= numba", t_j <= ode["numba 2 thread(s)"]["s"]),
-        ("  numba 1 thread", f"{ode['numba 1 thread(s)']['s'] / 1e4 * 1e6:.1f} us/drop", "", True),
-        ("  scipy loop / jaxpen", f"{ode['scipy']['s'] / t_j:.0f}x", ">= 200x", ode["scipy"]["s"] / t_j >= 200),
-        ("  jaxpen on 1 / 2 host devices", f"{res['devices'][1]['us_per_drop']:.1f} / "
-                                          f"{res['devices'][2]['us_per_drop']:.1f} us/drop", "", True),
-        ("joint fit after compiling: scipy / jaxpen", f"{res['fit']['ratio']:.1f}x "
-         f"({res['fit']['scipy_s']:.2f} s / {res['fit']['jaxpen_s']:.3f} s)", ">= 50x", res["fit"]["ratio"] >= 50),
-    ]
-    print(f"\n== time to answer (median of {a.repeats}; cli runs: "
-          + ", ".join(f"{k} {', '.join(f'{x:.1f}' for x in v)}" for k, v in res["cli"].items()) + ") ==")
+    rows = summary(res)
+    res["rows"] = [{"row": name, "value": val, "target": target, "met": ok} for name, val, target, ok in rows]
+    if "cli" in res:
+        print(f"\n== time to answer (median of {a.repeats}; cli runs: "
+              + ", ".join(f"{k} {', '.join(f'{x:.1f}' for x in v)}" for k, v in res["cli"].items() if v) + ") ==")
+    else:
+        print("\n== time to answer ==")
     for name, val, target, ok in rows:
-        verdict = "" if not target or target == "-" else ("met" if ok else "MISSED")
+        verdict = "" if ok is None else ("met" if ok else "MISSED")
         print(f"  {name:42s} {val:>34s}  {target:22s} {verdict}")
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(res, indent=1, default=str))
-    print(f"wrote {a.out}")
+    print(f"(whole run {res['wall_s']:.0f} s)")
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(json.dumps(res, indent=1, default=str))
+        print(f"wrote {out}")
 
 
 if __name__ == "__main__":

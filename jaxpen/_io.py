@@ -1,6 +1,7 @@
 """Output files that are never half-written, and the JSON documents jaxpen writes."""
 
 import csv
+import json
 import math
 import os
 import tempfile
@@ -73,3 +74,23 @@ def read_document(d, where):
     if fmt not in READERS:
         raise ValueError(f"{where}: not a jaxpen document of formats {sorted(READERS)} (\"format\": {fmt!r})")
     return READERS[fmt](d, where)
+
+
+def read_json(path, what):
+    """The JSON value in the file at `path`; ValueError naming the path and `what`
+    (e.g. "fit.json") when it cannot be read or parsed."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
+    except ValueError as e:
+        raise ValueError(f"{path}: not a complete jaxpen {what} ({type(e).__name__}: {e})") from None
+
+
+def check_header(d, fmt, version):
+    """ValueError unless the document `d` is a dict of format `fmt` and layout `version`."""
+    if not isinstance(d, dict) or d.get("format") != fmt:
+        raise ValueError(f"no \"format\": \"{fmt}\" entry")
+    if d.get("version") != version:
+        raise ValueError(f"layout version {d.get('version')!r}, this jaxpen reads {version}")

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import _cache, _sample
 from ._diagnostics import ess, rhat
-from ._io import atomic_open, json_safe, read_document
+from ._io import atomic_open, check_header, json_safe, read_document, read_json
 from ._objective import _model
 from ._predict import extrapolated, inputs
 from ._priors import Prior, as_arrays, resolve
@@ -349,18 +349,9 @@ class Posterior:
     @classmethod
     def from_json(cls, path):
         """The `Posterior` a `to_json` file holds (its fit and data included)."""
+        d = read_json(path, "posterior.json")
         try:
-            with open(path) as f:
-                d = json.load(f)
-        except OSError as e:
-            raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
-        except ValueError as e:
-            raise ValueError(f"{path}: not a jaxpen posterior.json ({e})") from None
-        try:
-            if not isinstance(d, dict) or d.get("format") != FORMAT:
-                raise ValueError(f"no \"format\": \"{FORMAT}\" entry")
-            if d.get("version") != VERSION:
-                raise ValueError(f"layout version {d.get('version')!r}, this jaxpen reads {VERSION}")
+            check_header(d, FORMAT, VERSION)
             fit = read_document(d["fit"], path)
             priors = {n: Prior.from_dict(p) for n, p in d["priors"].items()}
             names = tuple(d["names"])

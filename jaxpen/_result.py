@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._data import DataError, Dataset, load_csv
-from ._io import READERS, atomic_open, json_safe
+from ._io import READERS, atomic_open, check_header, json_safe, read_json
 from ._objective import prepare
 from ._optimize import minimize
 from ._params import PER_GROUP, Layout
@@ -344,24 +344,14 @@ class FitResult:
     @classmethod
     def from_json(cls, path):
         """The `FitResult` a `to_json` file holds (its data set included)."""
-        try:
-            with open(path) as f:
-                d = json.load(f)
-        except OSError as e:
-            raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
-        except ValueError as e:
-            raise ValueError(f"{path}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None
-        return cls.from_dict(d, path)
+        return cls.from_dict(read_json(path, "fit.json"), path)
 
     @classmethod
     def from_dict(cls, d, where="<dict>"):
         """The `FitResult` of a `to_dict` mapping; ValueError naming `where` (a file)
         for one that is not complete."""
         try:
-            if not isinstance(d, dict) or d.get("format") != FORMAT:
-                raise ValueError(f"no \"format\": \"{FORMAT}\" entry")
-            if d.get("version") != VERSION:
-                raise ValueError(f"layout version {d.get('version')!r}, this jaxpen reads {VERSION}")
+            check_header(d, FORMAT, VERSION)
             arr = lambda k: np.array(d[k], dtype=float)  # None -> nan
             data = Dataset.from_dict(d["data"])
             problem = prepare(data, d["spin_law"], bool(d["decay"]), d["objective"])

@@ -50,7 +50,7 @@ def _target(fit, pri):
     z = np.append(theta[free], math.log(noise))
     sd = np.append(np.nan_to_num(fit.stderr[free] / slope[free], nan=0.5), 1.0 / math.sqrt(2 * max(dof, 1)))
     target = _sample.Target(fit.problem.data, *jax.device_put((theta, free, *as_arrays(pri.values()))))
-    return target, z, np.minimum(sd, 1.0)
+    return target, z, np.clip(sd, 1e-8, 1.0)
 
 
 class LogPosterior(NamedTuple):
@@ -106,17 +106,18 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000)
                              "and number of drops")
     pri = resolve(L, first.weighted, priors)
     rng = np.random.default_rng(seed)
-    targets, z_fit, z0 = [], [], []
+    targets, z_fit, scale, z0 = [], [], [], []
     for f in fits:
         target, z, sd = _target(f, pri)
         targets.append(target)
         z_fit.append(z)
+        scale.append(sd)
         z0.append(_sample.starts(rng, z, sd, chains))
     keys = jax.random.split(jax.random.PRNGKey(seed), len(fits) * chains).reshape(len(fits), chains, -1)
     t0 = time.perf_counter()
     static = dict(law=first.problem.law, G=L.G, decay=L.decay, method="ode" if L.decay else "exact",
                   warmup=warmup, draws=draws)
-    args = (keys, jnp.asarray(np.array(z0)), jnp.asarray(np.array(z_fit)), _sample.stack(targets))
+    args = (keys, *(jnp.asarray(np.array(a)) for a in (z0, z_fit, scale)), _sample.stack(targets))
     # through the export cache (the command line's): a warm process does not trace it. Its
     # compiled program is not kept: jaxlib 0.10.2 crashes running the deserialised one
     out = _sample.as_numpy(_cache.call("posterior sampler", _sample.run, static, args, tuple, keep_compiled=False))

@@ -102,35 +102,39 @@ def log_density(z, target, law, G, decay, method):
 
 
 @partial(jax.jit, static_argnames=("law", "G", "decay", "method", "warmup", "draws"))
-def run(keys, z0, z_fit, target, *, law, G, decay, method, warmup, draws):
+def run(keys, z0, z_fit, scale, target, *, law, G, decay, method, warmup, draws):
     """NUTS with Stan's window adaptation (a dense mass matrix) for B fits of C
     chains each: keys (B, C, key), z0 (B, C, K) starts, z_fit (B, K) the fits
-    (a chain whose start has no density starts there), target: a `Target` with
-    leading axis B. Returns (positions (B, C, draws, K), integration steps
-    (B, C, draws), divergent (B, C, draws), acceptance rate (B, C, draws), step
-    size (B, C))."""
+    (a chain whose start has no density starts there), scale (B, K) the fits'
+    standard errors on the internal scale, target: a `Target` with leading axis
+    B. Returns (positions (B, C, draws, K), integration steps (B, C, draws),
+    divergent (B, C, draws), acceptance rate (B, C, draws), step size (B, C))."""
     bj = blackjax()
 
-    def one_fit(keys, z0, z_fit, target):
-        ld = lambda z: log_density(z, target, law, G, decay, method)
+    def one_fit(keys, z0, z_fit, scale, target):
+        # in standard units u = (z - z_fit) / scale: the warm-up's first window, with
+        # the identity mass matrix, then meets the fit's scales (log Kz0 may be known
+        # to 0.5 %, a logit to 1), not trees of ~1000 steps
+        ld = lambda u: log_density(z_fit + scale * u, target, law, G, decay, method)
         adapt = bj.window_adaptation(bj.nuts, ld, is_mass_matrix_diagonal=False)
 
         def chain(key, z):
-            z = jnp.where(jnp.isfinite(ld(z)), z, z_fit)
+            u = jnp.where(jnp.isfinite(ld((z - z_fit) / scale)), (z - z_fit) / scale, 0.0)
             k_warm, k_draw = jax.random.split(key)
-            (state, params), _ = adapt.run(k_warm, z, num_steps=warmup)
+            (state, params), _ = adapt.run(k_warm, u, num_steps=warmup)
             step = bj.nuts(ld, **params).step
 
             def body(st, k):
                 st, info = step(k, st)
-                return st, (st.position, info.num_integration_steps, info.is_divergent, info.acceptance_rate)
+                return st, (z_fit + scale * st.position, info.num_integration_steps, info.is_divergent,
+                            info.acceptance_rate)
 
             _, out = jax.lax.scan(body, state, jax.random.split(k_draw, draws))
             return out + (params["step_size"],)
 
         return jax.vmap(chain)(keys, z0)
 
-    return jax.vmap(one_fit)(keys, z0, z_fit, target)
+    return jax.vmap(one_fit)(keys, z0, z_fit, scale, target)
 
 
 def stack(targets):

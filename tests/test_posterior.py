@@ -223,7 +223,7 @@ def test_posterior_predictions(noisy_posterior, noisy_fit):
     assert np.all(far.status != 0) and np.all(np.isnan(far.depth))
     assert any("do not stop" in w for w in far.warnings) and far.extrapolated.all()
     with pytest.raises(TypeError, match="takes concrete columns"):
-        jax.jit(lambda h: noisy_posterior.predict({**cols, "h": h}).depth)(0.1)
+        jax.jit(lambda h: noisy_posterior.predict({**cols, "h": h, "omega": 0.0}).depth)(0.1)
 
 
 def test_posterior_json_round_trip(noisy_posterior, tmp_path):

@@ -95,6 +95,9 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000)
     as one compiled, vmapped batch of len(fits) x chains chains. Returns a list of
     `Posterior` (see `FitResult.sample` for the arguments; seed seeds the batch)."""
     _check_counts(draws, chains, warmup)
+    fits = list(fits)
+    if not fits:
+        raise ValueError("sample_fits: no fits given")
     first = fits[0]
     L = first.layout
     for f in fits:

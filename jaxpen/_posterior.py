@@ -80,13 +80,18 @@ def log_posterior(fit, priors=None):
     return LogPosterior(fn, tuple(pri), z, lambda zz: _natural(fit, np.asarray(zz, float)))
 
 
+def _all_natural(fit, z):
+    """Every parameter's natural value (..., P) at internal draws z (..., K): the
+    fixed ones the fit's."""
+    L = fit.layout
+    theta = np.broadcast_to(L.theta(fit.values), z.shape[:-1] + (L.size,)).copy()
+    theta[..., L.free] = z[..., :-1]
+    return L.natural(theta)
+
+
 def _natural(fit, z):
     """Natural values (..., K) of internal draws z (..., K) of a fit's posterior."""
-    L = fit.layout
-    free = np.flatnonzero(L.free)
-    theta = np.broadcast_to(L.theta(fit.values), z.shape[:-1] + (L.size,)).copy()
-    theta[..., free] = z[..., :-1]
-    return np.concatenate([L.natural(theta)[..., free], np.exp(z[..., -1:])], axis=-1)
+    return np.concatenate([_all_natural(fit, z)[..., fit.layout.free], np.exp(z[..., -1:])], axis=-1)
 
 
 def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000):
@@ -277,9 +282,8 @@ class Posterior:
         shape = np.shape(gidx)
         L = fit.layout
         flat_i = np.linspace(0, self.chains * self.draws - 1, min(max_draws, self.chains * self.draws)).astype(int)
-        theta = np.broadcast_to(L.theta(fit.values), (flat_i.size, L.size)).copy()
-        theta[:, L.free] = self.internal.reshape(-1, self.internal.shape[-1])[flat_i, :-1]
-        values = L.natural(theta)
+        z = self.internal.reshape(-1, self.internal.shape[-1])[flat_i]
+        values = _all_natural(fit, z)
         n = int(np.prod(shape))
         xs = pad({**{k: np.ravel(np.asarray(v, float)) for k, v in x.items()}, "group": np.ravel(gidx)},
                  max(SMALL, bucket(n)))
@@ -291,7 +295,7 @@ class Posterior:
         first = np.where(bad.any(axis=0), status[np.argmax(bad, axis=0), np.arange(n)], 0)
         log_d = np.log(np.where(bad, np.nan, depth))
         rel = float(np.median(fit.problem.rel)) if fit.weighted else 1.0
-        noise = np.exp(self.internal.reshape(-1, self.internal.shape[-1])[flat_i, -1])
+        noise = np.exp(z[:, -1])
         eps = np.random.default_rng(seed).standard_normal(log_d.shape)
         q = [(1 - level) / 2, 0.5, (1 + level) / 2]
         with warnings.catch_warnings():  # all-NaN columns of drops that do not stop: NaN, said below

@@ -355,21 +355,13 @@ def main():
     if "pytest" in run:
         print("pytest ...", flush=True)
         res["pytest"] = wall([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=HERE.parent)[0]
-    if "batch" in run:
-        print("batch sizes ...", flush=True)
-        res["batch"] = batch_rows()
-    if "devices" in run:
-        print("devices ...", flush=True)
-        res["devices"] = device_rows()
-    if "ode" in run:
-        print("batched ODE ...", flush=True)
-        res["ode"] = ode_rows()
-    if "fit" in run:
-        print("fit ...", flush=True)
-        res["fit"] = fit_row()
-    if "large-n" in run:
-        print("large-n fits ...", flush=True)
-        res["large_n"] = large_n_rows(sizes)
+    steps = (("batch", "batch", "batch sizes", batch_rows), ("devices", "devices", "devices", device_rows),
+             ("ode", "ode", "batched ODE", ode_rows), ("fit", "fit", "fit", fit_row),
+             ("large-n", "large_n", "large-n fits", lambda: large_n_rows(sizes)))
+    for section, key, label, rows_of in steps:
+        if section in run:
+            print(f"{label} ...", flush=True)
+            res[key] = rows_of()
     res["wall_s"] = time.perf_counter() - t0
 
     rows = summary(res)

@@ -23,36 +23,43 @@ batches by `jaxpen.model.sample_fits`): two simulation studies.
    divergences). The histograms are drawn at docs/img/posterior_sbc.png, with
    the 99 % binomial band of a bin's count under uniformity shaded.
 
-2. Frequentist coverage of the credible intervals at a fixed truth, on design A
-   of benchmarks/profile_calibration.py (three spheres, 96 drops, nu <= 4; the
-   saturating law with Kv = 0.45, Kz0 = 9, C = 0.07, chi_max = 0.75, where
-   chi(4) = 0.23 is nearly linear and chi_max is weakly identified; 1.5 %
-   lognormal noise with a sigma column, so the true noise is 1). Each replica is
-   fitted and sampled with the DEFAULT priors; the script reports the fraction
-   of replicas whose 95 % equal-tailed credible interval covers the truth (with
-   its binomial standard error sqrt(p (1 - p) / R)), the median interval width,
-   and the profile-likelihood intervals' coverage and median width from
-   benchmarks/results/profile_calibration.json where that file exists. A
-   Bayesian interval need not have frequentist coverage: where the data say
-   little (chi_max here) it reflects the prior, uniform on (0, 1).
+2. Frequentist coverage of the credible intervals at a fixed truth, on the drops
+   of design A of benchmarks/profile_calibration.py (three spheres, 96 drops,
+   nu <= 4, the saturating law; 1.5 % lognormal noise with a sigma column, so the
+   true noise is 1) at two truths, Kv = 0.45 and Kz0 = 9 in both:
+     A: C = 0.07, chi_max = 0.75 (the profile study's): chi(4) = 0.23 is nearly
+        linear (C nu_max / chi_max = 0.37) and the data give chi_max little more
+        than a lower bound (the profile interval is open at 1 in 89 % of its
+        replicas);
+     B: C = 0.08, chi_max = 0.5: chi(4) = 0.24 as in A, C nu_max / chi_max = 0.64,
+        so the curvature is seen and chi_max is weakly but two-sidedly identified
+        (the fit's stderr ~ 20 % of chi_max).
+   Each replica is fitted and sampled with the DEFAULT priors; the script reports
+   the fraction of replicas whose 95 % equal-tailed credible interval covers the
+   truth (with its binomial standard error sqrt(p (1 - p) / R)), the median
+   interval width, and (A) the profile-likelihood intervals' coverage and median
+   width from benchmarks/results/profile_calibration.json where that file exists.
+   A Bayesian interval need not have frequentist coverage at a fixed truth: where
+   the data bound a parameter on one side only (chi_max in A) the interval is the
+   prior's range cut by the data, and covers a truth inside it every time.
 
 Every fit of a study shares one design, so its posteriors run as one compiled,
 vmapped batch per --batch fits (the last batch padded with copies, so that it
 compiles once).
 
-Run:  PYTHONPATH=. python benchmarks/posterior_calibration.py [--sims 200] [--replicas 200] [--seed 0] [--quick]
+Run:  PYTHONPATH=. python benchmarks/posterior_calibration.py [--only sbc A B] [--sims 200] [--replicas 200]
+      [--seed 0] [--quick]
 
-Cost (4 chains x 250 draws after 400 warm-up, a loaded 2-core machine): study 1
-about 11 min for 200 simulations; study 2 about 40 s a replica, so the committed
-results ran `--sims 200 --replicas 30` (33 min in all). Study 2 is slow because
-the sampler's warm-up starts from an identity mass matrix on the internal scale,
-where log Kz0's posterior sd is ~0.005 and logit chi_max's ~1: until the first
-adaptation window closes (~100 iterations) a chain's trees run to ~250 leapfrog
-steps, and a vmapped batch waits for its deepest one.
+Cost (4 chains x 250 draws after 400 warm-up, 2 cores): the SBC about 4 min for
+200 simulations; coverage on A about 14 s a replica (47 min for 200: its
+posteriors lie on a curved ridge of log C and logit chi_max, where the trees run
+deep and a vmapped batch waits for its deepest one), on B less.
 --quick runs one batch of each study as a smoke check (and a timing) and writes
-nothing; otherwise the summary and every simulation's ranks and intervals go to
-benchmarks/results/posterior_calibration.json, the printed summary to
-benchmarks/results/posterior_calibration.txt, and the figure to
+nothing; otherwise each study's summary and every simulation's ranks and
+intervals go under its key ("sbc", "coverage_A", "coverage_B") of
+benchmarks/results/posterior_calibration.json (the other keys are kept, so the
+studies can run apart), its printed summary to
+benchmarks/results/posterior_calibration_<study>.txt, and the SBC figure to
 docs/img/posterior_sbc.png. Seeded: the same arguments give the same numbers.
 """
 
@@ -94,7 +101,8 @@ BAND = 0.99  # the figure's band: a bin count's central binomial interval under 
 P_TARGET = 0.01
 
 # ---- study 2: coverage on design A of profile_calibration.py ------------------------
-TRUTH = {"Kv[all]": 0.45, "Kz0[all]": 9.0, "C": 0.07, "chi_max": 0.75, jp.NOISE: 1.0}
+TRUTHS = {"A": {"Kv[all]": 0.45, "Kz0[all]": 9.0, "C": 0.07, "chi_max": 0.75, jp.NOISE: 1.0},
+          "B": {"Kv[all]": 0.45, "Kz0[all]": 9.0, "C": 0.08, "chi_max": 0.5, jp.NOISE: 1.0}}
 NOISE = 0.015  # relative (lognormal) error of one depth; the sigma column says the same, so noise = 1
 SPHERES = ((0.02, 14920.0), (0.025, 8160.0), (0.03, 7710.0))
 HEIGHTS = np.geomspace(0.002, 0.4, 8)
@@ -295,19 +303,21 @@ def print_warnings(w):
 
 # ---- study 2 ------------------------------------------------------------------------
 
-def run_coverage(R, sampler, batch, seed):
+def run_coverage(which, R, sampler, batch, seed):
     cols = design(NU_MAX_A)
-    depth = model_depths(cols, "saturating", {"Kv": [TRUTH["Kv[all]"]], "Kz0": [TRUTH["Kz0[all]"]],
-                                              "C": [TRUTH["C"]], "chi_max": [TRUTH["chi_max"]]})[0]
-    rng = np.random.default_rng([seed, 2])
+    truth = TRUTHS[which]
+    depth = model_depths(cols, "saturating", {"Kv": [truth["Kv[all]"]], "Kz0": [truth["Kz0[all]"]],
+                                              "C": [truth["C"]], "chi_max": [truth["chi_max"]]})[0]
+    # design A keeps the stream of the committed study; B gets its own
+    rng = np.random.default_rng([seed, 2] if which == "A" else [seed, 2, ord(which)])
     meas = depth * np.exp(NOISE * rng.standard_normal((R, depth.size)))
     secs = {}
     t0 = time.perf_counter()
     fits, n_warn = zip(*(fit_quietly({**cols, "delta": m, "sigma": NOISE * m}, "saturating") for m in meas))
     secs["fit"] = time.perf_counter() - t0
-    posts = sample_batched(list(fits), batch, sampler, seed * 10 + 2, "coverage")
+    posts = sample_batched(list(fits), batch, sampler, seed * 10 + 2 + 10_000 * (which != "A"), f"coverage {which}")
     secs["sample"] = time.perf_counter() - t0 - secs["fit"]
-    names = list(TRUTH)
+    names = list(truth)
     assert list(posts[0].names) == names, posts[0].names
     iv = np.array([[p.interval(n, LEVEL) for n in names] for p in posts])  # (R, P, 2)
     rec = {"low": iv[..., 0], "high": iv[..., 1], "median": np.array([[p.median(n) for n in names] for p in posts]),
@@ -331,8 +341,8 @@ def profile_reference(names):
             for n in names if n in order}
 
 
-def coverage_summary(names, rec, chains, draws):
-    truth = np.array([TRUTH[n] for n in names])
+def coverage_summary(which, names, rec, chains, draws):
+    truth = np.array([TRUTHS[which][n] for n in names])
     cover = (rec["low"] <= truth) & (truth <= rec["high"])
     warned = rec["warned"]
     chi = names.index("chi_max")
@@ -342,23 +352,26 @@ def coverage_summary(names, rec, chains, draws):
            "chi_max_posterior_above_0.95_mean": float(np.mean(rec["chi_max_above_0.95"])),
            "chi_max_low_quantiles": np.quantile(rec["low"][:, chi], [0.1, 0.5, 0.9]).tolist()}
     for j, n in enumerate(names):
-        out["params"][n] = {"truth": TRUTH[n], "coverage": rate(cover[:, j]),
+        out["params"][n] = {"truth": TRUTHS[which][n], "coverage": rate(cover[:, j]),
                             "coverage_no_warning": rate(cover[~warned, j]),
                             "miss_low": rate(truth[j] < rec["low"][:, j]),
                             "miss_high": rate(truth[j] > rec["high"][:, j]),
                             "median_width": float(np.median(rec["high"][:, j] - rec["low"][:, j])),
                             "median_of_medians": float(np.median(rec["median"][:, j]))}
-    out["profile"] = profile_reference(names)
+    out["profile"] = profile_reference(names) if which == "A" else None
     return out
 
 
-def print_coverage(s, sampler, n_drops):
+def print_coverage(which, s, sampler, n_drops):
     fmt = lambda t: f"{t[0]:.3f}+-{t[1]:.3f}"
-    print(f"\nStudy 2, coverage: {s['replicas']} replicas of design A ({n_drops} drops, nu <= {NU_MAX_A:g}, saturating "
-          f"law, {NOISE:g} noise with sigma column), default priors; {sampler['chains']} chains x "
-          f"{sampler['draws']} draws after {sampler['warmup']} warm-up")
+    t = TRUTHS[which]
+    print(f"\nStudy 2, coverage at truth {which} (C = {t['C']:g}, chi_max = {t['chi_max']:g}): {s['replicas']} "
+          f"replicas of design A's drops ({n_drops} drops, nu <= {NU_MAX_A:g}, saturating law, {NOISE:g} noise with "
+          f"sigma column), default priors; {sampler['chains']} chains x {sampler['draws']} draws after "
+          f"{sampler['warmup']} warm-up")
     print(f"{LEVEL:.0%} equal-tailed credible intervals: coverage +- binomial s.e. (target "
-          f"{COVER_TARGET[0]}-{COVER_TARGET[1]}); profile: benchmarks/results/profile_calibration.json, design A")
+          f"{COVER_TARGET[0]}-{COVER_TARGET[1]})" + ("; profile: benchmarks/results/profile_calibration.json, design A"
+                                                     if s["profile"] else ""))
     prof = s["profile"] or {}
     print(f"{'parameter':<10} {'truth':>6} {'coverage':>12} {'cov|no warn':>12} {'miss lo':>7} {'miss hi':>7} "
           f"{'width':>8} {'profile cov':>12} {'prof width':>10}")
@@ -402,10 +415,15 @@ class Tee(io.TextIOBase):
         self.stream.flush()
 
 
+STUDIES = ("sbc", "A", "B")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="+", choices=STUDIES, default=list(STUDIES),
+                    help="the studies to run: sbc (study 1), A and B (study 2 at each truth); default all")
     ap.add_argument("--sims", type=int, default=200, help="SBC simulations (study 1)")
-    ap.add_argument("--replicas", type=int, default=200, help="coverage replicas (study 2)")
+    ap.add_argument("--replicas", type=int, default=200, help="coverage replicas (study 2, each truth)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch", type=int, default=25, help="SBC fits per compiled sample_fits call")
     ap.add_argument("--coverage-batch", type=int, default=10, help="coverage fits per compiled sample_fits call")
@@ -414,22 +432,32 @@ def main():
     ap.add_argument("--warmup", type=int, default=400)
     ap.add_argument("--quick", action="store_true", help="one batch of each study as a smoke check; nothing written")
     a = ap.parse_args()
-    tee = Tee(sys.stdout)
-    with contextlib.redirect_stdout(tee):
-        summary = run(a)
-    if not a.quick:
-        OUT_JSON.parent.mkdir(exist_ok=True)
-        OUT_JSON.write_text(json.dumps(clean(summary), indent=1, allow_nan=False) + "\n")
-        OUT_TXT.write_text(tee.kept.getvalue())
-        print(f"wrote {OUT_JSON}\nwrote {OUT_TXT}\nwrote {OUT_FIG}")
-
-
-def run(a):
-    t_start = time.perf_counter()
-    S, R = (a.batch, a.coverage_batch) if a.quick else (a.sims, a.replicas)
-    sampler = {"chains": a.chains, "draws": a.draws, "warmup": a.warmup}
     if a.chains * a.draws < 2 * L_DRAWS:
         raise SystemExit(f"chains x draws must be at least {2 * L_DRAWS} to thin to L = {L_DRAWS}")
+    out = json.loads(OUT_JSON.read_text()) if OUT_JSON.exists() and not a.quick else {}
+    for study in (s for s in STUDIES if s in a.only):
+        tee = Tee(sys.stdout)
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(tee):
+            key, result = (run_sbc_study if study == "sbc" else run_coverage_study)(a, study)
+            print(f"wall time {time.perf_counter() - t0:.0f} s")
+        if a.quick:
+            continue
+        out[key] = {"seed": a.seed, **result}
+        OUT_JSON.parent.mkdir(exist_ok=True)
+        OUT_JSON.write_text(json.dumps(clean(out), indent=1, allow_nan=False) + "\n")
+        txt = OUT_TXT.with_name(f"{OUT_TXT.stem}_{study}.txt")
+        txt.write_text(tee.kept.getvalue())
+        print(f"wrote {OUT_JSON} [{key}]\nwrote {txt}" + (f"\nwrote {OUT_FIG}" if study == "sbc" else ""))
+
+
+def sampler_of(a):
+    return {"chains": a.chains, "draws": a.draws, "warmup": a.warmup}
+
+
+def run_sbc_study(a, _):
+    S = a.batch if a.quick else a.sims
+    sampler = sampler_of(a)
     # C's prior: the default one, uniform over the linear law's valid range (0, 1 / nu_max) of this design
     cols = sbc_design()
     delta = model_depths(cols, "linear", {"Kv": [0.45], "Kz0": [9.0], "C": [0.1]})[0]
@@ -437,8 +465,6 @@ def run(a):
     c_prior = jp.default_priors(pilot.layout, True)["C"]
     priors = {"Kv[all]": SBC_PRIORS["Kv[all]"], "Kz0[all]": SBC_PRIORS["Kz0[all]"], "C": c_prior,
               jp.NOISE: SBC_PRIORS[jp.NOISE]}
-    out = {"seed": a.seed, "sampler": sampler, "batch": a.batch, "coverage_batch": a.coverage_batch}
-
     t0 = time.perf_counter()
     names, rec, secs, n_drops = run_sbc(S, priors, sampler, a.batch, a.seed)
     s1 = sbc_summary(names, rec, a.chains, a.draws)
@@ -447,25 +473,27 @@ def run(a):
     print(f"seconds: fit {secs['fit']:.0f}, sample {secs['sample']:.0f}, study 1 total {secs['total']:.0f}", flush=True)
     if not a.quick:
         sbc_figure(names, s1, OUT_FIG)
-    out["sbc"] = {"design": {"n_drops": n_drops, "nu_max": SBC_NU_MAX, "rel_sigma": SBC_REL,
-                             "sphere": SBC_SPHERE, "heights": SBC_HEIGHTS.tolist(),
-                             "spin_heights": SBC_SPIN_HEIGHTS.tolist()},
-                  "priors": {n: p.to_dict() for n, p in priors.items()}, "names": names, "summary": s1,
-                  "seconds": secs, "simulations": {k: np.asarray(v).tolist() for k, v in rec.items()}}
+    return "sbc", {"sampler": sampler, "batch": a.batch,
+                   "design": {"n_drops": n_drops, "nu_max": SBC_NU_MAX, "rel_sigma": SBC_REL,
+                              "sphere": SBC_SPHERE, "heights": SBC_HEIGHTS.tolist(),
+                              "spin_heights": SBC_SPIN_HEIGHTS.tolist()},
+                   "priors": {n: p.to_dict() for n, p in priors.items()}, "names": names, "summary": s1,
+                   "seconds": secs, "simulations": {k: np.asarray(v).tolist() for k, v in rec.items()}}
 
+
+def run_coverage_study(a, which):
+    R = a.coverage_batch if a.quick else a.replicas
+    sampler = sampler_of(a)
     t0 = time.perf_counter()
-    names, rec, secs, n_drops = run_coverage(R, sampler, a.coverage_batch, a.seed)
-    s2 = coverage_summary(names, rec, a.chains, a.draws)
+    names, rec, secs, n_drops = run_coverage(which, R, sampler, a.coverage_batch, a.seed)
+    s2 = coverage_summary(which, names, rec, a.chains, a.draws)
     secs["total"] = time.perf_counter() - t0
-    print_coverage(s2, sampler, n_drops)
+    print_coverage(which, s2, sampler, n_drops)
     print(f"seconds: fit {secs['fit']:.0f}, sample {secs['sample']:.0f}, study 2 total {secs['total']:.0f}", flush=True)
-    out["coverage"] = {"design": {"name": "A", "n_drops": n_drops, "nu_max": NU_MAX_A, "noise": NOISE},
-                       "truth": TRUTH, "names": names, "summary": s2, "seconds": secs,
-                       "replicas": {k: np.asarray(v).tolist() for k, v in rec.items()}}
-    wall = time.perf_counter() - t_start
-    out["wall_seconds"] = wall
-    print(f"\nwall time {wall:.0f} s")
-    return out
+    return f"coverage_{which}", {"sampler": sampler, "batch": a.coverage_batch,
+                                 "design": {"drops": "A", "n_drops": n_drops, "nu_max": NU_MAX_A, "noise": NOISE},
+                                 "truth": TRUTHS[which], "names": names, "summary": s2, "seconds": secs,
+                                 "replicas": {k: np.asarray(v).tolist() for k, v in rec.items()}}
 
 
 if __name__ == "__main__":

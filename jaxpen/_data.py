@@ -147,7 +147,8 @@ class Dataset:
                                 f"{len(a)} values, column {header[0]!r} has {n}")
         if n == 0:
             raise DataError(f"{_where(name)}: no rows (the columns are empty)")
-        return _dataset(name, header, list(zip(*cols, strict=True)), range(n), "index", text=None)
+        return _dataset(name, header, list(zip(*cols, strict=True)), range(n), "index", text=None,
+                        numbers=_numeric_arrays(mapping, keys, header))
 
     @property
     def n(self):
@@ -303,26 +304,54 @@ def _check_header(source, row, header, required):
 _KNOWN = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
 
 
-def _dataset(source, header, rows, labels, row_kind, text):
+def _numeric_arrays(mapping, keys, header):
+    """{column: float64 array} of the numeric columns given as arrays of numpy's
+    int or float kinds (never bool, text or objects), if every one is; else None,
+    and each value is checked on its own. A list is never taken whole: numpy would
+    read a True among floats as 1.0."""
+    out = {}
+    for key, c in zip(keys, header, strict=True):
+        if c in REQUIRED or c in OPTIONAL_NUMERIC:
+            v = mapping[key]
+            if getattr(getattr(v, "dtype", None), "kind", None) not in ("f", "i", "u"):
+                return None
+            out[c] = np.asarray(v).astype(np.float64)
+    return out
+
+
+def _valid_arrays(numbers):
+    """Whether the arrays of `_numeric_arrays` pass every check `_number` and the
+    h = 0 spin check make: then they are the values, and no row need be read alone
+    (at 10^5 rows that loop is seconds). On a failure the rows are read one by one,
+    so that the message names the first bad row, as it would have."""
+    ok = all(np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)) for c, a in numbers.items())
+    return ok and not np.any((numbers["h"] == 0) & (numbers["omega"] != 0))
+
+
+def _dataset(source, header, rows, labels, row_kind, text, numbers=None):
     """Validate rows into a Dataset: the checks of each value shared by `load_csv`
     and `Dataset.from_columns`. rows: one sequence of raw values (CSV text or
     numbers) per row, in header order, at least one. labels: the number naming each
-    row in messages, after row_kind ("line" or "index"). text: for `Dataset.text`."""
+    row in messages, after row_kind ("line" or "index"). text: for `Dataset.text`.
+    numbers: the numeric columns as float arrays where they were given so
+    (`_numeric_arrays`), or None."""
     col = {c: j for j, c in enumerate(header)}
     numeric = [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
-    values = {c: [] for c in numeric}
+    checked = numbers is not None and _valid_arrays(numbers)
+    values = numbers if checked else {c: [] for c in numeric}
     extra = {c: [] for c in header if c not in _KNOWN}
     groups = []
     for line, fields in zip(labels, rows, strict=True):
         at = f"{row_kind} {line}"
-        row = {c: _number(source, at, c, fields[col[c]]) for c in numeric}
-        if row["h"] == 0 and row["omega"] != 0:
-            raise DataError(
-                f"{_where(source, at, 'omega')}: omega = {row['omega']:g} rad/s with h = 0: "
-                "nu = omega d / sqrt(2 g h) is undefined (a spinning drop needs h > 0)"
-            )
-        for c in numeric:
-            values[c].append(row[c])
+        if not checked:
+            row = {c: _number(source, at, c, fields[col[c]]) for c in numeric}
+            if row["h"] == 0 and row["omega"] != 0:
+                raise DataError(
+                    f"{_where(source, at, 'omega')}: omega = {row['omega']:g} rad/s with h = 0: "
+                    "nu = omega d / sqrt(2 g h) is undefined (a spinning drop needs h > 0)"
+                )
+            for c in numeric:
+                values[c].append(row[c])
         if "group" in col:
             groups.append(_label(source, at, fields[col["group"]]))
         for c in extra:
@@ -434,13 +463,25 @@ def configuration_keys(ds):
     rho_g, phi, h, group), floats compared after rounding to 12 significant digits
     (so values that differ only by float noise match). Ids count from 0 in order of
     first appearance. omega (and delta) may differ within a configuration."""
-    c = ds.columns
-    cols = [c[k] for k in ("d", "rho", "rho_g", "phi", "h")]
-    ids, out = {}, np.empty(ds.n, dtype=int)
-    for i in range(ds.n):
-        key = tuple(f"{float(a[i]):.11e}" for a in cols) + (str(ds.group[i]),)
-        out[i] = ids.setdefault(key, len(ids))
-    return out
+    # Each column's distinct values are rounded (as text) once, not each row's:
+    # a column holds few distinct values, and 10^5 rows x 6 strings take seconds.
+    key = np.unique(np.asarray(ds.group, dtype=str), return_inverse=True)[1].ravel()
+    for k in ("d", "rho", "rho_g", "phi", "h"):
+        code = _rounded_codes(ds.columns[k])
+        # both < n, so the pair's number < n^2 fits int64; renumbered to < n again
+        key = np.unique(key * (int(code.max()) + 1) + code, return_inverse=True)[1].ravel()
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    rank = np.empty(first.size, dtype=int)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)  # ids in order of first appearance
+    return rank[inverse.ravel()]
+
+
+def _rounded_codes(a):
+    """An integer per entry of the float array `a`, equal where the values agree to
+    12 significant digits (compared as text, as `f"{x:.11e}"` writes them)."""
+    values, inverse = np.unique(np.asarray(a, dtype=np.float64), return_inverse=True)
+    _, code = np.unique(np.array([f"{float(v):.11e}" for v in values]), return_inverse=True)
+    return code.ravel()[inverse.ravel()]
 
 
 def write_predictions(path, ds, predicted, residual, extra_columns=None):

@@ -11,6 +11,8 @@ Rows (wall time of whole commands in fresh processes, the median of --repeats):
       inside least_squares) and one figure, run cold (a fresh HOME) and warm (that
       HOME again) beside each jaxpen run: jaxpen / scipy cold and warm, and the
       script's values against those of the cold run's fit.json;
+  where a cold jaxpen fit spends its time (imports, tracing, lowering, XLA
+      compiles, figures, the rest), from JAX's compile log;
   jaxpen compare: cold (--compare-repeats, default 1: it takes minutes);
   jaxpen predict (one drop), jaxpen design, jaxpen plan: warm;
   python -m pytest (with --pytest);
@@ -65,9 +67,9 @@ SCIPY_SCRIPT = HERE / "scipy_fit_script.py"
 HOME_OVERRIDES = ("MPLCONFIGDIR", "XDG_CACHE_HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME")
 
 
-def wall(cmd, env=None, cwd=None):
-    """(seconds, stdout) of cmd in a fresh process; env: variables to set, None
-    values to remove."""
+def wall(cmd, env=None, cwd=None, stderr=False):
+    """(seconds, stdout) of cmd in a fresh process (and its stderr with stderr=True);
+    env: variables to set, None values to remove."""
     full = dict(os.environ)
     for k, v in (env or {}).items():
         if v is None:
@@ -79,7 +81,7 @@ def wall(cmd, env=None, cwd=None):
     el = time.perf_counter() - t
     if p.returncode != 0:
         raise RuntimeError(f"{cmd} exited {p.returncode}:\n{p.stderr[-2000:]}")
-    return el, p.stdout
+    return (el, p.stdout, p.stderr) if stderr else (el, p.stdout)
 
 
 def home_env(home):
@@ -119,6 +121,38 @@ def cli_rows(tmp, repeats, compare_repeats):
         rows[name] = [wall([EXE, *args] + (["--out", str(tmp / "plan")] if name.startswith("plan") else []),
                            env)[0] for _ in range(repeats)]
     return rows, {"max_rel_diff": agree, "scipy": sv, "jaxpen": dict(zip(fj["parameters"], fj["values"]))}
+
+
+# what JAX logs (JAX_LOG_COMPILES=1) at the end of each stage of a new program
+STAGES = {"trace": r"Finished tracing \S+ for \S+ in ([\d.e+-]+) sec",
+          "lower": r"Finished jaxpr to MLIR module conversion \S+ in ([\d.e+-]+) sec",
+          "XLA compile": r"Finished XLA compilation of \S+ in ([\d.e+-]+) sec"}
+
+
+def cold_breakdown(tmp, repeats):
+    """Where a cold `jaxpen fit` spends its time, each part the median of `repeats`
+    fresh-HOME runs: interpreter and imports (`python -c "import jaxpen,
+    matplotlib.pyplot"` against `python -c pass`), JAX's tracing, lowering and XLA
+    compiles (summed from its log of every program), the figures (a cold run with
+    figures against one with --no-figures), and the rest (running the kernels,
+    statistics, report, export-cache writes)."""
+    parts = {k: [] for k in ("total", "interpreter", "imports", *STAGES, "programs", "figures")}
+    for i in range(repeats):
+        env = {**home_env(tmp / f"bd{i}"), "JAX_LOG_COMPILES": "1"}
+        el, _, log = wall([EXE, "fit", "--out", str(tmp / f"bd{i}" / "out")], env, stderr=True)
+        parts["total"].append(el)
+        for k, pat in STAGES.items():
+            parts[k].append(sum(float(x) for x in re.findall(pat, log)))
+        parts["programs"].append(len(re.findall(STAGES["XLA compile"], log)))
+        parts["figures"].append(el - wall([EXE, "fit", "--no-figures", "--out", str(tmp / f"bdn{i}")],
+                                          home_env(tmp / f"bdn{i}"))[0])
+        bare = wall([sys.executable, "-c", "pass"], home_env(tmp / f"bi{i}"))[0]
+        parts["interpreter"].append(bare)
+        parts["imports"].append(wall([sys.executable, "-c", "import jaxpen, matplotlib.pyplot"],
+                                     home_env(tmp / f"bi{i}"))[0] - bare)
+    med = {k: statistics.median(v) for k, v in parts.items()}
+    med["rest"] = med["total"] - sum(med[k] for k in ("interpreter", "imports", *STAGES, "figures"))
+    return med
 
 
 BATCH_SCRIPT = r"""
@@ -282,6 +316,11 @@ def summary(res):
             ("  jaxpen fit warm / scipy script warm", f"{r_warm:.2f}x", "<= 0.4x", r_warm <= 0.4),
             ("  scipy script values vs jaxpen fit", f"{agree:.1e} rel", "<= 1e-4", agree <= 1e-4),
         ]
+        bd = res.get("cold_breakdown")
+        if bd:
+            rows.append(("  cold fit: " + ", ".join(f"{k} {bd[k]:.1f}" for k in (
+                "interpreter", "imports", *STAGES, "figures", "rest")) + f" s; {bd['programs']:.0f} programs",
+                "", "", None))
         if "compare cold" in med:
             rows.append(("jaxpen compare, empty cache", f"{med['compare cold']:.1f} s", "<= 30 s",
                          med["compare cold"] <= 30))
@@ -352,6 +391,8 @@ def main():
         with tempfile.TemporaryDirectory() as tmp:
             print("command line (and the scipy script) ...", flush=True)
             res["cli"], res["scipy_agreement"] = cli_rows(Path(tmp), a.repeats, a.compare_repeats)
+            print("where a cold jaxpen fit spends its time ...", flush=True)
+            res["cold_breakdown"] = cold_breakdown(Path(tmp), a.repeats)
     if "pytest" in run:
         print("pytest ...", flush=True)
         res["pytest"] = wall([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=HERE.parent)[0]

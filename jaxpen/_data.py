@@ -305,27 +305,21 @@ _KNOWN = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
 
 
 def _numeric_arrays(mapping, keys, header):
-    """{column: float64 array} of the numeric columns given as arrays of numpy's
-    int or float kinds (never bool, text or objects), if every one is; else None,
-    and each value is checked on its own. A list is never taken whole: numpy would
-    read a True among floats as 1.0."""
+    """{column: float64 array} of the numeric columns when every one was given as an
+    array of numpy's int or float kinds (never a list: numpy reads a True among
+    floats as 1.0) and passes every check of `_number` and the h = 0 spin check;
+    else None, and each row is read on its own, so that a message names the first
+    bad row. (At 10^5 rows that loop takes seconds.)"""
     out = {}
     for key, c in zip(keys, header, strict=True):
         if c in REQUIRED or c in OPTIONAL_NUMERIC:
             v = mapping[key]
             if getattr(getattr(v, "dtype", None), "kind", None) not in ("f", "i", "u"):
                 return None
-            out[c] = np.asarray(v).astype(np.float64)
-    return out
-
-
-def _valid_arrays(numbers):
-    """Whether the arrays of `_numeric_arrays` pass every check `_number` and the
-    h = 0 spin check make: then they are the values, and no row need be read alone
-    (at 10^5 rows that loop is seconds). On a failure the rows are read one by one,
-    so that the message names the first bad row, as it would have."""
-    ok = all(np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)) for c, a in numbers.items())
-    return ok and not np.any((numbers["h"] == 0) & (numbers["omega"] != 0))
+            out[c] = a = np.asarray(v).astype(np.float64)
+            if not np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)):
+                return None
+    return None if np.any((out["h"] == 0) & (out["omega"] != 0)) else out
 
 
 def _dataset(source, header, rows, labels, row_kind, text, numbers=None):
@@ -333,11 +327,10 @@ def _dataset(source, header, rows, labels, row_kind, text, numbers=None):
     and `Dataset.from_columns`. rows: one sequence of raw values (CSV text or
     numbers) per row, in header order, at least one. labels: the number naming each
     row in messages, after row_kind ("line" or "index"). text: for `Dataset.text`.
-    numbers: the numeric columns as float arrays where they were given so
-    (`_numeric_arrays`), or None."""
+    numbers: the numeric columns, checked (`_numeric_arrays`), or None."""
     col = {c: j for j, c in enumerate(header)}
     numeric = [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
-    checked = numbers is not None and _valid_arrays(numbers)
+    checked = numbers is not None
     values = numbers if checked else {c: [] for c in numeric}
     extra = {c: [] for c in header if c not in _KNOWN}
     groups = []
@@ -463,25 +456,16 @@ def configuration_keys(ds):
     rho_g, phi, h, group), floats compared after rounding to 12 significant digits
     (so values that differ only by float noise match). Ids count from 0 in order of
     first appearance. omega (and delta) may differ within a configuration."""
-    # Each column's distinct values are rounded (as text) once, not each row's:
-    # a column holds few distinct values, and 10^5 rows x 6 strings take seconds.
+    # per distinct value, not per row: 10^5 rows x 6 formatted strings take seconds
     key = np.unique(np.asarray(ds.group, dtype=str), return_inverse=True)[1].ravel()
     for k in ("d", "rho", "rho_g", "phi", "h"):
-        code = _rounded_codes(ds.columns[k])
-        # both < n, so the pair's number < n^2 fits int64; renumbered to < n again
-        key = np.unique(key * (int(code.max()) + 1) + code, return_inverse=True)[1].ravel()
+        values, inverse = np.unique(ds.columns[k], return_inverse=True)
+        code = np.unique([f"{float(v):.11e}" for v in values], return_inverse=True)[1].ravel()[inverse.ravel()]
+        key = np.unique(key * (int(code.max()) + 1) + code, return_inverse=True)[1].ravel()  # < n^2, then < n
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     rank = np.empty(first.size, dtype=int)
     rank[np.argsort(first, kind="stable")] = np.arange(first.size)  # ids in order of first appearance
     return rank[inverse.ravel()]
-
-
-def _rounded_codes(a):
-    """An integer per entry of the float array `a`, equal where the values agree to
-    12 significant digits (compared as text, as `f"{x:.11e}"` writes them)."""
-    values, inverse = np.unique(np.asarray(a, dtype=np.float64), return_inverse=True)
-    _, code = np.unique(np.array([f"{float(v):.11e}" for v in values]), return_inverse=True)
-    return code.ravel()[inverse.ravel()]
 
 
 def write_predictions(path, ds, predicted, residual, extra_columns=None):

@@ -7,7 +7,6 @@ import functools
 import math
 import os
 import sys
-import threading
 import time
 import warnings
 from pathlib import Path
@@ -104,35 +103,11 @@ def _joint_fit(a, ds, fixed):
                       progress=True)
 
 
-def _preload_figures(wanted):
-    """Import matplotlib and the figure modules, and draw a text with math in it, on
-    a background thread, so that a first run's figures find their imports, fonts and
-    math parser loaded: the thread works while XLA compiles the fit's kernels,
-    which releases the GIL (one to two seconds of a cold run). Returns the thread
-    (join it before drawing), or None when no figure is wanted."""
-    if not wanted:
-        return None
-
-    def load():
-        with contextlib.suppress(Exception):  # a real failure is raised where the figures are drawn
-            from . import _plots  # noqa: F401  (matplotlib with it)
-            from ._style import new_figure
-
-            fig, _ = new_figure(figsize=(1.0, 1.0))
-            fig.text(0.5, 0.5, r"$K_{z0}$ 0.1")
-            fig.draw_without_rendering()
-
-    thread = threading.Thread(target=load, name="jaxpen-preload-figures", daemon=True)
-    thread.start()
-    return thread
-
-
 def _fit(a):
     import jaxpen
 
     from ._data import write_predictions
 
-    preload = _preload_figures(not a.no_figures)
     t0 = time.monotonic()
     ds, fixed = _dataset(a)
     print(f"fitting {ds.n} drops from {ds.path} ...", flush=True)
@@ -155,8 +130,6 @@ def _fit(a):
     joint.to_json(out / "fit.json", **sections)
     write_predictions(out / "predictions.csv", ds, joint.predicted, ds.columns["delta"] - joint.predicted,
                       {"delta_stderr": joint.predicted_stderr, "weighted_residual": joint.residuals})
-    if preload is not None:
-        preload.join()
     figures = [] if a.no_figures else joint.save_figures(out, baseline=stepwise, formats=a.format)
     timing = {"joint fit": t_joint - t0, "stepwise fit and bootstrap": t_fits - t_joint,
               **({} if a.no_intervals else {"profile intervals": t_intervals - t_fits}),

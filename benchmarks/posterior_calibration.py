@@ -51,9 +51,9 @@ Run:  PYTHONPATH=. python benchmarks/posterior_calibration.py [--only sbc A B] [
       [--seed 0] [--quick]
 
 Cost (4 chains x 250 draws after 400 warm-up, 2 cores): the SBC about 4 min for
-200 simulations; coverage on A about 14 s a replica (47 min for 200: its
-posteriors lie on a curved ridge of log C and logit chi_max, where the trees run
-deep and a vmapped batch waits for its deepest one), on B less.
+200 simulations; coverage about 14 s a replica at A and 22 s at B (47 and 75 min
+for 200: their posteriors lie on a curved ridge of log C and logit chi_max, where
+the trees run deep and a vmapped batch waits for its deepest one).
 --quick runs one batch of each study as a smoke check (and a timing) and writes
 nothing; otherwise each study's summary and every simulation's ranks and
 intervals go under its key ("sbc", "coverage_A", "coverage_B") of

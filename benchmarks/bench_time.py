@@ -385,7 +385,18 @@ def main():
     out = a.out or (str(HERE / "results" / "bench_time.json") if a.only is None else None)
     if EXE is None:
         sys.exit("no `jaxpen` command found (pip install -e .)")
+    if "ode" in run:
+        try:
+            import numba  # noqa: F401  (checked first: the sections before it take many minutes)
+        except ImportError:
+            sys.exit("the ode section needs numba: pip install -e '.[bench]'")
     res = {}
+    partial = Path(out or Path(tempfile.gettempdir()) / "bench_time.json").with_suffix(".partial.json")
+
+    def keep():  # what ran so far, should a later section fail
+        partial.parent.mkdir(parents=True, exist_ok=True)
+        partial.write_text(json.dumps(res, default=str))
+
     t0 = time.perf_counter()
     if "cli" in run:
         with tempfile.TemporaryDirectory() as tmp:
@@ -393,9 +404,11 @@ def main():
             res["cli"], res["scipy_agreement"] = cli_rows(Path(tmp), a.repeats, a.compare_repeats)
             print("where a cold jaxpen fit spends its time ...", flush=True)
             res["cold_breakdown"] = cold_breakdown(Path(tmp), a.repeats)
+        keep()
     if "pytest" in run:
         print("pytest ...", flush=True)
         res["pytest"] = wall([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=HERE.parent)[0]
+        keep()
     steps = (("batch", "batch", "batch sizes", batch_rows), ("devices", "devices", "devices", device_rows),
              ("ode", "ode", "batched ODE", ode_rows), ("fit", "fit", "fit", fit_row),
              ("large-n", "large_n", "large-n fits", lambda: large_n_rows(sizes)))
@@ -403,6 +416,7 @@ def main():
         if section in run:
             print(f"{label} ...", flush=True)
             res[key] = rows_of()
+            keep()
     res["wall_s"] = time.perf_counter() - t0
 
     rows = summary(res)

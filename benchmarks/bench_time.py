@@ -131,25 +131,26 @@ STAGES = {"trace": r"Finished tracing \S+ for \S+ in ([\d.e+-]+) sec",
 
 def cold_breakdown(tmp, repeats):
     """Where a cold `jaxpen fit` spends its time, each part the median of `repeats`
-    fresh-HOME runs: interpreter and imports (`python -c "import jaxpen,
-    matplotlib.pyplot"` against `python -c pass`), JAX's tracing, lowering and XLA
-    compiles (summed from its log of every program), the figures (a cold run with
-    figures against one with --no-figures), and the rest (running the kernels,
-    statistics, report, export-cache writes)."""
+    pairs of fresh-HOME runs, one with --no-figures: the interpreter and the
+    imports (`python -c "import jaxpen"` against `python -c pass`), JAX's tracing,
+    lowering and XLA compiles of the run without figures (summed from its log of
+    every program), the rest of that run (running the kernels, statistics, report,
+    export-cache writes), and what the figures add (the run with them against the
+    one without: matplotlib's import and font cache, the model curves' programs,
+    the drawing)."""
     parts = {k: [] for k in ("total", "interpreter", "imports", *STAGES, "programs", "figures")}
     for i in range(repeats):
         env = {**home_env(tmp / f"bd{i}"), "JAX_LOG_COMPILES": "1"}
-        el, _, log = wall([EXE, "fit", "--out", str(tmp / f"bd{i}" / "out")], env, stderr=True)
-        parts["total"].append(el)
+        el, _, log = wall([EXE, "fit", "--no-figures", "--out", str(tmp / f"bd{i}" / "out")], env, stderr=True)
         for k, pat in STAGES.items():
             parts[k].append(sum(float(x) for x in re.findall(pat, log)))
         parts["programs"].append(len(re.findall(STAGES["XLA compile"], log)))
-        parts["figures"].append(el - wall([EXE, "fit", "--no-figures", "--out", str(tmp / f"bdn{i}")],
-                                          home_env(tmp / f"bdn{i}"))[0])
+        total = wall([EXE, "fit", "--out", str(tmp / f"bdf{i}")], home_env(tmp / f"bdf{i}"))[0]
+        parts["total"].append(total)
+        parts["figures"].append(total - el)
         bare = wall([sys.executable, "-c", "pass"], home_env(tmp / f"bi{i}"))[0]
         parts["interpreter"].append(bare)
-        parts["imports"].append(wall([sys.executable, "-c", "import jaxpen, matplotlib.pyplot"],
-                                     home_env(tmp / f"bi{i}"))[0] - bare)
+        parts["imports"].append(wall([sys.executable, "-c", "import jaxpen"], home_env(tmp / f"bi{i}"))[0] - bare)
     med = {k: statistics.median(v) for k, v in parts.items()}
     med["rest"] = med["total"] - sum(med[k] for k in ("interpreter", "imports", *STAGES, "figures"))
     return med
@@ -434,6 +435,7 @@ def main():
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(json.dumps(res, indent=1, default=str))
         print(f"wrote {out}")
+    partial.unlink(missing_ok=True)
 
 
 if __name__ == "__main__":

@@ -79,6 +79,9 @@ import jaxpen
 import jaxpen.model
 import jaxpen.priors as jp
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from profile_calibration import DESIGNS, NOISE, design  # noqa: E402  (study 2 runs on its design A)
+
 ROOT = Path(__file__).resolve().parent.parent
 OUT_JSON = ROOT / "benchmarks" / "results" / "posterior_calibration.json"
 OUT_TXT = ROOT / "benchmarks" / "results" / "posterior_calibration.txt"
@@ -103,25 +106,10 @@ P_TARGET = 0.01
 # ---- study 2: coverage on design A of profile_calibration.py ------------------------
 TRUTHS = {"A": {"Kv[all]": 0.45, "Kz0[all]": 9.0, "C": 0.07, "chi_max": 0.75, jp.NOISE: 1.0},
           "B": {"Kv[all]": 0.45, "Kz0[all]": 9.0, "C": 0.08, "chi_max": 0.5, jp.NOISE: 1.0}}
-NOISE = 0.015  # relative (lognormal) error of one depth; the sigma column says the same, so noise = 1
-SPHERES = ((0.02, 14920.0), (0.025, 8160.0), (0.03, 7710.0))
-HEIGHTS = np.geomspace(0.002, 0.4, 8)
-SPIN_HEIGHTS = HEIGHTS[[0, 2, 4]]
-N_SPIN = 8
-NU_MAX_A = 4.0
+# NOISE (imported): the relative (lognormal) error of one depth; the sigma column says the same, so noise = 1
+NU_MAX_A = DESIGNS["A"]
 LEVEL = 0.95
 COVER_TARGET = (0.92, 0.98)
-
-
-def design(nu_max):
-    """Columns (no delta) of design A of profile_calibration.py (copied)."""
-    rows = []
-    for d, rho in SPHERES:
-        rows += [(d, rho, h, 0.0) for h in HEIGHTS]
-        rows += [(d, rho, h, nu * np.sqrt(2 * G_ACC * h) / d)
-                 for h in SPIN_HEIGHTS for nu in np.linspace(nu_max / N_SPIN, nu_max, N_SPIN)]
-    d, rho, h, omega = (np.array(c) for c in zip(*rows))
-    return {"d": d, "rho": rho, "rho_g": np.full(d.size, 2500.0), "phi": np.full(d.size, 0.6), "h": h, "omega": omega}
 
 
 def sbc_design():

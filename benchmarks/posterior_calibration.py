@@ -80,7 +80,7 @@ import jaxpen.model
 import jaxpen.priors as jp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from profile_calibration import DESIGNS, NOISE, design  # noqa: E402  (study 2 runs on its design A)
+from profile_calibration import DESIGNS, NOISE, clean, design  # noqa: E402  (study 2 runs on its design A)
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT_JSON = ROOT / "benchmarks" / "results" / "posterior_calibration.json"
@@ -378,15 +378,6 @@ def print_coverage(which, s, sampler, n_drops):
               "its width there runs to the bound)")
     print_warnings(s["warnings"])
     print(f"fits converged: {s['fit_converged'][0]:.3f}")
-
-
-def clean(x):
-    """x with NaN as None (strict JSON)."""
-    if isinstance(x, dict):
-        return {k: clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [clean(v) for v in x]
-    return None if isinstance(x, float) and x != x else x
 
 
 class Tee(io.TextIOBase):

@@ -119,7 +119,8 @@ def run(keys, z0, z_fit, scale, target, *, law, G, decay, method, warmup, draws)
         adapt = bj.window_adaptation(bj.nuts, ld, is_mass_matrix_diagonal=False)
 
         def chain(key, z):
-            u = jnp.where(jnp.isfinite(ld((z - z_fit) / scale)), (z - z_fit) / scale, 0.0)
+            u = (z - z_fit) / scale
+            u = jnp.where(jnp.isfinite(ld(u)), u, 0.0)
             k_warm, k_draw = jax.random.split(key)
             (state, params), _ = adapt.run(k_warm, u, num_steps=warmup)
             step = bj.nuts(ld, **params).step

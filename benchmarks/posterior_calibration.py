@@ -268,7 +268,7 @@ def sbc_figure(names, s, path):
 def print_sbc(names, s, prior_text, sampler, n_drops):
     print(f"\nStudy 1, SBC: {s['simulations']} simulations of one bed ({n_drops} drops, nu <= {SBC_NU_MAX:g}, "
           f"linear law, sigma = {SBC_REL:g} x depth); {sampler['chains']} chains x {sampler['draws']} draws after "
-          f"{sampler['warmup']} warm-up, thinned to L = {L_DRAWS}")
+          f"{sampler['warmup']} warm-up (target acceptance {sampler['target_accept']:g}), thinned to L = {L_DRAWS}")
     print("prior (truth and sampler): " + ", ".join(f"{n} ~ {prior_text[n]}" for n in names))
     print(f"rank histograms ({BINS} bins, {s['expected_per_bin']:g} expected per bin), chi^2 uniformity test "
           f"({BINS - 1} dof; target p > {P_TARGET}):")
@@ -303,17 +303,41 @@ def run_coverage(which, R, sampler, batch, seed):
     t0 = time.perf_counter()
     fits, n_warn = zip(*(fit_quietly({**cols, "delta": m, "sigma": NOISE * m}, "saturating") for m in meas))
     secs["fit"] = time.perf_counter() - t0
+    prof = {}
+    if which != "A":  # A's profile intervals come from profile_calibration.py's study of the same replicas
+        t1 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            iv = [f.conf_interval(level=LEVEL) for f in fits]
+        prof = {"prof_lo": np.array([[i[n].low for n in truth if n in i] for i in iv]),
+                "prof_hi": np.array([[i[n].high for n in truth if n in i] for i in iv]),
+                "prof_open_hi": np.array([[i[n].open_high for n in truth if n in i] for i in iv])}
+        secs["profile"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
     posts = sample_batched(list(fits), batch, sampler, seed * 10 + 2 + 10_000 * (which != "A"), f"coverage {which}")
-    secs["sample"] = time.perf_counter() - t0 - secs["fit"]
+    secs["sample"] = time.perf_counter() - t1
     names = list(truth)
     assert list(posts[0].names) == names, posts[0].names
     iv = np.array([[p.interval(n, LEVEL) for n in names] for p in posts])  # (R, P, 2)
-    rec = {"low": iv[..., 0], "high": iv[..., 1], "median": np.array([[p.median(n) for n in names] for p in posts]),
+    hpd = np.array([[p.interval(n, LEVEL, kind="hpd") for n in names] for p in posts])
+    rec = {"low": iv[..., 0], "high": iv[..., 1], "hpd_low": hpd[..., 0], "hpd_high": hpd[..., 1],
+           "median": np.array([[p.median(n) for n in names] for p in posts]),
            "chi_max_above_0.95": np.array([float(np.mean(p.samples["chi_max"] > 0.95)) for p in posts]),
            "fit_value": np.array([[f.params[n].value for n in names[:-1]] for f in fits]),
            "fit_converged": np.array([f.converged for f in fits]), "fit_warnings": np.array(n_warn),
-           **warning_record(posts)}
+           **prof, **warning_record(posts)}
     return names, rec, secs, len(cols["d"])
+
+
+def own_profile(which, names, rec):
+    """The profile intervals' coverage and median width per fitted parameter, from the study's own replicas."""
+    out = {}
+    for j, n in enumerate(names[:rec["prof_lo"].shape[1]]):
+        lo, hi, t = rec["prof_lo"][:, j], rec["prof_hi"][:, j], TRUTHS[which][n]
+        out[n] = {"coverage": rate((lo <= t) & (t <= hi)), "median_width": float(np.median(hi - lo)),
+                  "miss_low": rate(t < lo), "miss_high": rate(t > hi),
+                  "open_high": float(np.mean(rec["prof_open_hi"][:, j]))}
+    return out
 
 
 def profile_reference(names):
@@ -332,6 +356,7 @@ def profile_reference(names):
 def coverage_summary(which, names, rec, chains, draws):
     truth = np.array([TRUTHS[which][n] for n in names])
     cover = (rec["low"] <= truth) & (truth <= rec["high"])
+    cover_hpd = (rec["hpd_low"] <= truth) & (truth <= rec["hpd_high"])
     warned = rec["warned"]
     chi = names.index("chi_max")
     out = {"replicas": int(cover.shape[0]), "level": LEVEL, "fit_converged": rate(rec["fit_converged"]),
@@ -345,8 +370,12 @@ def coverage_summary(which, names, rec, chains, draws):
                             "miss_low": rate(truth[j] < rec["low"][:, j]),
                             "miss_high": rate(truth[j] > rec["high"][:, j]),
                             "median_width": float(np.median(rec["high"][:, j] - rec["low"][:, j])),
+                            "hpd_coverage": rate(cover_hpd[:, j]),
+                            "hpd_miss_low": rate(truth[j] < rec["hpd_low"][:, j]),
+                            "hpd_miss_high": rate(truth[j] > rec["hpd_high"][:, j]),
+                            "hpd_median_width": float(np.median(rec["hpd_high"][:, j] - rec["hpd_low"][:, j])),
                             "median_of_medians": float(np.median(rec["median"][:, j]))}
-    out["profile"] = profile_reference(names) if which == "A" else None
+    out["profile"] = profile_reference(names) if which == "A" else own_profile(which, names, rec)
     return out
 
 
@@ -356,19 +385,23 @@ def print_coverage(which, s, sampler, n_drops):
     print(f"\nStudy 2, coverage at truth {which} (C = {t['C']:g}, chi_max = {t['chi_max']:g}): {s['replicas']} "
           f"replicas of design A's drops ({n_drops} drops, nu <= {NU_MAX_A:g}, saturating law, {NOISE:g} noise with "
           f"sigma column), default priors; {sampler['chains']} chains x {sampler['draws']} draws after "
-          f"{sampler['warmup']} warm-up")
-    print(f"{LEVEL:.0%} equal-tailed credible intervals: coverage +- binomial s.e. (target "
-          f"{COVER_TARGET[0]}-{COVER_TARGET[1]})" + ("; profile: benchmarks/results/profile_calibration.json, design A"
-                                                     if s["profile"] else ""))
+          f"{sampler['warmup']} warm-up (target acceptance {sampler['target_accept']:g})")
+    source = ("benchmarks/results/profile_calibration.json, design A" if which == "A" else
+              "conf_interval of the same replicas' fits")
+    print(f"{LEVEL:.0%} credible intervals, equal-tailed and highest-density (HPD): coverage +- binomial s.e. "
+          f"(target {COVER_TARGET[0]}-{COVER_TARGET[1]}); profile-likelihood intervals: {source}")
     prof = s["profile"] or {}
     print(f"{'parameter':<10} {'truth':>6} {'coverage':>12} {'cov|no warn':>12} {'miss lo':>7} {'miss hi':>7} "
-          f"{'width':>8} {'profile cov':>12} {'prof width':>10}")
+          f"{'width':>8} {'HPD cov':>12} {'HPD lo':>6} {'HPD hi':>6} {'HPD width':>9} {'profile cov':>12} "
+          f"{'prof width':>10}")
     for n, p in s["params"].items():
         q = prof.get(n)
         pc = fmt(q["coverage"]) if q else "-"
         pw = f"{q['median_width']:.4g}" if q else "-"
         print(f"{n:<10} {p['truth']:>6g} {fmt(p['coverage']):>12} {fmt(p['coverage_no_warning']):>12} "
-              f"{p['miss_low'][0]:>7.3f} {p['miss_high'][0]:>7.3f} {p['median_width']:>8.4g} {pc:>12} {pw:>10}")
+              f"{p['miss_low'][0]:>7.3f} {p['miss_high'][0]:>7.3f} {p['median_width']:>8.4g} "
+              f"{fmt(p['hpd_coverage']):>12} {p['hpd_miss_low'][0]:>6.3f} {p['hpd_miss_high'][0]:>6.3f} "
+              f"{p['hpd_median_width']:>9.4g} {pc:>12} {pw:>10}")
     lq = s["chi_max_low_quantiles"]
     print(f"chi_max: upper end > 0.99 in {s['chi_max_high_above_0.99'][0]:.3f} of the replicas; mean posterior mass "
           f"above 0.95 {s['chi_max_posterior_above_0.95_mean']:.3f}; lower end 10/50/90 % quantiles "
@@ -409,6 +442,8 @@ def main():
     ap.add_argument("--chains", type=int, default=4)
     ap.add_argument("--draws", type=int, default=250, help="draws per chain after warm-up")
     ap.add_argument("--warmup", type=int, default=400)
+    ap.add_argument("--target-accept", type=float, default=0.95,
+                    help="the warm-up's target acceptance rate (default 0.95, FitResult.sample's)")
     ap.add_argument("--quick", action="store_true", help="one batch of each study as a smoke check; nothing written")
     a = ap.parse_args()
     if a.chains * a.draws < 2 * L_DRAWS:
@@ -431,7 +466,7 @@ def main():
 
 
 def sampler_of(a):
-    return {"chains": a.chains, "draws": a.draws, "warmup": a.warmup}
+    return {"chains": a.chains, "draws": a.draws, "warmup": a.warmup, "target_accept": a.target_accept}
 
 
 def run_sbc_study(a, _):
@@ -468,7 +503,8 @@ def run_coverage_study(a, which):
     s2 = coverage_summary(which, names, rec, a.chains, a.draws)
     secs["total"] = time.perf_counter() - t0
     print_coverage(which, s2, sampler, n_drops)
-    print(f"seconds: fit {secs['fit']:.0f}, sample {secs['sample']:.0f}, study 2 total {secs['total']:.0f}", flush=True)
+    print(f"seconds: fit {secs['fit']:.0f}, profile {secs.get('profile', 0):.0f}, sample {secs['sample']:.0f}, "
+          f"study 2 total {secs['total']:.0f}", flush=True)
     return f"coverage_{which}", {"sampler": sampler, "batch": a.coverage_batch,
                                  "design": {"drops": "A", "n_drops": n_drops, "nu_max": NU_MAX_A, "noise": NOISE},
                                  "truth": TRUTHS[which], "names": names, "summary": s2, "seconds": secs,

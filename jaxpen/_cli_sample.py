@@ -53,7 +53,7 @@ def sample_main(a, dataset, joint_fit):
     from ._sample import blackjax
 
     priors = parse_priors(a.prior)
-    _check_counts(a.draws, a.chains, a.warmup)
+    _check_counts(a.draws, a.chains, a.warmup, a.target_accept)
     try:
         blackjax()
     except ImportError as e:
@@ -67,7 +67,7 @@ def sample_main(a, dataset, joint_fit):
     out.mkdir(parents=True, exist_ok=True)
     fit.to_json(out / "fit.json")
     print(f"sampling: {a.chains} chains x {a.draws} draws after {a.warmup} warm-up steps ...", flush=True)
-    post = fit.sample(a.draws, a.chains, priors=priors, seed=a.seed, warmup=a.warmup)
+    post = fit.sample(a.draws, a.chains, priors=priors, seed=a.seed, warmup=a.warmup, target_accept=a.target_accept)
     text = post.summary()
     write_text(out / "posterior.txt", text + "\n")
     post.to_json(out / "posterior.json")
@@ -94,6 +94,9 @@ def add_sample_parser(sub):
     sa.add_argument("--draws", type=int, default=1000, help="draws kept per chain (default 1000)")
     sa.add_argument("--chains", type=int, default=4, help="chains, run side by side (default 4)")
     sa.add_argument("--warmup", type=int, default=1000, help="warm-up (adaptation) steps per chain (default 1000)")
+    sa.add_argument("--target-accept", type=float, default=0.95,
+                    help="the mean acceptance rate the warm-up tunes the step size to, in (0, 1) (default 0.95); "
+                         "higher: smaller steps, fewer divergent transitions")
     sa.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sa.add_argument("--prior", action="append", metavar="NAME=KIND:A,B[:internal]",
                     help="prior of a sampled parameter (Kv[GROUP], Kz0[GROUP], C, chi_max, tau or noise), "

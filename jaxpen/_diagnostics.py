@@ -1,8 +1,9 @@
 """Convergence diagnostics of Markov chains (Vehtari, Gelman, Simpson, Carpenter
 and Burkner 2021, "Rank-normalization, folding, and localization"): the
 rank-normalised split R-hat and the bulk effective sample size, in numpy, for
-draws of shape (chains, draws)."""
+draws of shape (chains, draws); and the highest-density interval of draws."""
 
+import math
 from statistics import NormalDist
 
 import numpy as np
@@ -69,3 +70,12 @@ def ess(x):
     if x.shape[1] < 4 or np.ptp(x) == 0:
         return np.nan
     return _ess(_rank_normal(_split(x)))
+
+
+def hpd_interval(x, level):
+    """(low, high): the shortest interval holding a fraction `level` of the draws x
+    (any shape): the highest posterior density interval of a unimodal posterior."""
+    x = np.sort(np.ravel(x))
+    m = min(x.size, math.ceil(level * x.size))
+    i = int(np.argmin(x[m - 1:] - x[:x.size - m + 1]))
+    return float(x[i]), float(x[i + m - 1])

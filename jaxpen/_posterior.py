@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _cache, _sample
-from ._diagnostics import ess, rhat
+from ._diagnostics import ess, hpd_interval, rhat
 from ._io import atomic_open, check_header, json_safe, read_document, read_json
 from ._objective import _model
 from ._predict import extrapolated, inputs
@@ -33,10 +33,15 @@ RHAT_MAX = 1.01  # R-hat at or above this, or ESS below ESS_MIN: a warning (Veht
 ESS_MIN = 400
 
 
-def _check_counts(draws, chains, warmup):
+TARGET_ACCEPT = 0.95  # the default: on the curved ridges of the bounded spin laws 0.8 (Stan's) leaves divergences
+
+
+def _check_counts(draws, chains, warmup, target_accept=TARGET_ACCEPT):
     for name, v, least in (("draws", draws, 4), ("chains", chains, 1), ("warmup", warmup, 50)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < least:
             raise ValueError(f"sample: {name} must be an integer >= {least}, got {v!r}")
+    if isinstance(target_accept, bool) or not isinstance(target_accept, (float, int)) or not 0 < target_accept < 1:
+        raise ValueError(f"sample: target_accept must be a number in (0, 1), got {target_accept!r}")
 
 
 def _target(fit, pri):
@@ -94,12 +99,12 @@ def _natural(fit, z):
     return np.concatenate([_all_natural(fit, z)[..., fit.layout.free], np.exp(z[..., -1:])], axis=-1)
 
 
-def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000):
+def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000, target_accept=TARGET_ACCEPT):
     """The posteriors of joint fits of one design (the same parameters, fixed
     values, objective and number of drops: replicas of a simulation study), run
     as one compiled, vmapped batch of len(fits) x chains chains. Returns a list of
     `Posterior` (see `FitResult.sample` for the arguments; seed seeds the batch)."""
-    _check_counts(draws, chains, warmup)
+    _check_counts(draws, chains, warmup, target_accept)
     fits = list(fits)
     if not fits:
         raise ValueError("sample_fits: no fits given")
@@ -124,7 +129,7 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000)
     keys = jax.random.split(jax.random.PRNGKey(seed), len(fits) * chains).reshape(len(fits), chains, -1)
     t0 = time.perf_counter()
     static = dict(law=first.problem.law, G=L.G, decay=L.decay, method="ode" if L.decay else "exact",
-                  warmup=warmup, draws=draws)
+                  warmup=warmup, draws=draws, target_accept=float(target_accept))
     args = (keys, *(jnp.asarray(np.array(a)) for a in (z0, z_fit, scale)), _sample.stack(targets))
     # through the export cache (the command line's): a warm process does not trace it. Its
     # compiled program is not kept: jaxlib 0.10.2 crashes running the deserialised one
@@ -134,7 +139,8 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000)
     for i, f in enumerate(fits):
         pos, steps, divergent, accept, step_size = (o[i] for o in out)
         info = {"steps": steps, "divergent": divergent, "acceptance": accept, "step_size": step_size,
-                "warmup": int(warmup), "seed": int(seed), "seconds": seconds / len(fits)}
+                "warmup": int(warmup), "target_accept": float(target_accept), "seed": int(seed),
+                "seconds": seconds / len(fits)}
         posteriors.append(Posterior(f, tuple(pri), pos, pri, info))
     return posteriors
 
@@ -181,7 +187,8 @@ class Posterior:
     depths). internal: (chains, draws, K) draws on the internal scale (theta,
     then log noise). priors: {name: `jaxpen.priors.Prior`}. info: the sampler's
     record: per draw (chains, draws) "steps" (leapfrog steps), "divergent",
-    "acceptance"; per chain "step_size"; "warmup", "seed", "seconds".
+    "acceptance"; per chain "step_size"; "warmup", "target_accept", "seed",
+    "seconds".
 
     samples[name]: (chains, draws) natural values; rhat[name], ess[name]: the
     rank-normalised split R-hat and the bulk effective sample size; `warnings`:
@@ -230,7 +237,8 @@ class Posterior:
         if div:
             notes.append(f"{div} divergent transitions of {self.chains * self.draws}: the sampler could not "
                          "follow the posterior everywhere (a funnel or an edge), so the draws may be biased; "
-                         "a longer warm-up (warmup=) or priors away from the edge may help")
+                         "a higher target_accept (smaller steps), a longer warm-up (warmup=) or priors away "
+                         "from the edge may help")
         return tuple(notes)
 
     def _flat(self, name):
@@ -238,11 +246,24 @@ class Posterior:
             raise ValueError(f"unknown parameter {name!r}; the sampled parameters are {list(self.names)}")
         return self.samples[name].ravel()
 
-    def interval(self, name, level=0.95):
-        """(low, high): the equal-tailed credible interval of `name` at `level`."""
+    def interval(self, name, level=0.95, *, kind="equal-tailed"):
+        """(low, high): the credible interval of `name` holding a fraction `level` of
+        the draws. kind: "equal-tailed" (a fraction (1 - level) / 2 of the draws
+        below and above it) or "hpd" (the highest posterior density interval: the
+        shortest one, estimated from the draws). Where the posterior piles against a
+        bound of the parameter's range (chi_max near 1 on data that bound it from
+        below only) the equal-tailed interval still cuts its upper tail off, and so
+        starts higher; the HPD interval runs to the bound, and its other end is
+        then a one-sided limit."""
         if not 0 < level < 1:
             raise ValueError(f"level must lie in (0, 1), got {level!r}")
-        lo, hi = np.quantile(self._flat(name), [(1 - level) / 2, (1 + level) / 2])
+        x = self._flat(name)
+        if kind == "equal-tailed":
+            lo, hi = np.quantile(x, [(1 - level) / 2, (1 + level) / 2])
+        elif kind == "hpd":
+            lo, hi = hpd_interval(x, level)
+        else:
+            raise ValueError(f"kind must be 'equal-tailed' or 'hpd', got {kind!r}")
         return float(lo), float(hi)
 
     def median(self, name):

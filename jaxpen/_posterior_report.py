@@ -18,7 +18,8 @@ def summary(post, level=0.95):
            f"  spin law: {fit.spin_law}" + (" with spin decay" if fit.decay else "")
            + f"; objective: {fit.objective}; the fit's likelihood with a free noise scale",
            f"  NUTS (blackjax): {post.chains} chains x {post.draws} draws after {info['warmup']} warm-up steps "
-           "(window adaptation, dense mass matrix), started from the fit",
+           f"(window adaptation to a mean acceptance of {info.get('target_accept', 0.8):g}, dense mass matrix), "
+           "started from the fit",
            "",
            f"  {'parameter':<{w}}{'median':>11}{'mean':>11}{'sd':>11}{pct:>26}{'R-hat':>8}{'ESS':>7}"
            f"{'fit +- stderr':>24}"]
@@ -33,7 +34,8 @@ def summary(post, level=0.95):
         out.append(f"  {name:<{w}}{num(np.median(v)):>11}{num(v.mean()):>11}{num(v.std()):>11}"
                    f"{'[' + num(lo) + ', ' + num(hi) + ']':>26}{num(post.rhat[name], '{:.3f}'):>8}"
                    f"{num(post.ess[name], '{:.0f}'):>7}{fitted:>24}")
-    out += [f"  {noise}", "", "Priors (on the natural scale unless internal):"]
+    out += [f"  {noise}"] + _at_bounds(post, level)
+    out += ["", "Priors (on the natural scale unless internal):"]
     out += [f"  {n:<{w}}~ {p}" for n, p in post.priors.items()]
     steps = np.asarray(info["steps"])
     sizes = np.asarray(info["step_size"])
@@ -44,3 +46,21 @@ def summary(post, level=0.95):
     out += ["", "Warnings:"] + ([f"  - {x}" for x in post.warnings] or ["  none"])
     out += ["", "The fit's warnings:"] + ([f"  - {x}" for x in fit.warnings] or ["  none"])
     return "\n".join(out)
+
+
+def _at_bounds(post, level):
+    """A line per parameter whose draws pile against a finite bound of its range:
+    its HPD interval, which runs to the bound where the equal-tailed one stops
+    short of it."""
+    out = []
+    for name, (lo, hi) in post.fit.layout.ranges().items():
+        if name not in post.names:
+            continue
+        a, b = post.interval(name, level, kind="hpd")
+        near = 0.01 * (hi - lo)  # within 1 % of the range: the HPD interval reaches the bound
+        for bound, end, sign, other in ((hi, b, ">", a), (lo, a, "<", b)):
+            if np.isfinite(bound) and np.isfinite(near) and abs(end - bound) < near:
+                out.append(f"  {name}: the draws pile against its bound {bound:g}; the {100 * level:.3g}% "
+                           f"highest-density interval is [{num(a)}, {num(b)}]: {name} {sign} {num(other)} "
+                           f"(one-sided, {100 * level:.3g}%)")
+    return out

@@ -209,7 +209,7 @@ class FitResult:
         self._joint_only("the bootstrap")
         return bootstrap(self.problem, self, int(B), scheme=scheme, seed=seed)
 
-    def sample(self, draws=1000, chains=4, *, priors=None, seed=0, warmup=1000):
+    def sample(self, draws=1000, chains=4, *, priors=None, seed=0, warmup=1000, target_accept=0.95):
         """The posterior of this fit's parameters by NUTS (blackjax; the `bayes`
         extra), on the fit's own likelihood: its objective and weights, with the
         noise scale ("noise") a free parameter, as the fit's covariance scales by
@@ -217,7 +217,11 @@ class FitResult:
 
         draws, chains: draws kept per chain after `warmup` steps of Stan's window
         adaptation (a dense mass matrix); the chains are vmapped and start from the
-        fit, over-dispersed by twice its standard errors. priors: {name:
+        fit, over-dispersed by twice its standard errors. target_accept: the mean
+        acceptance rate the warm-up tunes the step size to, in (0, 1); the default
+        0.95 rather than Stan's 0.8, whose larger steps diverge on the curved
+        ridge of a bounded spin law (C against chi_max) and so under-sample its
+        tail. priors: {name:
         `jaxpen.priors` distribution} replacing the defaults
         (`jaxpen.priors.default_priors`) for the named parameters, on the natural
         scale or (internal=True) the fit's internal one; a fixed parameter stays
@@ -229,7 +233,8 @@ class FitResult:
         from ._posterior import sample_fits
 
         self._joint_only("sample")
-        post = sample_fits([self], draws=draws, chains=chains, priors=priors, seed=seed, warmup=warmup)[0]
+        post = sample_fits([self], draws=draws, chains=chains, priors=priors, seed=seed, warmup=warmup,
+                           target_accept=target_accept)[0]
         for note in post.warnings:
             warnings.warn(note, UserWarning, stacklevel=2)
         return post

@@ -101,14 +101,15 @@ def log_density(z, target, law, G, decay, method):
     return jnp.where(jnp.isfinite(lp) & bounded, lp, -jnp.inf)
 
 
-@partial(jax.jit, static_argnames=("law", "G", "decay", "method", "warmup", "draws"))
-def run(keys, z0, z_fit, scale, target, *, law, G, decay, method, warmup, draws):
-    """NUTS with Stan's window adaptation (a dense mass matrix) for B fits of C
-    chains each: keys (B, C, key), z0 (B, C, K) starts, z_fit (B, K) the fits
-    (a chain whose start has no density starts there), scale (B, K) the fits'
-    standard errors on the internal scale, target: a `Target` with leading axis
-    B. Returns (positions (B, C, draws, K), integration steps (B, C, draws),
-    divergent (B, C, draws), acceptance rate (B, C, draws), step size (B, C))."""
+@partial(jax.jit, static_argnames=("law", "G", "decay", "method", "warmup", "draws", "target_accept"))
+def run(keys, z0, z_fit, scale, target, *, law, G, decay, method, warmup, draws, target_accept):
+    """NUTS with Stan's window adaptation (a dense mass matrix; the step size tuned
+    to a mean acceptance rate `target_accept`) for B fits of C chains each: keys
+    (B, C, key), z0 (B, C, K) starts, z_fit (B, K) the fits (a chain whose start
+    has no density starts there), scale (B, K) the fits' standard errors on the
+    internal scale, target: a `Target` with leading axis B. Returns (positions
+    (B, C, draws, K), integration steps (B, C, draws), divergent (B, C, draws),
+    acceptance rate (B, C, draws), step size (B, C))."""
     bj = blackjax()
 
     def one_fit(keys, z0, z_fit, scale, target):
@@ -116,7 +117,7 @@ def run(keys, z0, z_fit, scale, target, *, law, G, decay, method, warmup, draws)
         # the identity mass matrix, then meets the fit's scales (log Kz0 may be known
         # to 0.5 %, a logit to 1), not trees of ~1000 steps
         ld = lambda u: log_density(z_fit + scale * u, target, law, G, decay, method)
-        adapt = bj.window_adaptation(bj.nuts, ld, is_mass_matrix_diagonal=False)
+        adapt = bj.window_adaptation(bj.nuts, ld, is_mass_matrix_diagonal=False, target_acceptance_rate=target_accept)
 
         def chain(key, z):
             u = (z - z_fit) / scale

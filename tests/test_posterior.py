@@ -9,6 +9,7 @@ and the errors of bad input."""
 import json
 import math
 import sys
+from statistics import NormalDist
 
 import jax
 import numpy as np
@@ -19,6 +20,7 @@ from scipy.special import gammaln
 
 import jaxpen
 from jaxpen import priors
+from jaxpen._diagnostics import hpd_interval
 from jaxpen._priors import as_arrays, log_density
 
 # ---- diagnostics -------------------------------------------------------------------
@@ -40,6 +42,16 @@ def test_ess_of_an_ar1_chain_is_its_known_value(phi):
     want = x.size * (1 - phi) / (1 + phi)
     assert jaxpen.model.ess(x) == pytest.approx(want, rel=0.12)
     assert jaxpen.model.rhat(x) < 1.01
+
+
+def test_the_hpd_interval_of_a_monotone_density_starts_at_its_bound():
+    # Exp(1): the 95 % HPD interval is [0, -log 0.05]; the equal-tailed one [-log 0.975, -log 0.025]
+    x = np.random.default_rng(3).exponential(size=(4, 50_000))
+    lo, hi = hpd_interval(x, 0.95)
+    assert lo == pytest.approx(0.0, abs=1e-3) and hi == pytest.approx(-math.log(0.05), rel=0.02)
+    # a symmetric density: the HPD and equal-tailed intervals agree
+    z = np.random.default_rng(4).standard_normal(200_000)
+    assert np.allclose(hpd_interval(z, 0.9), NormalDist().inv_cdf(0.95) * np.array([-1, 1]), atol=0.02)
 
 
 def test_rhat_sees_chains_that_disagree():
@@ -162,7 +174,12 @@ def quadrature(fit):
     sd = math.sqrt(np.sum(w * (grid - mean) ** 2))
     # E[noise | C] = sqrt(RSS / 2) Gamma((n - 1) / 2) / Gamma(n / 2)
     noise = np.sum(w * np.sqrt(rss / 2) * np.exp(gammaln((n - 1) / 2) - gammaln(n / 2)))
-    return mean, sd, noise
+    cdf = np.cumsum(w)
+    equal = tuple(np.interp([0.025, 0.975], cdf, grid))
+    # the highest-density region: the grid points of largest density holding 95 % (one interval: unimodal)
+    order = np.argsort(w)[::-1]
+    top = order[:np.searchsorted(np.cumsum(w[order]), 0.95) + 1]
+    return mean, sd, noise, equal, (grid[top].min(), grid[top].max())
 
 
 @pytest.fixture(scope="module")
@@ -177,11 +194,14 @@ def one_parameter():
 
 def test_a_one_parameter_posterior_is_the_quadratures(one_parameter):
     for fit, post in zip(*one_parameter):
-        mean, sd, noise = quadrature(fit)
+        mean, sd, noise, equal, hpd = quadrature(fit)
         C = post.samples["C"].ravel()
         mc = sd / math.sqrt(post.ess["C"])  # the Monte Carlo error of the mean
         assert abs(C.mean() - mean) < 5 * mc, (C.mean(), mean, mc)
         assert C.std() == pytest.approx(sd, rel=0.08)
+        # an interval end's Monte Carlo error is ~0.1 sd at this ESS
+        assert np.allclose(post.interval("C", 0.95), equal, atol=0.3 * sd), (post.interval("C", 0.95), equal)
+        assert np.allclose(post.interval("C", 0.95, kind="hpd"), hpd, atol=0.3 * sd), hpd
         assert post.samples["noise"].mean() == pytest.approx(noise, rel=0.03)
         assert not post.warnings and post.rhat["C"] < 1.01
 

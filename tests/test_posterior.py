@@ -6,6 +6,7 @@ depths from the ODE solver rather than the sampler's closed form). Then the
 `Posterior`'s views: agreement with the fit, predictions, figures, posterior.json
 and the errors of bad input."""
 
+import dataclasses
 import json
 import math
 import sys
@@ -224,6 +225,24 @@ def test_the_posterior_converges_and_agrees_with_the_fit(noisy_posterior, noisy_
     assert post.warnings == () and int(np.sum(post.info["divergent"])) == 0
     text = str(post)
     assert "R-hat" in text and "Kz0[B]" in text and "uniform(0, " in text and "Warnings:\n  none" in text
+    assert "pile against" not in text and "mean acceptance of 0.95" in text
+
+
+def test_draws_piled_against_a_bound_get_their_hpd_interval(noisy_posterior):
+    # C / C_max ~ Beta(5, 1) in (0, 1), C_max = 1 / nu_max: a density rising to the bound, so the 95 % HPD
+    # interval is [0.05^(1/5), 1] C_max; C's internal coordinate is the logit of C / C_max
+    post = noisy_posterior
+    x = np.random.default_rng(0).beta(5.0, 1.0, post.internal.shape[:2])
+    internal = post.internal.copy()
+    internal[..., post.names.index("C")] = np.log(x) - np.log1p(-x)
+    piled = dataclasses.replace(post, internal=internal)
+    lo, hi = post.fit.layout.ranges()["C"]
+    lo_hpd, hi_hpd = piled.interval("C", 0.95, kind="hpd")
+    assert lo_hpd == pytest.approx(hi * 0.05 ** 0.2, rel=0.02) and hi_hpd == pytest.approx(hi, rel=0.01)
+    assert piled.interval("C", 0.95)[1] < hi_hpd  # the equal-tailed interval stops short of the bound
+    text = str(piled)
+    assert f"C: the draws pile against its bound {hi:g}" in text and f"C > {lo_hpd:.5g}" in text
+    assert text.count("pile against") == 1
 
 
 def test_posterior_predictions(noisy_posterior, noisy_fit):
@@ -280,6 +299,8 @@ def test_posterior_figures(noisy_posterior, tmp_path):
     ({"draws": 2}, "draws must be an integer >= 4"),
     ({"chains": 0}, "chains must be an integer >= 1"),
     ({"warmup": 10.5}, "warmup must be an integer >= 50"),
+    ({"target_accept": 1.0}, r"target_accept must be a number in \(0, 1\)"),
+    ({"target_accept": "0.9"}, "target_accept must be a number"),
 ])
 def test_bad_sampler_arguments_are_refused(noisy_fit, kw, message):
     with pytest.raises(ValueError, match=message):

@@ -140,7 +140,7 @@ def figure(fits, *, titles=False):
     `Comparison.figure`."""
     import matplotlib
 
-    from ._style import STYLE, color, new_figure, note, outside_legend
+    from ._style import STYLE, color, new_figure, notes, outside_legend
 
     problem0 = next(iter(fits.values())).problem
     ds = problem0.ds
@@ -186,13 +186,15 @@ def figure(fits, *, titles=False):
         if titles:
             fig.suptitle(r"Depth ratio $\delta/\delta_0$ against $\nu$ per spinning configuration: the data and "
                          "every model fitted to all of them", fontsize=9)
+        texts = []
         for ax, k in zip(axes.flat, shown):
             i0 = np.flatnonzero((keys == k) & problem0.has_ref)[0]
-            text = f"{ds.group[i0]}: $d$ = {1e3 * c['d'][i0]:.3g} mm, $h$ = {1e3 * c['h'][i0]:.3g} mm"
-            if titles:
+            texts.append((ax, f"{ds.group[i0]}: $d$ = {1e3 * c['d'][i0]:.3g} mm, $h$ = {1e3 * c['h'][i0]:.3g} mm"))
+        if titles:
+            for ax, text in texts:
                 ax.set_title(text, fontsize=8)
-            else:  # in a corner clear of the data
-                note(ax, text, size=7)
+        elif texts:  # in a corner of each panel clear of the data
+            notes(texts, size=7)
         handles = axes.flat[0].get_legend_handles_labels()[0]
         more = f"; {len(configs) - len(shown)} more configurations not drawn" if len(configs) > len(shown) else ""
         outside_legend(fig, handles, fontsize=7,

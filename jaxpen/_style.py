@@ -7,7 +7,7 @@ JAX's threads.
 
 A paper's figure has no title (its caption says what it shows), writes parameter
 names in math type (`math_name`), and hides no data under a legend or a note:
-`legend` and `note` measure what an axes draws (`Drawn`, after a layout pass) and
+`legend` and `notes` measure what an axes draws (`Drawn`, after a layout pass) and
 take the first free spot, raise the top of the y range a little to free one, or
 (`legend`) go below the axes, the figure growing to keep the axes' size.
 """
@@ -217,34 +217,42 @@ def _raise_top(ax, k):
     ax.set_ylim(*scale.inverted().transform(np.array([lo, lo + (hi - lo) / k])))
 
 
-def _clear_spot(ax, make, locs, headroom):
-    """The artist `make(loc)` at the first of `locs` where it covers nothing drawn;
-    else, where raising the top of the y limits by at most a fraction `headroom` of
-    the range frees an upper spot, the y limits so raised and the artist there; else
-    None (every artist tried removed)."""
-    r = renderer(ax.figure)
-    drawn = Drawn(ax, r)
-    best = (0.0, None)
-    for loc in locs:
-        art = make(loc)
-        box = art.get_window_extent(r)
-        art.remove()
-        if not drawn.covers(box):
-            return make(loc)
-        if loc.startswith("upper"):
-            best = max(best, (drawn.shrink_to_clear(box), loc), key=lambda t: t[0])
-    k, loc = best
-    if loc is None or k < 1.0 / (1.0 + headroom):
-        return None
-    ylim = ax.get_ylim()
-    _raise_top(ax, 0.97 * k)
-    r = renderer(ax.figure)  # the new tick labels may move the axes: check again
-    art = make(loc)
-    if not Drawn(ax, r).covers(art.get_window_extent(r)):
-        return art
-    art.remove()
-    ax.set_ylim(ylim)
-    return None
+def _clear_spots(jobs):
+    """For each (ax, make, locs, headroom) of `jobs` (axes of one figure): the artist
+    `make(loc)` at the first of `locs` where it covers nothing drawn; else, where
+    raising the top of the y limits by at most a fraction `headroom` of the range
+    frees an upper spot, the y limits so raised and the artist there; else None
+    (every artist tried removed). An artist inside its axes leaves the layout as it
+    is, so one layout pass serves every job, and one more checks the raised axes."""
+    r = renderer(jobs[0][0].figure)
+    out, raised = [], []
+    for ax, make, locs, headroom in jobs:
+        drawn = Drawn(ax, r)
+        best, art = (0.0, None), None
+        for loc in locs:
+            trial = make(loc)
+            box = trial.get_window_extent(r)
+            trial.remove()
+            if not drawn.covers(box):
+                art = make(loc)
+                break
+            if loc.startswith("upper"):
+                best = max(best, (drawn.shrink_to_clear(box), loc), key=lambda t: t[0])
+        k, loc = best
+        if art is None and loc is not None and k >= 1.0 / (1.0 + headroom):
+            raised.append((len(out), ax, make, loc, ax.get_ylim()))
+            _raise_top(ax, 0.97 * k)
+        out.append(art)
+    if raised:
+        r = renderer(jobs[0][0].figure)  # the new tick labels may move the axes: check again
+        for i, ax, make, loc, ylim in raised:
+            art = make(loc)
+            if Drawn(ax, r).covers(art.get_window_extent(r)):
+                art.remove()
+                ax.set_ylim(ylim)
+            else:
+                out[i] = art
+    return out
 
 
 def legend(ax, handles, *, locs=INSIDE, headroom=0.25, **kw):
@@ -254,7 +262,7 @@ def legend(ax, handles, *, locs=INSIDE, headroom=0.25, **kw):
     (`outside_legend`). Returns it. Call it when the axes are complete: their
     artists and limits final."""
     kw = {"framealpha": 0.9, **kw}
-    leg = _clear_spot(ax, lambda loc: ax.legend(handles=handles, loc=loc, **kw), locs, headroom)
+    (leg,) = _clear_spots([(ax, lambda loc: ax.legend(handles=handles, loc=loc, **kw), locs, headroom)])
     return leg if leg is not None else outside_legend(ax.figure, handles, **kw)
 
 
@@ -275,18 +283,22 @@ def outside_legend(fig, handles, **kw):
     return leg
 
 
-def note(ax, text, *, locs=("upper left", "upper right", "lower right", "lower left"), headroom=0.5, **prop):
-    """A short text in a corner of `ax` (an `AnchoredText`) where it covers nothing
-    drawn, the top of the y limits raised if need be (as for `legend`); in the
-    first corner where nothing frees one."""
+def notes(items, *, locs=("upper left", "upper right", "lower right", "lower left"), headroom=0.5, **prop):
+    """A short text (an `AnchoredText`) in a corner of each axes, for each (ax, text)
+    of `items` (axes of one figure): where it covers nothing drawn, the top of the y
+    limits raised if need be (as for `legend`); in the first corner where nothing
+    frees one. One layout pass places them all (two where a y range is raised)."""
     from matplotlib.offsetbox import AnchoredText
 
     prop = {"size": 7, **prop}
 
-    def make(loc):
-        return ax.add_artist(AnchoredText(text, loc=loc, prop=prop, frameon=False, pad=0.2, borderpad=0.3))
+    def maker(ax, text):
+        return lambda loc: ax.add_artist(AnchoredText(text, loc=loc, prop=prop, frameon=False, pad=0.2,
+                                                      borderpad=0.3))
 
-    return _clear_spot(ax, make, locs, headroom) or make(locs[0])
+    makes = [maker(ax, text) for ax, text in items]
+    placed = _clear_spots([(ax, make, locs, headroom) for (ax, _), make in zip(items, makes)])
+    return [art or make(locs[0]) for art, make in zip(placed, makes)]
 
 
 def panel_label(ax, label):

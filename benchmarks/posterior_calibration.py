@@ -50,10 +50,14 @@ compiles once).
 Run:  PYTHONPATH=. python benchmarks/posterior_calibration.py [--only sbc A B] [--sims 200] [--replicas 200]
       [--seed 0] [--quick]
 
-Cost (4 chains x 250 draws after 400 warm-up, 2 cores): the SBC about 4 min for
-200 simulations; coverage about 14 s a replica at A and 22 s at B (47 and 75 min
-for 200: their posteriors lie on a curved ridge of log C and logit chi_max, where
-the trees run deep and a vmapped batch waits for its deepest one).
+Cost (4 chains x 250 draws after 400 warm-up, 2 cores): the SBC about 5 min for
+200 simulations; coverage about 14 s a replica at A (target acceptance 0.8) and 24 s
+at B (0.95), 47 and 88 min for 200 with B's profile intervals (7 min): their
+posteriors lie on a curved ridge of log C and logit chi_max, where the trees run deep
+and a vmapped batch waits for its deepest one.
+At B the study also computes every replica's profile-likelihood intervals
+(`conf_interval`); at A it reads them from profile_calibration.json. Both studies
+report the HPD intervals' coverage beside the equal-tailed ones'.
 --quick runs one batch of each study as a smoke check (and a timing) and writes
 nothing; otherwise each study's summary and every simulation's ranks and
 intervals go under its key ("sbc", "coverage_A", "coverage_B") of

@@ -313,9 +313,9 @@ def run_coverage(which, R, sampler, batch, seed):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             iv = [f.conf_interval(level=LEVEL) for f in fits]
-        prof = {"prof_lo": np.array([[i[n].low for n in truth if n in i] for i in iv]),
-                "prof_hi": np.array([[i[n].high for n in truth if n in i] for i in iv]),
-                "prof_open_hi": np.array([[i[n].open_high for n in truth if n in i] for i in iv])}
+        fitted = [n for n in truth if n in iv[0]]  # every parameter but the noise
+        prof = {key: np.array([[getattr(i[n], attr) for n in fitted] for i in iv])
+                for key, attr in (("prof_lo", "low"), ("prof_hi", "high"), ("prof_open_hi", "open_high"))}
         secs["profile"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     posts = sample_batched(list(fits), batch, sampler, seed * 10 + 2 + 10_000 * (which != "A"), f"coverage {which}")
@@ -333,15 +333,17 @@ def run_coverage(which, R, sampler, batch, seed):
     return names, rec, secs, len(cols["d"])
 
 
+def interval_stats(lo, hi, t, prefix=""):
+    """Coverage of the truth t by the intervals (lo, hi) (R,), the misses on each side and the median width."""
+    return {f"{prefix}coverage": rate((lo <= t) & (t <= hi)), f"{prefix}miss_low": rate(t < lo),
+            f"{prefix}miss_high": rate(t > hi), f"{prefix}median_width": float(np.median(hi - lo))}
+
+
 def own_profile(which, names, rec):
     """The profile intervals' coverage and median width per fitted parameter, from the study's own replicas."""
-    out = {}
-    for j, n in enumerate(names[:rec["prof_lo"].shape[1]]):
-        lo, hi, t = rec["prof_lo"][:, j], rec["prof_hi"][:, j], TRUTHS[which][n]
-        out[n] = {"coverage": rate((lo <= t) & (t <= hi)), "median_width": float(np.median(hi - lo)),
-                  "miss_low": rate(t < lo), "miss_high": rate(t > hi),
-                  "open_high": float(np.mean(rec["prof_open_hi"][:, j]))}
-    return out
+    return {n: {**interval_stats(rec["prof_lo"][:, j], rec["prof_hi"][:, j], TRUTHS[which][n]),
+                "open_high": float(np.mean(rec["prof_open_hi"][:, j]))}
+            for j, n in enumerate(names[:rec["prof_lo"].shape[1]])}
 
 
 def profile_reference(names):
@@ -360,7 +362,6 @@ def profile_reference(names):
 def coverage_summary(which, names, rec, chains, draws):
     truth = np.array([TRUTHS[which][n] for n in names])
     cover = (rec["low"] <= truth) & (truth <= rec["high"])
-    cover_hpd = (rec["hpd_low"] <= truth) & (truth <= rec["hpd_high"])
     warned = rec["warned"]
     chi = names.index("chi_max")
     out = {"replicas": int(cover.shape[0]), "level": LEVEL, "fit_converged": rate(rec["fit_converged"]),
@@ -369,15 +370,9 @@ def coverage_summary(which, names, rec, chains, draws):
            "chi_max_posterior_above_0.95_mean": float(np.mean(rec["chi_max_above_0.95"])),
            "chi_max_low_quantiles": np.quantile(rec["low"][:, chi], [0.1, 0.5, 0.9]).tolist()}
     for j, n in enumerate(names):
-        out["params"][n] = {"truth": TRUTHS[which][n], "coverage": rate(cover[:, j]),
-                            "coverage_no_warning": rate(cover[~warned, j]),
-                            "miss_low": rate(truth[j] < rec["low"][:, j]),
-                            "miss_high": rate(truth[j] > rec["high"][:, j]),
-                            "median_width": float(np.median(rec["high"][:, j] - rec["low"][:, j])),
-                            "hpd_coverage": rate(cover_hpd[:, j]),
-                            "hpd_miss_low": rate(truth[j] < rec["hpd_low"][:, j]),
-                            "hpd_miss_high": rate(truth[j] > rec["hpd_high"][:, j]),
-                            "hpd_median_width": float(np.median(rec["hpd_high"][:, j] - rec["hpd_low"][:, j])),
+        out["params"][n] = {"truth": TRUTHS[which][n], "coverage_no_warning": rate(cover[~warned, j]),
+                            **interval_stats(rec["low"][:, j], rec["high"][:, j], truth[j]),
+                            **interval_stats(rec["hpd_low"][:, j], rec["hpd_high"][:, j], truth[j], "hpd_"),
                             "median_of_medians": float(np.median(rec["median"][:, j]))}
     out["profile"] = profile_reference(names) if which == "A" else own_profile(which, names, rec)
     return out

@@ -36,7 +36,7 @@ ESS_MIN = 400
 TARGET_ACCEPT = 0.95  # the default: on the curved ridges of the bounded spin laws 0.8 (Stan's) leaves divergences
 
 
-def _check_counts(draws, chains, warmup, target_accept=TARGET_ACCEPT):
+def _check_counts(draws, chains, warmup, target_accept):
     for name, v, least in (("draws", draws, 4), ("chains", chains, 1), ("warmup", warmup, 50)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < least:
             raise ValueError(f"sample: {name} must be an integer >= {least}, got {v!r}")

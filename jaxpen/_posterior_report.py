@@ -49,9 +49,9 @@ def summary(post, level=0.95):
 
 
 def _at_bounds(post, level):
-    """A line per parameter whose draws pile against a finite bound of its range:
-    its HPD interval, which runs to the bound where the equal-tailed one stops
-    short of it."""
+    """A line per parameter of a finite range whose draws pile against one of its
+    bounds (its HPD interval ends within 1 % of the range from it): the HPD
+    interval, which runs to the bound where the equal-tailed one stops short."""
     out = []
     for name, (lo, hi) in post.fit.layout.ranges().items():
         if name not in post.names:

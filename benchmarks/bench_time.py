@@ -249,6 +249,7 @@ def device_rows():
 
 def ode_rows(n=10_000, n_scipy=300):
     import bench_predict as bp
+    import jax
     import jax.numpy as jnp
     import numba
     import numba_dopri5
@@ -256,14 +257,16 @@ def ode_rows(n=10_000, n_scipy=300):
     import jaxpen
 
     x, s = bp.draw_drops(n, 0)
-    ref = np.asarray(jaxpen.model.exact_depth_tilde(jnp.asarray(2 * s["ht"]), bp.KV, jnp.asarray(s["Kz"])))
+    u0, kv, kz = 2 * s["ht"], np.full(n, bp.KV), s["Kz"]
+    ref = np.asarray(jaxpen.model.exact_depth_tilde(jnp.asarray(u0), bp.KV, jnp.asarray(kz)))
     depth, compile_s, t_jax = bp.time_jax(x, "ode")
     err_jax = bp.rel_err(depth / s["L"], ref)[1]
-    out = {"jaxpen": {"s": t_jax, "max_err": err_jax, "compile_s": compile_s}}
+    steps = jax.jit(jax.vmap(lambda u, k: jaxpen.model.ode_steps_tilde(u, bp.KV, k)[0]))(u0, kz)
+    out = {"jaxpen": {"s": t_jax, "max_err": err_jax, "compile_s": compile_s, "steps": float(np.mean(steps))}}
     numba_dopri5.warmup()
-    u0, kv, kz = 2 * s["ht"], np.full(n, bp.KV), s["Kz"]
-    for tol in (1e-8, 1e-9, 1e-10, 1e-11, 1e-12):  # loosest at least as accurate as jaxpen
-        err = bp.rel_err(numba_dopri5.depth_tilde(u0, kv, kz, tol, tol), ref)[1]
+    for tol in (1e-8, 1e-9, 1e-10, 1e-11, 1e-12, 1e-13, 1e-14):  # loosest at least as accurate as jaxpen
+        d, n_steps = numba_dopri5.depth_tilde(u0, kv, kz, tol, tol, steps=True)
+        err = bp.rel_err(d, ref)[1]
         if err <= err_jax:
             break
     for threads in (1, 2):
@@ -273,7 +276,8 @@ def ode_rows(n=10_000, n_scipy=300):
             t = time.perf_counter()
             numba_dopri5.depth_tilde(u0, kv, kz, tol, tol)
             ts.append(time.perf_counter() - t)
-        out[f"numba {threads} thread(s)"] = {"s": min(ts), "max_err": err, "tol": tol}
+        out[f"numba {threads} thread(s)"] = {"s": min(ts), "max_err": err, "tol": tol,
+                                             "steps": float(np.mean(n_steps)), "matched": bool(err <= err_jax)}
     sub = np.random.default_rng(1).choice(n, n_scipy, replace=False)
     err_sub = bp.rel_err(depth[sub] / s["L"][sub], ref[sub])[1]
     for meth, rtol, atol in bp.SCIPY_LADDER:
@@ -283,7 +287,7 @@ def ode_rows(n=10_000, n_scipy=300):
         e = bp.rel_err(dz, ref[sub])[1]
         if e <= err_sub:
             break
-    out["scipy"] = {"s": el / n_scipy * n, "max_err": e, "rtol": rtol, "subset": n_scipy}
+    out["scipy"] = {"s": el / n_scipy * n, "max_err": e, "rtol": rtol, "subset": n_scipy, "matched": bool(e <= err_sub)}
     return out
 
 
@@ -338,14 +342,18 @@ def summary(res):
     if "ode" in res:
         ode = res["ode"]
         t_j, t_n2 = ode["jaxpen"]["s"], ode["numba 2 thread(s)"]["s"]
+        j, nb = ode["jaxpen"], ode["numba 2 thread(s)"]
+        same = "same accuracy" if nb["matched"] else "NOT matched: its tightest tolerance"
         rows += [
-            ("batched ODE 10k: jaxpen", f"{t_j / 1e4 * 1e6:.1f} us/drop (err {ode['jaxpen']['max_err']:.1e})", "",
-             None),
-            ("  numba 2 threads, same accuracy",
-             f"{t_n2 / 1e4 * 1e6:.1f} us/drop (tol {ode['numba 2 thread(s)']['tol']:.0e})", "", None),
-            ("  numba 2 threads / jaxpen", f"{t_n2 / t_j:.2f}x", ">= 2x", t_n2 / t_j >= 2),
+            ("batched ODE 10k: jaxpen", f"{t_j / 1e4 * 1e6:.1f} us/drop (err {j['max_err']:.1e}), "
+             f"{j['steps']:.1f} steps/drop, {t_j / 1e4 / j['steps'] * 1e9:.0f} ns/step", "", None),
+            (f"  numba 2 threads, {same}",
+             f"{t_n2 / 1e4 * 1e6:.1f} us/drop (tol {nb['tol']:.0e}, err {nb['max_err']:.1e}), "
+             f"{nb['steps']:.1f} steps/drop, {t_n2 / 1e4 / nb['steps'] * 1e9:.0f} ns/step", "", None),
+            ("  numba 2 threads / jaxpen", f"{t_n2 / t_j:.2f}x", ">= 2x", nb["matched"] and t_n2 / t_j >= 2),
             ("  numba 1 thread", f"{ode['numba 1 thread(s)']['s'] / 1e4 * 1e6:.1f} us/drop", "", None),
-            ("  scipy loop / jaxpen", f"{ode['scipy']['s'] / t_j:.0f}x", ">= 200x", ode["scipy"]["s"] / t_j >= 200),
+            ("  scipy loop / jaxpen", f"{ode['scipy']['s'] / t_j:.0f}x" + ("" if ode["scipy"]["matched"] else " (NOT matched)"),
+             ">= 200x", ode["scipy"]["matched"] and ode["scipy"]["s"] / t_j >= 200),
         ]
     if "devices" in res:
         rows.append(("  jaxpen on 1 / 2 host devices", f"{res['devices'][1]['us_per_drop']:.1f} / "

@@ -62,7 +62,7 @@ def _solve_one(u0, kv, kz, rtol, atol, max_steps):
     dm = max(d1, d2)
     h = min(100.0 * h0, max(1e-6, h0 * 1e-3) if dm <= 1e-15 else (0.01 / dm) ** 0.2)
     facold, rejected = 1e-4, False
-    for _ in range(max_steps):  # stage k_i is (v_i, a_i); (v, a) is k1 by FSAL
+    for n in range(max_steps):  # stage k_i is (v_i, a_i); (v, a) is k1 by FSAL
         z2, v2 = z + h * A21 * v, v + h * A21 * a
         a2 = 1.0 - kv * v2 * v2 - kz * z2
         z3, v3 = z + h * (A31 * v + A32 * v2), v + h * (A31 * a + A32 * a2)
@@ -98,25 +98,27 @@ def _solve_one(u0, kv, kz, rtol, atol, max_steps):
                 if abs(dth) < 1e-15:
                     break
             # z from the quintic: the cubic's O(h^4) error would dominate the integrator's
-            return _quintic(th, z, zn, v, vn, a, an, h)
+            return _quintic(th, z, zn, v, vn, a, an, h), n + 1
         fac = max(1.0 / FACMAX, min(1.0 / FACMIN, fac11 / facold ** BETA / SAFE))
         h = min(h / fac, h) if rejected else h / fac
         z, v, a, facold, rejected = zn, vn, an, max(err, 1e-4), False
-    return np.nan
+    return np.nan, max_steps
 
 
 @numba.njit(parallel=True)
 def _solve_many(u0, kv, kz, rtol, atol, max_steps):
-    out = np.empty(u0.shape[0])
+    out, steps = np.empty(u0.shape[0]), np.empty(u0.shape[0], np.int64)
     for i in numba.prange(u0.shape[0]):
-        out[i] = _solve_one(u0[i], kv[i], kz[i], rtol, atol, max_steps)
-    return out
+        out[i], steps[i] = _solve_one(u0[i], kv[i], kz[i], rtol, atol, max_steps)
+    return out, steps
 
 
-def depth_tilde(u0, Kv, Kz, rtol=1e-10, atol=1e-10, max_steps=100000):
-    """Dimensionless final depth per drop (equal-length arrays); NaN where max_steps is hit."""
+def depth_tilde(u0, Kv, Kz, rtol=1e-10, atol=1e-10, max_steps=100000, steps=False):
+    """Dimensionless final depth per drop (equal-length arrays); NaN where max_steps
+    is hit. steps=True: (depth, the steps tried per drop, accepted and rejected)."""
     u0, Kv, Kz = (np.ascontiguousarray(x, dtype=np.float64).ravel() for x in (u0, Kv, Kz))
-    return _solve_many(u0, Kv, Kz, float(rtol), float(atol), int(max_steps))
+    depth, n = _solve_many(u0, Kv, Kz, float(rtol), float(atol), int(max_steps))
+    return (depth, n) if steps else depth
 
 
 def warmup():

@@ -161,7 +161,7 @@ def _describe(code, i, s, named):
 def penetration(
     d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
-    tau: ArrayLike | None = None, method: str = "ode", rtol: float = 1e-10, atol: float = 1e-10,
+    tau: ArrayLike | None = None, method: str = "ode", rtol: float = 1e-12, atol: float = 1e-12,
     max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
 ) -> Penetration:
     """Final depth and related quantities of spheres dropped into a granular bed.

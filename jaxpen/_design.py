@@ -348,7 +348,7 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
 def design_height(
     target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
-    tau: ArrayLike | None = None, root: str = "largest", rtol: float = 1e-10, atol: float = 1e-10,
+    tau: ArrayLike | None = None, root: str = "largest", rtol: float = 1e-12, atol: float = 1e-12,
     max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
 ) -> jax.Array | Design:
     """Drop height h [m] whose predicted depth (`penetration_depth`, method="ode")
@@ -412,7 +412,7 @@ def design_height(
 
 def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike,
                 *, Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
-                tau: ArrayLike | None = None, root: str = "smallest", rtol: float = 1e-10, atol: float = 1e-10,
+                tau: ArrayLike | None = None, root: str = "smallest", rtol: float = 1e-12, atol: float = 1e-12,
                 max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike) -> jax.Array | Design:
     """Spin omega >= 0 [rad/s] whose predicted depth (`penetration_depth`,
     method="ode") at drop height `h` > 0 [m] equals `target` [m].

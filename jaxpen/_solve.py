@@ -23,8 +23,8 @@ class Tolerances(NamedTuple):
     """Solver settings: relative/absolute tolerance of the PID step controller and
     the step budget."""
 
-    rtol: float = 1e-10
-    atol: float = 1e-10
+    rtol: float = 1e-12
+    atol: float = 1e-12
     max_steps: int = 4096
 
 
@@ -115,6 +115,63 @@ def _t_end(Kv, Kz):
     return 2.0 * jnp.pi / jnp.sqrt(Kz) + 4.0 * jnp.sqrt(Kv) / Kz + 1.0
 
 
+@lru_cache(maxsize=None)
+def _dopri8():
+    """Dormand-Prince 8(7) with diffrax's tableau, as a diffrax solver whose 13
+    stages are written out for XLA. diffrax's own Runge-Kutta runs its stages in a
+    loop built for implicit and stiff solvers; on a two-state system that loop,
+    not the arithmetic, is the cost. The plain state (y, 1-D) runs its stages as
+    straight-line code, for XLA to fuse: 4x faster than that loop, and about a
+    second more to compile. The state with sensitivities (2-D), whose stages are
+    many times larger, runs them in a `lax.scan` over a stage buffer, which
+    compiles as fast as Tsit5's program and runs as fast. The 14th stage of
+    diffrax's Dopri8 (its FSAL) only feeds a dense interpolant, which the depth
+    does not use (`_solve_to_stop` keeps Tsit5 for trajectories)."""
+    import diffrax
+
+    tab = diffrax.Dopri8.tableau
+    n = len(tab.b_sol) - 1
+    assert tab.b_sol[n] == 0 and tab.b_error[n] == 0  # the last stage is FSAL only
+    A = np.zeros((n - 1, n))
+    for i, row in enumerate(tab.a_lower[:n - 1]):
+        A[i, :len(row)] = row
+    c, b, e = (np.asarray(x[:n], float) for x in (tab.c, tab.b_sol, tab.b_error))
+
+    def unrolled(f, t0, dt, y0):
+        k = [f(t0, y0)]
+        for ci, row in zip(c, A):
+            k.append(f(t0 + ci * dt, y0 + dt * sum(w * kj for w, kj in zip(row, k) if w != 0)))
+        y1 = y0 + dt * sum(w * kj for w, kj in zip(b, k) if w != 0)
+        return y1, dt * sum(w * kj for w, kj in zip(e, k) if w != 0)
+
+    def scanned(f, t0, dt, y0):
+        def stage(K, i):
+            return K.at[i + 1].set(f(t0 + jnp.asarray(c)[i] * dt, y0 + dt * jnp.tensordot(jnp.asarray(A)[i], K, 1))), None
+
+        K = jnp.zeros((n,) + y0.shape, y0.dtype).at[0].set(f(t0, y0))
+        K, _ = jax.lax.scan(stage, K, jnp.arange(n - 1))
+        return y0 + dt * jnp.tensordot(b, K, 1), dt * jnp.tensordot(e, K, 1)
+
+    class Dopri8(diffrax.AbstractAdaptiveSolver):
+        term_structure = diffrax.AbstractTerm
+        interpolation_cls = diffrax.LocalLinearInterpolation
+
+        def order(self, terms):
+            return 8
+
+        def init(self, terms, t0, t1, y0, args):
+            return None
+
+        def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+            y1, err = (unrolled if y0.ndim == 1 else scanned)(lambda t, y: terms.vf(t, y, args), t0, t1 - t0, y0)
+            return y1, err, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
+
+        def func(self, terms, t0, y0, args):
+            return terms.vf(t0, y0, args)
+
+    return Dopri8()
+
+
 # Newton iterations on the step map after the first guess from y at the step end:
 # one reaches ~1 ulp in t_stop (at rtol 1e-13, tests/test_solve.py), the
 # second is margin for loose tolerances, whose longer steps start it further off.
@@ -144,13 +201,14 @@ def _on_unit_window(rhs):
 def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     """Solve from impact to the stop (v = 0 on a down-crossing); with
     sensitivities, Y = [y | dy/dv0 | dy/dp]. Returns (t_stop, Y(t_stop), ok,
-    dense): dense is (diffrax solution, T) with dense, else None; y(t) is
-    solution.evaluate(t / T).
+    steps, dense): steps the Runge-Kutta steps tried (accepted and rejected, the
+    Newton steps not counted); dense is (diffrax solution, T) with dense, else
+    None; y(t) is solution.evaluate(t / T).
 
     The solve runs on the integration window mapped onto s = t / T in [0, 1]
     (`_on_unit_window`). diffrax's event ends it at the end of the step in which
     v changes sign; the stop inside that step is then found by Newton's method
-    on the solver's own step map from that end, s -> v(one Tsit5 step of size
+    on the solver's own step map from that end, s -> v(one solver step of size
     s), with dv/ds from the right-hand side. A full step is as accurate as the
     steps the controller accepted (more so than the dense interpolant), and
     these few steps (one loop) compile in half the time of diffrax's root find
@@ -172,7 +230,10 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
         width = -(-(2 + p.shape[0]) // 4) * 4
         y0 = jnp.concatenate([y0[:, None], jnp.zeros((2, width - 1)).at[1, 0].set(1.0)], axis=1)
     args = (p, T)
-    term, solver = diffrax.ODETerm(_on_unit_window(rhs)), diffrax.Tsit5()
+    # An 8th-order pair takes about 11 steps a drop at rtol 1e-12, where Tsit5 takes
+    # about 42 at 1e-10. A trajectory keeps Tsit5: its dense interpolant holds 1e-10
+    # between step ends, Dopri8's over those long steps only 2e-9.
+    term, solver = diffrax.ODETerm(_on_unit_window(rhs)), (diffrax.Tsit5() if dense else _dopri8())
     sol = diffrax.diffeqsolve(
         term, solver, t0=0.0, t1=1.0, dt0=None, y0=y0, args=args,
         saveat=diffrax.SaveAt(t1=True, dense=dense),
@@ -205,11 +266,11 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
 
     # A loop, not unrolled: one copy of the step in the program (compiles faster).
     ds, y = jax.lax.fori_loop(0, NEWTON_STEPS + 1, iterate, (newton(0.0, y_end), y_end))
-    return T * (s_end + ds), y, ok, (sol, T) if dense else None
+    return T * (s_end + ds), y, ok, sol.stats["num_steps"], (sol, T) if dense else None
 
 
 def _solve_v0(model, v0, p, tol):
-    t, y, ok, _ = _solve_to_stop(model, v0, p, tol)
+    t, y, ok, _, _ = _solve_to_stop(model, v0, p, tol)
     return y[0], t, ok
 
 
@@ -229,7 +290,7 @@ def _depth_jvp(model, tol, primals, tangents):
     u0, p = primals
     du0, dp = tangents
     v0 = jnp.sqrt(u0)
-    t, Y, ok, _ = _solve_to_stop(model, v0, p, tol, sensitivities=True)
+    t, Y, ok, _, _ = _solve_to_stop(model, v0, p, tol, sensitivities=True)
     # Since v = 0 at the stop, d delta/dq = dz/dq at the (root-found) stop time:
     # its derivative drops out, and no root-finder derivative enters.
     z, j_v0, j_p = Y[0, 0], Y[0, 1], Y[0, 2:2 + p.shape[0]]
@@ -273,12 +334,20 @@ def ode_decay_depth_tilde(u0, Kv, Kz0, nu0, rate, law, params, *, tol=DEFAULT_TO
     return _depth(u0, p, decay_model(law), tol)
 
 
+def ode_steps_tilde(u0, Kv, Kz, *, tol=DEFAULT_TOL):
+    """The steps the solver of `ode_depth_tilde` tries for one drop (accepted and
+    rejected; scalars, dimensionless inputs): the work a depth costs, for choosing
+    a tolerance. Returns (steps, ok) (int, bool)."""
+    _, _, ok, steps, _ = _solve_to_stop(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol)
+    return steps, ok
+
+
 def ode_trajectory_tilde(u0, Kv, Kz, *, n=200, tol=DEFAULT_TOL):
     """Trajectory of Eq. 3 up to the stop, on `n` equally spaced times.
 
     Returns (t~, z~, v~, ok), arrays of shape (n,) (ok is a scalar).
     """
-    t_stop, _, ok, (sol, T) = _solve_to_stop(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol, dense=True)
+    t_stop, _, ok, _, (sol, T) = _solve_to_stop(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol, dense=True)
     ts = jnp.linspace(0.0, t_stop, n)
     ys = jax.vmap(sol.evaluate)(ts / T)
     return ts, ys[:, 0], ys[:, 1], ok

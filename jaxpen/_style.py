@@ -270,7 +270,7 @@ def outside_legend(fig, handles, **kw):
     """A figure legend below every axes, in as many columns as fit the figure's
     width; the figure grows by the legend's height, so that the axes keep their
     size, and widens where even one column is wider than it."""
-    r = renderer(fig)
+    r = fig.canvas.get_renderer()  # a legend's size is its content's, whatever the layout: no layout pass
     w, h = fig.get_size_inches()
     kw = {k: v for k, v in kw.items() if k not in ("loc", "ncols", "ncol")}
     for ncols in range(len(handles), 0, -1):

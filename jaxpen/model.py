@@ -18,14 +18,14 @@ from ._params import Layout
 from ._posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
 from ._runtime import map_replicas
 from ._scaling import Scaled, impact_speed, length_scale, scale, spin_ratio
-from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_trajectory_tilde
+from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_steps_tilde, ode_trajectory_tilde
 from ._spin import get_spin_law, kz_of_nu
 
 __all__ = [
     "MESSAGES", "DESIGN_MESSAGES", "OBJECTIVES",
     "Scaled", "scale", "length_scale", "impact_speed", "spin_ratio",
     "exact_depth_tilde", "lambertw0",
-    "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_trajectory_tilde",
+    "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_steps_tilde", "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Bootstrap", "UnitWarning", "example_path",
     "map_replicas", "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",
 ]

@@ -27,7 +27,7 @@ BAD = [
     ({}, dict(Kv=0.0), r"Kv must be finite and > 0"),
     ({}, dict(Kz0=-1.0), r"Kz0 must be finite and > 0"),
     (dict(omega=1000.0), {}, r"C \|nu\| < 1"),
-    (dict(h=2.0), dict(max_steps=8), r"no stop \(v = 0\) found within the solver's step budget"),
+    (dict(h=2.0), dict(max_steps=2), r"no stop \(v = 0\) found within the solver's step budget"),
 ]
 
 

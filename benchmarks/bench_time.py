@@ -352,7 +352,8 @@ def summary(res):
              f"{nb['steps']:.1f} steps/drop, {t_n2 / 1e4 / nb['steps'] * 1e9:.0f} ns/step", "", None),
             ("  numba 2 threads / jaxpen", f"{t_n2 / t_j:.2f}x", ">= 2x", nb["matched"] and t_n2 / t_j >= 2),
             ("  numba 1 thread", f"{ode['numba 1 thread(s)']['s'] / 1e4 * 1e6:.1f} us/drop", "", None),
-            ("  scipy loop / jaxpen", f"{ode['scipy']['s'] / t_j:.0f}x" + ("" if ode["scipy"]["matched"] else " (NOT matched)"),
+            ("  scipy loop / jaxpen",
+             f"{ode['scipy']['s'] / t_j:.0f}x" + ("" if ode["scipy"]["matched"] else " (NOT matched)"),
              ">= 200x", ode["scipy"]["matched"] and ode["scipy"]["s"] / t_j >= 200),
         ]
     if "devices" in res:

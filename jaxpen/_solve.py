@@ -115,7 +115,7 @@ def _t_end(Kv, Kz):
     return 2.0 * jnp.pi / jnp.sqrt(Kz) + 4.0 * jnp.sqrt(Kv) / Kz + 1.0
 
 
-@lru_cache(maxsize=None)
+@lru_cache
 def _dopri8():
     """Dormand-Prince 8(7) with diffrax's tableau, as a diffrax solver whose 13
     stages are written out for XLA. diffrax's own Runge-Kutta runs its stages in a
@@ -146,7 +146,8 @@ def _dopri8():
 
     def scanned(f, t0, dt, y0):
         def stage(K, i):
-            return K.at[i + 1].set(f(t0 + jnp.asarray(c)[i] * dt, y0 + dt * jnp.tensordot(jnp.asarray(A)[i], K, 1))), None
+            yi = y0 + dt * jnp.tensordot(jnp.asarray(A)[i], K, 1)
+            return K.at[i + 1].set(f(t0 + jnp.asarray(c)[i] * dt, yi)), None
 
         K = jnp.zeros((n,) + y0.shape, y0.dtype).at[0].set(f(t0, y0))
         K, _ = jax.lax.scan(stage, K, jnp.arange(n - 1))

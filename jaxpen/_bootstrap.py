@@ -54,6 +54,12 @@ def resample(problem, result, B, *, seed=0, scheme="parametric"):
     raise ValueError(f"bootstrap scheme must be one of {SCHEMES}, got {scheme!r}")
 
 
+# A gain the loss cannot resolve: its depths are the ODE's to ~1e-13 (relative), so
+# at 1 % errors each residual carries ~1e-11 and the loss ~1e-11 of itself; this is
+# a tenth of that.
+LOSS_ACCURACY = 1e-12
+
+
 def _refit(theta0, data, sample, law, G, decay, cols, n_iter):
     """Levenberg-Marquardt (the fit's own step and damping, `_optimize.lm_solve`,
     `lm_damping`) from theta0 (the full-data optimum) on one resampled data set
@@ -62,7 +68,8 @@ def _refit(theta0, data, sample, law, G, decay, cols, n_iter):
     costs one kernel call: the trial point's residuals and Jacobian are kept if
     the loss falls. Without a line search a step is capped at 1 in theta (log
     parameters), and a column a resample leaves at 0 gets an absolute damping.
-    Returns (theta, the gradient of the loss in the free columns)."""
+    Returns (theta, the gradient of the loss in the free columns, whether the
+    Gauss-Newton step from theta would lower the loss by less than its accuracy)."""
     weights, log_meas, log_ref = sample
     data = data._replace(log_meas=log_meas, log_ref=log_ref)
     cols = jnp.asarray(cols)
@@ -88,7 +95,9 @@ def _refit(theta0, data, sample, law, G, decay, cols, n_iter):
     r, J, f = evaluate(theta0)
     init = (theta0, r, J, f, jnp.asarray(1e-3), jnp.asarray(2.0))
     (theta, r, J, f, _, _), _ = jax.lax.scan(step, init, None, length=n_iter)
-    return theta, 2.0 * J.T @ r
+    A, g = J.T @ J, J.T @ r
+    gain = lm_predicted(A, g, lm_solve(A, g, 1e-12, floor=1e-12 * jnp.trace(A), xp=jnp))[0]
+    return theta, 2.0 * g, gain <= LOSS_ACCURACY * f
 
 
 _STATIC = ("law", "G", "decay", "cols", "n_iter")
@@ -110,7 +119,7 @@ def _refit_many(args, samples, static):
     per = max(1, CHUNK // n)
     out = [_refit_block(*args, pad(tuple(a[start:start + per] for a in samples), per), **static)
            for start in range(0, B, per)]
-    return tuple(np.concatenate([np.asarray(o[i]) for o in out])[:B] for i in range(2))
+    return tuple(np.concatenate([np.asarray(o[i]) for o in out])[:B] for i in range(3))
 
 
 class Bootstrap(NamedTuple):
@@ -156,17 +165,21 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vma
     static = dict(law=problem.law, G=L.G, decay=L.decay, cols=tuple(np.flatnonzero(L.free).tolist()), n_iter=n_iter)
     samples = tuple(np.asarray(a, float) for a in samples)
     if vmapped:
-        thetas, grads = _refit_many(args, samples, static)
+        thetas, grads, resolved = _refit_many(args, samples, static)
     else:
         out = [_refit_one(*args, tuple(jnp.asarray(a[b]) for a in samples), **static) for b in range(B)]
-        thetas, grads = jnp.stack([o[0] for o in out]), jnp.stack([o[1] for o in out])
+        thetas, grads, resolved = (jnp.stack([o[i] for o in out]) for i in range(3))
     values = np.stack([L.natural(t) for t in thetas])
-    # converged as the fit itself (the same LM, its gradient tolerance), over the
-    # parameters not at a bound: one that runs to its bound keeps a gradient there
+    # converged as the fit itself: its gradient tolerance, over the parameters not
+    # at a bound (one that runs to its bound keeps a gradient there), or, as the
+    # fit stops where no step lowers the loss beyond its rounding, where the
+    # Gauss-Newton step would gain less than the loss's accuracy (a steep valley
+    # keeps a gradient of a few 1e-5 there)
     thetas, grads = np.asarray(thetas), np.asarray(grads)
     interior = ~np.array([at_edge(L, t) for t in thetas])[:, L.free]
     gnorm = np.linalg.norm(np.where(interior, grads, 0.0), axis=1)
-    ok = np.isfinite(gnorm) & (gnorm <= GRAD_TOL * (1.0 + result.loss)) & np.all(np.isfinite(values), axis=1)
+    ok = (np.isfinite(gnorm) & ((gnorm <= GRAD_TOL * (1.0 + result.loss)) | np.asarray(resolved))
+          & np.all(np.isfinite(values), axis=1))
     nan = np.full(values.shape[1], np.nan)
     low, high = (np.percentile(values[ok], q, axis=0) if ok.any() else nan for q in (2.5, 97.5))
     sd = values[ok].std(axis=0, ddof=1) if ok.sum() > 1 else nan

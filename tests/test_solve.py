@@ -36,7 +36,41 @@ def test_ode_matches_exact_depth_over_grid():
     ode = np.asarray(_depth(h, omega, Kv, Kz0))
     exact = np.asarray(_depth(h, omega, Kv, Kz0, method="exact"))
     assert np.all(np.isfinite(ode))
-    np.testing.assert_allclose(ode, exact, rtol=1e-8, atol=0)
+    # the default tolerance is 1e-12; the grid's corners (Kv = 2, Kz = 50, h~ = 100,
+    # C nu = 0.9) reach 2e-12
+    np.testing.assert_allclose(ode, exact, rtol=1e-11, atol=0)
+
+
+@pytest.mark.parametrize("sensitivities", [False, True])
+def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities):
+    # jaxpen's Dormand-Prince 8(7) writes diffrax's stages out (straight-line for the
+    # plain state, a scan with sensitivities): one step must be diffrax's own step.
+    import diffrax
+
+    from jaxpen import _solve
+
+    rhs = _solve._with_sensitivities(_solve._rhs_constant) if sensitivities else _solve._rhs_constant
+    term = diffrax.ODETerm(lambda t, y, p: rhs(t, y, p))
+    y0 = jnp.array([[0.1, 0.3, 0.0, 0.0], [1.7, 1.0, -0.2, 0.0]]) if sensitivities else jnp.array([0.1, 1.7])
+    p, t0, t1 = jnp.array([0.39, 7.2]), 0.05, 0.21
+    ref = diffrax.Dopri8()
+    want = ref.step(term, t0, t1, y0, p, ref.init(term, t0, t1, y0, p), False)
+    got = _solve._dopri8().step(term, t0, t1, y0, p, None, False)
+    np.testing.assert_allclose(got[0], want[0], rtol=1e-14, atol=1e-15)  # y1
+    # the error estimate (~1e-9 here) is a difference of O(1) stage sums: rounding ~1e-16
+    np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-15)
+
+
+def test_step_count_is_the_budget_the_solve_needs():
+    u0, Kv, Kz = 2 * 1.3, 0.39, 7.2
+    steps, ok = jaxpen.model.ode_steps_tilde(u0, Kv, Kz)
+    n = int(steps)
+    assert bool(ok) and 5 <= n <= 40
+    tol = jaxpen.model.Tolerances()
+    for budget, found in ((n, True), (n - 1, False)):
+        depth, _, ok = jaxpen.model.ode_depth_tilde(u0, Kv, Kz, tol=tol._replace(max_steps=budget))
+        assert bool(ok) is found
+    assert int(jaxpen.model.ode_steps_tilde(u0, Kv, Kz, tol=tol._replace(rtol=1e-8, atol=1e-8))[0]) < n
 
 
 def test_ode_matches_scipy_solve_ivp():

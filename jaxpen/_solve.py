@@ -116,17 +116,18 @@ def _t_end(Kv, Kz):
 
 
 @lru_cache
-def _dopri8():
+def _dopri8(straight):
     """Dormand-Prince 8(7) with diffrax's tableau, as a diffrax solver whose 13
     stages are written out for XLA. diffrax's own Runge-Kutta runs its stages in a
     loop built for implicit and stiff solvers; on a two-state system that loop,
-    not the arithmetic, is the cost. The plain state (y, 1-D) runs its stages as
-    straight-line code, for XLA to fuse: 4x faster than that loop, and about a
-    second more to compile. The state with sensitivities (2-D), whose stages are
-    many times larger, runs them in a `lax.scan` over a stage buffer, which
-    compiles as fast as Tsit5's program and runs as fast. The 14th stage of
-    diffrax's Dopri8 (its FSAL) only feeds a dense interpolant, which the depth
-    does not use (`_solve_to_stop` keeps Tsit5 for trajectories)."""
+    not the arithmetic, is the cost. straight=True: the stages as straight-line
+    code, which XLA fuses: 4x faster than that loop, and about a second more to
+    compile (for the plain state of constant Kz, the batched depth). False: the
+    stages in a `lax.scan` over a stage buffer, which compiles as fast as Tsit5's
+    program and runs as fast (for the larger states with sensitivities, and the
+    spin-decay law, whose right-hand side would be written out 13 times). The
+    14th stage of diffrax's Dopri8 (its FSAL) only feeds a dense interpolant,
+    which the depth does not use (`_solve_to_stop` keeps Tsit5 for trajectories)."""
     import diffrax
 
     tab = diffrax.Dopri8.tableau
@@ -164,7 +165,7 @@ def _dopri8():
             return None
 
         def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-            y1, err = (unrolled if y0.ndim == 1 else scanned)(lambda t, y: terms.vf(t, y, args), t0, t1 - t0, y0)
+            y1, err = (unrolled if straight else scanned)(lambda t, y: terms.vf(t, y, args), t0, t1 - t0, y0)
             return y1, err, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
 
         def func(self, terms, t0, y0, args):
@@ -234,7 +235,8 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     # An 8th-order pair takes about 11 steps a drop at rtol 1e-12, where Tsit5 takes
     # about 42 at 1e-10. A trajectory keeps Tsit5: its dense interpolant holds 1e-10
     # between step ends, Dopri8's over those long steps only 2e-9.
-    term, solver = diffrax.ODETerm(_on_unit_window(rhs)), (diffrax.Tsit5() if dense else _dopri8())
+    solver = diffrax.Tsit5() if dense else _dopri8(straight=model is CONSTANT and not sensitivities)
+    term = diffrax.ODETerm(_on_unit_window(rhs))
     sol = diffrax.diffeqsolve(
         term, solver, t0=0.0, t1=1.0, dt0=None, y0=y0, args=args,
         saveat=diffrax.SaveAt(t1=True, dense=dense),

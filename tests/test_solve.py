@@ -41,10 +41,10 @@ def test_ode_matches_exact_depth_over_grid():
     np.testing.assert_allclose(ode, exact, rtol=1e-11, atol=0)
 
 
-@pytest.mark.parametrize("sensitivities", [False, True])
-def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities):
-    # jaxpen's Dormand-Prince 8(7) writes diffrax's stages out (straight-line for the
-    # plain state, a scan with sensitivities): one step must be diffrax's own step.
+@pytest.mark.parametrize("sensitivities,straight", [(False, True), (False, False), (True, False)])
+def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities, straight):
+    # jaxpen's Dormand-Prince 8(7) writes diffrax's stages out (straight-line, or a
+    # scan over a stage buffer): one step must be diffrax's own.
     import diffrax
 
     from jaxpen import _solve
@@ -55,7 +55,7 @@ def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities):
     p, t0, t1 = jnp.array([0.39, 7.2]), 0.05, 0.21
     ref = diffrax.Dopri8()
     want = ref.step(term, t0, t1, y0, p, ref.init(term, t0, t1, y0, p), False)
-    got = _solve._dopri8().step(term, t0, t1, y0, p, None, False)
+    got = _solve._dopri8(straight).step(term, t0, t1, y0, p, None, False)
     np.testing.assert_allclose(got[0], want[0], rtol=1e-14, atol=1e-15)  # y1
     # the error estimate (~1e-9 here) is a difference of O(1) stage sums: rounding ~1e-16
     np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-15)

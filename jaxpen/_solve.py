@@ -235,7 +235,7 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     # An 8th-order pair takes about 11 steps a drop at rtol 1e-12, where Tsit5 takes
     # about 42 at 1e-10. A trajectory keeps Tsit5: its dense interpolant holds 1e-10
     # between step ends, Dopri8's over those long steps only 2e-9.
-    solver = diffrax.Tsit5() if dense else _dopri8(straight=model is CONSTANT and not sensitivities)
+    solver = diffrax.Tsit5() if dense else _dopri8(straight=model == CONSTANT and not sensitivities)
     term = diffrax.ODETerm(_on_unit_window(rhs))
     sol = diffrax.diffeqsolve(
         term, solver, t0=0.0, t1=1.0, dt0=None, y0=y0, args=args,

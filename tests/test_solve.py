@@ -61,6 +61,16 @@ def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities, straight):
     np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-15)
 
 
+def test_depth_with_derivatives_is_the_plain_depth():
+    # the plain solve runs the straight-line stages, the one with sensitivities the
+    # scanned ones; the steps are chosen on y alone, so the depths agree to rounding
+    u0, Kz = jnp.array([0.0, 0.02, 2.0, 40.0, 200.0]), jnp.array([0.5, 4.0, 7.2, 20.0, 50.0])
+    plain = jax.vmap(lambda u, k: jaxpen.model.ode_depth_tilde(u, 0.39, k)[0])(u0, Kz)
+    with_jvp, _ = jax.vmap(lambda u, k: jax.jvp(lambda a: jaxpen.model.ode_depth_tilde(a, 0.39, k)[0], (u,),
+                                                (1.0,)))(u0, Kz)
+    np.testing.assert_allclose(with_jvp, plain, rtol=1e-14, atol=0)
+
+
 def test_step_count_is_the_budget_the_solve_needs():
     u0, Kv, Kz = 2 * 1.3, 0.39, 7.2
     steps, ok = jaxpen.model.ode_steps_tilde(u0, Kv, Kz)

@@ -341,8 +341,8 @@ def summary(res):
         rows.append(("new batch size, worst overhead", f"{overhead:.3f} s", "<= 0.2 s, no compile", overhead <= 0.2))
     if "ode" in res:
         ode = res["ode"]
-        t_j, t_n2 = ode["jaxpen"]["s"], ode["numba 2 thread(s)"]["s"]
         j, nb = ode["jaxpen"], ode["numba 2 thread(s)"]
+        t_j, t_n2 = j["s"], nb["s"]
         same = "same accuracy" if nb["matched"] else "NOT matched: its tightest tolerance"
         rows += [
             ("batched ODE 10k: jaxpen", f"{t_j / 1e4 * 1e6:.1f} us/drop (err {j['max_err']:.1e}), "

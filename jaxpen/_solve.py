@@ -146,12 +146,12 @@ def _dopri8(straight):
         return y1, dt * sum(w * kj for w, kj in zip(e, k) if w != 0)
 
     def scanned(f, t0, dt, y0):
-        def stage(K, i):
-            yi = y0 + dt * jnp.tensordot(jnp.asarray(A)[i], K, 1)
-            return K.at[i + 1].set(f(t0 + jnp.asarray(c)[i] * dt, yi)), None
+        def stage(K, x):
+            i, row, ci = x
+            return K.at[i + 1].set(f(t0 + ci * dt, y0 + dt * jnp.tensordot(row, K, 1))), None
 
         K = jnp.zeros((n,) + y0.shape, y0.dtype).at[0].set(f(t0, y0))
-        K, _ = jax.lax.scan(stage, K, jnp.arange(n - 1))
+        K, _ = jax.lax.scan(stage, K, (jnp.arange(n - 1), A, c[:n - 1]))
         return y0 + dt * jnp.tensordot(b, K, 1), dt * jnp.tensordot(e, K, 1)
 
     class Dopri8(diffrax.AbstractAdaptiveSolver):

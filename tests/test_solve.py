@@ -50,7 +50,7 @@ def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities, straight):
     from jaxpen import _solve
 
     rhs = _solve._with_sensitivities(_solve._rhs_constant) if sensitivities else _solve._rhs_constant
-    term = diffrax.ODETerm(lambda t, y, p: rhs(t, y, p))
+    term = diffrax.ODETerm(rhs)
     y0 = jnp.array([[0.1, 0.3, 0.0, 0.0], [1.7, 1.0, -0.2, 0.0]]) if sensitivities else jnp.array([0.1, 1.7])
     p, t0, t1 = jnp.array([0.39, 7.2]), 0.05, 0.21
     ref = diffrax.Dopri8()

@@ -2,7 +2,8 @@
 
 Model: Carvalho, Bertho, Franklin, Seguin, "Penetration of a spinning sphere
 impacting a granular medium" (arXiv 2405.05394), Eqs. 1-3 and 8. SI units
-throughout; float64 is switched on at import. The dimensionless solvers, the
+throughout; float64 is switched on at import, and every entry point checks
+that it is still on when called (`PrecisionError`). The dimensionless solvers, the
 scaling and the message tables are one level down, in `jaxpen.model`.
 """
 
@@ -19,6 +20,7 @@ from ._data import EXAMPLE_FIXED, DataError, Dataset, load_csv, load_example  # 
 from ._design import Design, design_height, design_spin  # noqa: E402
 from ._plan import Plan, plan, predicted_stderr  # noqa: E402
 from ._posterior import Posterior  # noqa: E402
+from ._precision import PrecisionError  # noqa: E402
 from ._predict import Prediction  # noqa: E402
 from ._result import FitResult, Param, fit, fit_stepwise  # noqa: E402
 from ._spin import SPIN_LAWS, SpinLaw  # noqa: E402
@@ -34,6 +36,6 @@ __all__ = [
     "fit", "fit_stepwise", "FitResult", "Param", "Prediction", "Posterior",
     "compare", "Comparison", "plan", "Plan", "predicted_stderr",
     "design_height", "design_spin", "Design",
-    "load_csv", "load_example", "EXAMPLE_FIXED", "Dataset", "DataError",
+    "load_csv", "load_example", "EXAMPLE_FIXED", "Dataset", "DataError", "PrecisionError",
     "SPIN_LAWS", "SpinLaw",
 ]

@@ -11,6 +11,7 @@ from jax.typing import ArrayLike
 from . import _cache
 from ._checks import BENIGN, at_index, finish, how_many, invalid, requirement, value_at
 from ._exact import exact_depth_tilde
+from ._precision import needs_x64
 from ._runtime import across_devices, guard, is_traced, map_chunked, run_blocks, traced_batch
 from ._scaling import length_scale, scale
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
@@ -32,9 +33,16 @@ class Penetration(NamedTuple):
     """Result of `penetration` (arrays of the broadcast input shape).
 
     depth: final depth delta [m]; depth_tilde: delta / L [1]; t_stop: time from
-    impact to rest [s]; nu: omega d / v_i [1]; Kz: Kz(nu) [1]; L: length scale [m];
-    status: 0 where valid, else 1 + the index of the failed check in
-    `jaxpen.MESSAGES` (only returned by `penetration(..., check=False)`).
+    impact to rest [s] (NaN with method="exact", which has no stop time); nu:
+    omega d / v_i [1]; Kz: Kz(nu) [1]; L: length scale [m]; status: 0 where
+    valid, else 1 + the index of the failed check in `jaxpen.model.MESSAGES`
+    (only returned by `penetration(..., check=False)`).
+
+    Every float field is differentiable (forward and reverse mode) in every
+    input and parameter; t_stop's derivative follows from the forward
+    sensitivities at the stop, d t_stop/dq = -(dv/dq) / (dv/dt). Where a
+    derivative does not exist it is NaN: t_stop's with method="exact", and its
+    derivative in h at h = 0 (infinite there). status is an integer and has none.
     """
 
     depth: jnp.ndarray
@@ -79,7 +87,7 @@ def one_drop(x, law, method, tol):
         if "tau" in x:
             raise ValueError("method='exact' has no closed form with spin decay (tau); use method='ode'")
         dt = exact_depth_tilde(u0, xs["Kv"], Kz_s)
-        ts = jnp.full_like(dt, jnp.nan)  # the closed form gives no stop time
+        ts = dt * jnp.nan  # the closed form gives no stop time: NaN, and NaN derivatives
     elif method == "ode":
         if "tau" in x:
             # d nu / dt~ = -tau / v~_i (see decay_model); nu = 0 whenever v~_i = 0.
@@ -158,6 +166,7 @@ def _describe(code, i, s, named):
     return f"{MESSAGES[code - 1]}{at_index(s, i)}: {vals}{how_many(s, 'are invalid')}"
 
 
+@needs_x64
 def penetration(
     d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",

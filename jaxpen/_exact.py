@@ -14,6 +14,8 @@ q = 1 + e xi, which are computed without cancellation.
 import jax
 import jax.numpy as jnp
 
+from ._precision import check_x64
+
 _HALLEY_STEPS = 5  # cubic convergence from the initial guesses: 4 reach full precision (tested), one spare
 
 
@@ -88,6 +90,7 @@ def exact_depth_tilde(u0, Kv, Kz):
     Returns:
         delta~, same broadcast shape.
     """
+    check_x64("jaxpen.model.exact_depth_tilde")
     r = 2.0 * Kv / Kz
     # q = 1 + e xi = e^-r [(e^r - 1 - r) + r Kv u0]; for r > 1 written without e^r,
     # which overflows (q -> 1, delta~ -> 1/Kz + 1/(2 Kv) as r -> inf).

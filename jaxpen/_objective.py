@@ -342,8 +342,9 @@ class Evaluator:
 
 
 def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
-    """Model depths [m] (N,), their Jacobian in the natural parameters (N, P) and the
-    solver status (N,) for drops x (dict of (N,) arrays) in groups gidx (N,).
+    """Model depths [m] (shape), their Jacobian in the natural parameters (shape +
+    (P,)) and the solver status (shape) for drops x (dict of arrays broadcasting to
+    the shape of gidx) in groups gidx.
     method: "ode", or "exact" (the closed form, the same model to ~1e-11, for
     pictures and searches; not with spin decay). A concrete batch is padded to a
     `bucket` size of at least SMALL, so that batches of similar sizes share one
@@ -351,15 +352,16 @@ def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     static = dict(law=law, decay=decay, G=G, method=method)
     if is_traced((values, x, gidx)):
         return _depth_and_jacobian(values, x, gidx, **static)
-    n = np.shape(gidx)[0]
+    shape = np.shape(gidx)
+    n = int(np.prod(shape))
     # at least SMALL drops, as penetration's concrete batches: padding a few drops
     # costs ~35 us each, a compile for each small size ~2 s
-    padded = pad({**{k: np.asarray(v, float) for k, v in x.items()}, "group": np.asarray(gidx)},
-                 max(SMALL, bucket(n)))
+    flat = {k: np.broadcast_to(np.asarray(v, float), shape).ravel() for k, v in x.items()}
+    padded = pad({**flat, "group": np.ravel(gidx)}, max(SMALL, bucket(n)))
     gi = padded.pop("group")
     args = (jax.device_put(np.asarray(values, float)), padded, gi)
     out = _cache.call("depth and jacobian", _depth_and_jacobian, static, args, tuple)
-    return tuple(np.asarray(a)[:n] for a in out)
+    return tuple(np.asarray(a)[:n].reshape(shape + np.shape(a)[1:]) for a in out)
 
 
 @partial(jax.jit, static_argnames=("law", "decay", "G", "method"))

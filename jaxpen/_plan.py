@@ -39,6 +39,7 @@ from ._data import Dataset
 from ._fisher import COLUMNS, covariance, discriminate, information, select
 from ._io import write_csv, write_text
 from ._params import Layout
+from ._precision import needs_x64
 from ._predict import extrapolated
 from ._result import FitResult
 from ._scaling import spin_ratio
@@ -304,6 +305,7 @@ def _bed(bed, existing, group):
     return rho_g, phi
 
 
+@needs_x64
 def plan(knowledge: "FitResult | Mapping[str, float]", n: int, *, spheres: Sequence[tuple[float, float]],
          h: tuple[float, float], omega: tuple[float, float], bed: tuple[float, float] | None = None,
          criterion: str = "D", against: str | None = None, noise: float | None = None, group: str | None = None,
@@ -424,6 +426,7 @@ def plan(knowledge: "FitResult | Mapping[str, float]", n: int, *, spheres: Seque
                 n_valid=int(valid.sum()), candidates={k: v[n_old:] for k, v in cols.items()})
 
 
+@needs_x64
 def predicted_stderr(knowledge: "FitResult | Mapping[str, float]", drops: Mapping, *, noise: float | None = None,
                      group: str | None = None, spin_law: str = "linear") -> dict[str, float | None]:
     """Predicted standard errors {name: stderr [natural units]} of the parameters

@@ -23,6 +23,7 @@ from . import _cache, _sample
 from ._diagnostics import ess, hpd_interval, rhat
 from ._io import atomic_open, check_header, json_safe, read_document, read_json
 from ._objective import _model
+from ._precision import needs_x64
 from ._predict import extrapolated, inputs
 from ._priors import Prior, as_arrays, resolve
 from ._runtime import SMALL, bucket, is_traced, pad
@@ -72,6 +73,7 @@ class LogPosterior(NamedTuple):
     to_natural: object
 
 
+@needs_x64
 def log_posterior(fit, priors=None):
     """The `LogPosterior` that `FitResult.sample` samples (the same likelihood and
     priors), to use with another sampler."""
@@ -99,6 +101,7 @@ def _natural(fit, z):
     return np.concatenate([_all_natural(fit, z)[..., fit.layout.free], np.exp(z[..., -1:])], axis=-1)
 
 
+@needs_x64
 def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000, target_accept=TARGET_ACCEPT):
     """The posteriors of joint fits of one design (the same parameters, fixed
     values, objective and number of drops: replicas of a simulation study), run
@@ -286,6 +289,7 @@ class Posterior:
 
     # ---- predictions ----------------------------------------------------------------
 
+    @needs_x64
     def predict(self, data=None, *, level=0.95, max_draws=1000, seed=0):
         """Posterior predictive depths [m] of drops (data as `FitResult.predict`
         takes it: None for the fitted drops, a `Dataset`, a CSV path or a mapping

@@ -20,6 +20,7 @@ from ._io import READERS, atomic_open, check_header, json_safe, read_json
 from ._objective import prepare
 from ._optimize import minimize
 from ._params import PER_GROUP, Layout
+from ._precision import needs_x64
 from ._stats import statistics
 from ._stepwise import stepwise
 
@@ -199,6 +200,7 @@ class FitResult:
 
         return save(self.figures(baseline=baseline, titles=titles), outdir, dpi=dpi, formats=formats)
 
+    @needs_x64
     def bootstrap(self, B=200, *, scheme="parametric", seed=0):
         """Refit B resampled data sets in vmapped blocks; returns a
         `Bootstrap` (percentile intervals, refitted values). scheme: "parametric"
@@ -209,6 +211,7 @@ class FitResult:
         self._joint_only("the bootstrap")
         return bootstrap(self.problem, self, int(B), scheme=scheme, seed=seed)
 
+    @needs_x64
     def sample(self, draws=1000, chains=4, *, priors=None, seed=0, warmup=1000, target_accept=0.95):
         """The posterior of this fit's parameters by NUTS (blackjax; the `bayes`
         extra), on the fit's own likelihood: its objective and weights, with the
@@ -239,6 +242,7 @@ class FitResult:
             warnings.warn(note, UserWarning, stacklevel=2)
         return post
 
+    @needs_x64
     def profile(self, name, *, level=0.95):
         """The profile likelihood of parameter `name`: the least loss with it held
         at each value and the other free parameters refitted, and its `level`
@@ -272,6 +276,7 @@ class FitResult:
 
     # ---- prediction -------------------------------------------------------------
 
+    @needs_x64
     def predict(self, data=None):
         """Depths [m] and delta-method standard errors [m] of drops under this fit.
 
@@ -295,6 +300,7 @@ class FitResult:
 
         return predict(self, data)
 
+    @needs_x64
     def model(self, d, rho, rho_g, phi, h, omega, *, g=9.81, group=None):
         """The fitted model as a pure function: the depth [m] of drops with sphere
         diameter d [m], density rho [kg/m^3], grain density rho_g [kg/m^3], packing
@@ -444,6 +450,7 @@ def _check_determined(problem, layout, n):
                      + " (fix={" + ", ".join(f"'{nm}': VALUE" for nm in suggest) + "} in Python)")
 
 
+@needs_x64
 def fit(data: DataLike, *, spin_law: str = "linear", decay: bool = False, fix: Mapping[str, float] | None = None,
         start: Mapping[str, float] | None = None, objective: str = "depths", search: str = "auto",
         progress: bool = False) -> "FitResult":
@@ -473,6 +480,7 @@ def fit(data: DataLike, *, spin_law: str = "linear", decay: bool = False, fix: M
     return fit_problem(prepare(ds, spin_law, decay, objective), start=start, fix=fix, search=search, progress=progress)
 
 
+@needs_x64
 def fit_stepwise(data: DataLike, *, fix: Mapping[str, float] | None = None, objective: str = "depths",
                  search: str = "auto") -> "FitResult":
     """The paper's stepwise procedure (linear spin law): Kv, Kz0 per group on the

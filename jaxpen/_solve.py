@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._precision import check_x64
 from ._spin import kz_of_nu
 
 
@@ -220,6 +221,7 @@ def _solve_to_stop(model, v0, p, tol, sensitivities=False, dense=False):
     import diffrax
     import optimistix as optx
 
+    check_x64("the ODE solve")
     T = _t_end(p[0], model.kz_start(p))
     jump = None if model.jump is None else jnp.reshape(model.jump(p) / T, (1,))
     y0 = jnp.stack([jnp.zeros_like(v0), v0])
@@ -307,8 +309,16 @@ def _depth_jvp(model, tol, primals, tangents):
     Kv, Kz = p[0], model.kz_start(p)
     at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (Kz * z - 1.0))
     moving = u0 > U0_REST
-    j_u0 = jnp.where(moving, j_v0 / (2.0 * jnp.where(moving, v0, 1.0)), at_rest)
-    return out, (j_u0 * du0 + j_p @ dp, jnp.zeros_like(out[1]), np.zeros(jnp.shape(ok), jax.dtypes.float0))
+    half_over_v0 = 0.5 / jnp.where(moving, v0, 1.0)
+    j_u0 = jnp.where(moving, j_v0 * half_over_v0, at_rest)
+    # The stop time: v(t_stop(q), q) = 0, so d t_stop/dq = -(dv/dq) / (dv/dt) there,
+    # with dv/dt < 0 the deceleration at the stop. t_stop has a finite slope in
+    # v0 = sqrt(u0), so d t_stop/d u0 diverges as u0 -> 0: NaN says so below U0_REST.
+    a = model.rhs(t, Y[:, 0], p)[1]
+    a = jnp.where(a < 0, a, jnp.nan)  # no down-crossing: no derivative
+    t_u0 = jnp.where(moving, -Y[1, 1] * half_over_v0 / a, jnp.nan)
+    t_p = -Y[1, 2:2 + p.shape[0]] / a
+    return out, (j_u0 * du0 + j_p @ dp, t_u0 * du0 + t_p @ dp, np.zeros(jnp.shape(ok), jax.dtypes.float0))
 
 
 def ode_depth_tilde(u0, Kv, Kz, *, tol=DEFAULT_TOL):
@@ -321,8 +331,8 @@ def ode_depth_tilde(u0, Kv, Kz, *, tol=DEFAULT_TOL):
     Returns:
         (delta~, t~_stop, ok): final depth, stop time, and whether the stop event
         was found within the step budget. Where ok is False the numbers are
-        meaningless and must be masked by the caller. Only delta~ carries
-        derivatives; t~_stop is treated as a constant by autodiff.
+        meaningless and must be masked by the caller. delta~ and t~_stop carry
+        derivatives (d t~_stop / d u0 is NaN at u0 = 0, where it is infinite).
     """
     return _depth(u0, jnp.stack([Kv, Kz]), CONSTANT, tol)
 

@@ -1,0 +1,37 @@
+"""float64 as a checked precondition.
+
+`import jaxpen` switches JAX's float64 mode on for the process: the depth is solved
+to rtol 1e-12 and the fit's statistics difference losses near their rounding, which
+float32 (7 digits) cannot hold. Code that turns the mode off after the import would
+get float32 results, or a solver that fails for want of precision, without a word;
+so every public entry point checks the mode when it is called and refuses otherwise.
+"""
+
+import functools
+
+import jax
+
+FIX = "turn it back on with jax.config.update('jax_enable_x64', True) (or set JAX_ENABLE_X64=1)"
+
+
+class PrecisionError(RuntimeError):
+    """Raised when jaxpen is called with JAX's float64 mode turned off."""
+
+
+def check_x64(what):
+    """Raise `PrecisionError` naming `what` unless JAX's float64 mode is on."""
+    if not jax.config.jax_enable_x64:
+        raise PrecisionError(f"{what}: jaxpen computes in float64, but JAX's float64 mode (jax_enable_x64) is off, "
+                             f"turned off after jaxpen was imported; {FIX}")
+
+
+def needs_x64(fn):
+    """fn, checking the float64 mode (`check_x64`) at each call."""
+    what = f"jaxpen.{fn.__qualname__}"
+
+    @functools.wraps(fn)
+    def checked(*args, **kwargs):
+        check_x64(what)
+        return fn(*args, **kwargs)
+
+    return checked

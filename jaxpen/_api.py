@@ -19,8 +19,10 @@ from ._spin import SpinLaw, kz_of_nu, law_taking
 from ._xla import elemental
 
 # The checked inputs, in the order of their status codes; omega also needs h > 0
-# where it is nonzero (nu = omega d / v_i).
-_CHECKED = ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau")
+# where it is nonzero (nu = omega d / v_i). The built-in laws' parameters are
+# checked by the same table (C >= 0: chi enters as |chi|, so a negative C would
+# act as -C); a user's law checks its own.
+_CHECKED = ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau", "C", "chi_max")
 NO_STOP = "the spin law needs |chi(nu)| < 1 (linear law: C |nu| < 1), else Kz(nu) <= 0 and the sphere never stops"
 NO_EVENT = "no stop (v = 0) found within the solver's step budget max_steps; raise max_steps or loosen rtol/atol"
 MESSAGES = tuple(
@@ -70,15 +72,15 @@ def _input_status(x, law):
     bad_inputs = status > 0
     xs = {k: jnp.where(bad_inputs, BENIGN[k], x[k]) for k in _CHECKED if k in x}
     s = scale(xs["d"], xs["rho"], xs["rho_g"], xs["phi"], xs["h"], xs["omega"], xs["g"])
-    Kz = kz_of_nu(xs["Kz0"], s.nu, law, {k: x[k] for k in law.params})
+    Kz = kz_of_nu(xs["Kz0"], s.nu, law, {k: xs.get(k, x[k]) for k in law.params})
     return jnp.where(~(Kz > 0) & ~bad_inputs, _CODE[NO_STOP], status), xs, s, Kz
 
 
 def one_drop(x, law, method, tol):
     """One drop: x holds scalars (tau only when the spin decays)."""
-    p = {k: x[k] for k in law.params}
     raw = scale(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], x["g"])
     status, xs, s, Kz = _input_status(x, law)
+    p = {k: xs.get(k, x[k]) for k in law.params}
     # Benign values again where the law has no stopping point.
     ok_in = status == 0
     Kz_s, nu_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, jnp.abs(s.nu), 0.0)

@@ -26,6 +26,8 @@ BAD = [
     (dict(h=0.0, omega=1.0), {}, r"0 when h = 0"),
     ({}, dict(Kv=0.0), r"Kv must be finite and > 0"),
     ({}, dict(Kz0=-1.0), r"Kz0 must be finite and > 0"),
+    ({}, dict(C=-0.05), r"C \(spin law slope\) must be finite and >= 0"),  # not taken as |C|
+    ({}, dict(C=float("nan")), r"C \(spin law slope\) must be finite"),
     (dict(omega=1000.0), {}, r"C \|nu\| < 1"),
     (dict(h=2.0), dict(max_steps=2), r"no stop \(v = 0\) found within the solver's step budget"),
 ]
@@ -182,3 +184,6 @@ def test_cli_predict(capsys):
     rc = main(["predict", "--d", "0.02", "--rho", "14920", "--rho-g", "2500", "--phi", "1.6", "--h", "0.1",
                "--Kv", "0.39", "--Kz0", "7.2"])
     assert rc == 2 and "phi (packing fraction)" in capsys.readouterr().err
+    rc = main(["predict", "--d", "0.02", "--rho", "14920", "--rho-g", "2500", "--phi", "0.6", "--h", "0.1",
+               "--omega", "5", "--Kv", "0.39", "--Kz0", "7.2", "--C", "-0.08"])
+    assert rc == 2 and "C (spin law slope) must be finite and >= 0" in capsys.readouterr().err

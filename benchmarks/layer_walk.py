@@ -23,7 +23,7 @@ LAYERS = {
     "_cli": 0, "_cli_predict": 0, "_cli_sample": 0,
     "__init__": 1, "model": 1, "priors": 1,
     "_compare": 2, "_plan": 2, "_fisher": 2,
-    "_result": 3, "_predict": 3, "_report": 3, "_plots": 3, "_surface": 3, "_bootstrap": 3, "_profile": 3,
+    "_result": 3, "_fit_file": 3, "_predict": 3, "_report": 3, "_plots": 3, "_surface": 3, "_bootstrap": 3, "_profile": 3,
     "_stepwise": 3, "_posterior": 3, "_posterior_report": 3, "_posterior_plots": 3,
     "_objective": 4, "_optimize": 4, "_stats": 4, "_params": 4, "_special": 4, "_sample": 4, "_priors": 4,
     "_diagnostics": 4,

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._data import DataError, Dataset, load_csv
+from ._fit_file import checked_arrays, checked_data
 from ._io import READERS, atomic_open, check_header, json_safe, read_json
 from ._objective import prepare
 from ._optimize import minimize
@@ -363,8 +364,7 @@ class FitResult:
         for one that is not complete."""
         try:
             check_header(d, FORMAT, VERSION)
-            arr = lambda k: np.array(d[k], dtype=float)  # None -> nan
-            data = Dataset.from_dict(d["data"])
+            data = checked_data(d["data"])
             problem = prepare(data, d["spin_law"], bool(d["decay"]), d["objective"])
             layout = problem.layout.with_fixed(d["fixed"])
             if list(layout.names) != list(d["parameters"]):
@@ -373,6 +373,7 @@ class FitResult:
             if [bool(v) for v in layout.free] != d["vary"]:
                 raise ValueError(f"its fitted parameters {d['vary']} are not those its data and fixed values give "
                                  f"({[bool(v) for v in layout.free]})")
+            arr = checked_arrays(d, layout, data).__getitem__
             res = cls(
                 method=d["method"], objective=d["objective"], layout=layout, data=data, values=arr("values"),
                 stderr=arr("stderr"), covariance=arr("covariance"), correlation=arr("correlation"),

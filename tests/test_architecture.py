@@ -17,7 +17,7 @@ LAYERS = (
     {"_cli", "_cli_predict", "_cli_sample"},              # the command line
     {"__init__", "model", "priors"},                                # the public namespaces
     {"_compare", "_plan", "_fisher"},                     # studies on fits
-    {"_result", "_predict", "_report", "_plots", "_surface", "_bootstrap", "_profile", "_stepwise",
+    {"_result", "_fit_file", "_predict", "_report", "_plots", "_surface", "_bootstrap", "_profile", "_stepwise",
      "_posterior", "_posterior_report", "_posterior_plots"},  # a fit, its views, its posterior
     {"_objective", "_optimize", "_stats", "_params", "_special",
      "_sample", "_priors", "_diagnostics"},               # the fit's machinery, the sampler

@@ -1,0 +1,98 @@
+"""The checks a fit.json passes on load: one source of truth, shapes, ranges.
+
+fit.json's arrays (`values`, `stderr`, `covariance`, ...) are what every reader
+uses; its `groups` and `shared` sections are a readable copy of them. A file whose
+copy disagrees with its arrays (a hand edit seen by one reader and not another),
+whose arrays have the wrong shape, or whose values lie outside their parameter's
+range is refused with a message that names the key.
+"""
+
+import math
+import warnings
+
+import numpy as np
+
+from ._data import Dataset
+from ._params import PER_GROUP, Layout
+
+_SAME = 1e-12  # relative: the readable copy is written from the arrays, so equal to rounding of repr
+
+
+def _fail(key, what):
+    raise ValueError(f"key {key!r}: {what}")
+
+
+def _array(d, key, shape):
+    """d[key] as a float array (None -> NaN) of the given shape."""
+    try:
+        a = np.array([math.nan if v is None else v for v in np.ravel(np.array(d[key], dtype=object))],
+                     dtype=float).reshape(np.shape(np.array(d[key], dtype=object)))
+    except (TypeError, ValueError) as e:
+        _fail(key, f"not an array of numbers ({e})")
+    if a.shape != shape:
+        _fail(key, f"has shape {a.shape}, expected {shape} for these parameters and data")
+    return a
+
+
+def _agree(key, copy, value):
+    if copy is None and not math.isfinite(value):
+        return
+    if copy is None or not math.isclose(float(copy), value, rel_tol=_SAME, abs_tol=0.0):
+        _fail(key, f"{copy!r} disagrees with the arrays' {value!r}; the readable sections are a copy of "
+                          "'values' and 'stderr', which every reader uses: edit those (or refit)")
+
+
+def checked_arrays(d, layout: Layout, data: Dataset):
+    """The arrays of a fit.json mapping d, checked against its layout and data:
+    {key: numpy array}. ValueError naming the key otherwise."""
+    P, N = len(layout.names), data.n
+    out = {k: _array(d, k, (P,)) for k in ("values", "stderr")}
+    out.update({k: _array(d, k, (P, P)) for k in ("covariance", "correlation")})
+    out.update({k: _array(d, k, (N,)) for k in ("residuals", "predicted", "predicted_stderr")})
+    values, stderr, cov = out["values"], out["stderr"], out["covariance"]
+    for j, (name, (lo, hi)) in enumerate(layout.ranges().items()):
+        if not (math.isfinite(values[j]) and lo <= values[j] <= hi):
+            _fail(f"values[{j}]", f"{name} = {float(values[j])!r} must be finite and in [{lo:g}, {hi:g}]")
+        if not (math.isnan(stderr[j]) or stderr[j] >= 0):
+            _fail(f"stderr[{j}]", f"{name}'s standard error {float(stderr[j])!r} must be >= 0 (or null)")
+    finite = np.isfinite(cov)
+    if not np.array_equal(finite, finite.T) or not np.allclose(cov[finite], cov.T[finite], rtol=1e-9, atol=0.0):
+        _fail("covariance", "is not symmetric")
+    var = np.diag(cov)
+    known = np.isfinite(var) & np.isfinite(stderr)
+    if np.any(var[np.isfinite(var)] < 0) or not np.allclose(np.sqrt(np.maximum(var[known], 0.0)), stderr[known],
+                                                              rtol=1e-9, atol=0.0):
+        _fail("covariance", "its diagonal is not the square of 'stderr'")
+    for g in layout.groups:
+        for b in PER_GROUP:
+            _copy(d, ("groups", g, b), layout.index(Layout.name(b, g)), values, stderr)
+    for n in layout.shared:
+        _copy(d, ("shared", n), layout.index(n), values, stderr)
+    return out
+
+
+def _copy(d, path, j, values, stderr):
+    """Check the readable entry d[path...] = {"value": , "stderr": } against the arrays."""
+    entry = d
+    for p in path:
+        if not isinstance(entry, dict) or p not in entry:
+            _fail(".".join(path), "is missing")
+        entry = entry[p]
+    key = ".".join(path)
+    if not isinstance(entry, dict):
+        _fail(key, "must be a mapping with 'value' and 'stderr'")
+    _agree(key + ".value", entry.get("value"), float(values[j]))
+    _agree(key + ".stderr", entry.get("stderr"), float(stderr[j]))
+
+
+def checked_data(d):
+    """The embedded data set of a fit.json, passed through the checks of a CSV
+    (`Dataset.from_columns`): a hand edit cannot bring a drop a CSV would refuse."""
+    data = Dataset.from_dict(d)
+    cols = {k: v for k, v in data.columns.items() if v is not None}
+    if "group" in data.header:
+        cols["group"] = data.group
+    with warnings.catch_warnings():  # its unit warnings are the data's own, kept in it
+        warnings.simplefilter("ignore")
+        Dataset.from_columns(cols, name="its data")
+    return data

@@ -32,7 +32,7 @@ LAYERS = {
     "_checks": 7,
     "_runtime": 8, "_cache": 8, "_xla": 8,
     "_solve": 9, "_exact": 9, "_spin": 9, "_scaling": 9, "_precision": 9,
-    "_io": 10, "_style": 10,
+    "_io": 10, "_outdir": 10, "_style": 10,
 }
 RUNTIME = {"_runtime", "_cache"}  # modules that run functions they are handed
 TARGET = "_solve_to_stop"  # the ODE solve: the kernel's innermost jaxpen function

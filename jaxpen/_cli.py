@@ -14,6 +14,7 @@ from pathlib import Path
 from ._cli_predict import add_predict_parser, check_predict_args, law_params, predict_main
 from ._cli_sample import add_sample_parser, sample_main
 from ._io import write_text
+from ._outdir import MANIFEST, output_folder
 
 
 def _use_compilation_cache():
@@ -55,25 +56,30 @@ def _dataset(a):
     return ds, fixed
 
 
+def _command(a):
+    """The command line of a run, for its manifest."""
+    return " ".join(["jaxpen"] + sys.argv[1:]) if a.argv is None else " ".join(["jaxpen", *a.argv])
+
+
 def _compare(a):
     import jaxpen
 
-    ds, fixed = _dataset(a)
-    # search="ode": a process that fits once pays more for the closed-form kernel's
-    # compile than its search saves (a new data set compiles anew, so cold is the rule)
-    comp = jaxpen.compare(ds, fix=fixed, folds=a.folds, objective=a.objective, search="ode", progress=True)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    text = str(comp)
-    write_text(out / "compare.txt", text + "\n")
-    comp.to_json(out / "compare.json")
-    written = [out / "compare.txt", out / "compare.json"]
-    if not a.no_figures:
-        from ._style import save
+    with output_folder(a.out, _command(a)) as stage:  # checked (and locked) before any work
+        ds, fixed = _dataset(a)
+        # search="ode": a process that fits once pays more for the closed-form kernel's
+        # compile than its search saves (a new data set compiles anew, so cold is the rule)
+        comp = jaxpen.compare(ds, fix=fixed, folds=a.folds, objective=a.objective, search="ode", progress=True)
+        text = str(comp)
+        write_text(stage / "compare.txt", text + "\n")
+        comp.to_json(stage / "compare.json")
+        written = ["compare.txt", "compare.json"]
+        if not a.no_figures:
+            from . import _style
 
-        written += save({"compare_laws.png": comp.figure()}, out, formats=a.format)
+            written += [Path(f).name for f in _style.save({"compare_laws.png": comp.figure()}, stage,
+                                                          formats=a.format)]
     print(text)
-    print("\nwrote " + ", ".join(map(str, written)))
+    print("\nwrote " + ", ".join(str(Path(a.out) / f) for f in written) + f", {Path(a.out) / MANIFEST}")
 
 
 _FORMATS = ("png", "pdf", "svg")  # those of jaxpen._style.save, named here without importing matplotlib
@@ -104,6 +110,15 @@ def _joint_fit(a, ds, fixed):
 
 
 def _fit(a):
+    with output_folder(a.out, _command(a)) as stage:  # checked (and locked) before any work
+        figures = _fit_into(a, stage)
+    out = Path(a.out)
+    print(f"\nwrote {out / 'fit.json'}, {out / 'predictions.csv'}, {out / 'report.txt'}"
+          + "".join(f", {Path(f).name}" for f in figures) + f", {MANIFEST}")
+
+
+def _fit_into(a, out):
+    """The fit's outputs, written into the folder `out`; returns the figures' paths."""
     import jaxpen
 
     from ._data import write_predictions
@@ -120,8 +135,6 @@ def _fit(a):
     if not a.no_intervals:
         joint.conf_interval()  # kept on the fit: fit.json and the report show them
     t_intervals = time.monotonic()
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
     sections = {}
     if stepwise is not None:
         sections["stepwise"] = {k: v for k, v in stepwise.to_dict().items() if k != "data"}
@@ -137,8 +150,7 @@ def _fit(a):
     text = joint.report(baseline=stepwise, bootstrap=boot, timing=timing)
     write_text(out / "report.txt", text + "\n")
     print(text)
-    print(f"\nwrote {out / 'fit.json'}, {out / 'predictions.csv'}, {out / 'report.txt'}"
-          + "".join(f", {Path(f).name}" for f in figures))
+    return figures
 
 
 def _pairs(flag, text, names):
@@ -365,6 +377,7 @@ def main(argv=None):
     _add_plan_parser(sub)
     pr = add_predict_parser(sub)
     a = p.parse_args(argv)
+    a.argv = None if argv is None else [str(v) for v in argv]
     if a.cmd == "predict":
         check_predict_args(pr, a)
     with _use_compilation_cache(), warnings.catch_warnings():  # main() from Python leaves the library as it was
@@ -392,7 +405,8 @@ def main(argv=None):
                   file=sys.stderr)
             return 2
         except KeyboardInterrupt:  # every file is written atomically: what exists is complete
-            print(f"jaxpen {a.cmd}: interrupted; the output files already written are complete", file=sys.stderr)
+            print(f"jaxpen {a.cmd}: interrupted; its output folder is as the last complete run left it (files are "
+                  "published together at the end: manifest.json)", file=sys.stderr)
             return 130
     return 0
 

@@ -12,8 +12,12 @@ import warnings
 
 import numpy as np
 
-from ._data import Dataset
+from ._data import DataError, Dataset
+from ._io import check_header
 from ._params import PER_GROUP, Layout
+
+FORMAT = "jaxpen-fit"  # fit.json "format"; "version" counts changes of its layout
+VERSION = 1
 
 _SAME = 1e-12  # relative: the readable copy is written from the arrays, so equal to rounding of repr
 
@@ -96,3 +100,56 @@ def checked_data(d):
         warnings.simplefilter("ignore")
         Dataset.from_columns(cols, name="its data")
     return data
+
+
+def read_fit(cls, d, where):
+    """The `FitResult` (cls) of a fit.json mapping d; ValueError naming `where` (a
+    file) for one that is not complete or not consistent."""
+    from ._objective import prepare
+
+    try:
+        check_header(d, FORMAT, VERSION)
+        data = checked_data(d["data"])
+        problem = prepare(data, d["spin_law"], bool(d["decay"]), d["objective"])
+        layout = problem.layout.with_fixed(d["fixed"])
+        if list(layout.names) != list(d["parameters"]):
+            raise ValueError(f"its parameters {d['parameters']} are not those of its data and spin law "
+                             f"({list(layout.names)})")
+        if [bool(v) for v in layout.free] != d["vary"]:
+            raise ValueError(f"its fitted parameters {d['vary']} are not those its data and fixed values give "
+                             f"({[bool(v) for v in layout.free]})")
+        arr = checked_arrays(d, layout, data).__getitem__
+        res = cls(
+            method=d["method"], objective=d["objective"], layout=layout, data=data, values=arr("values"),
+            stderr=arr("stderr"), covariance=arr("covariance"), correlation=arr("correlation"),
+            loss=_float(d["loss"]),
+            n_points=int(d["n_points"]), n_params=int(d["n_params"]), reduced_chi2=_float(d["reduced_chi2"]),
+            aic=_float(d["aic"]), bic=_float(d["bic"]), converged=bool(d["converged"]),
+            identified=bool(d["identified"]),
+            iterations=dict(d["iterations_by_stage"]), grad_norm=_float(d["grad_norm"]),
+            residuals=arr("residuals"), predicted=arr("predicted"), predicted_stderr=arr("predicted_stderr"),
+            warnings=tuple(d["warnings"]), excluded=tuple((e["row"], e["reason"]) for e in d["excluded"]),
+            extra={k: np.asarray(v) for k, v in d["extra"].items()},
+        )
+        res.__dict__["_problem_cache"] = problem  # prepared once, for the layout and the arrays
+        res.__dict__["_profiles"] = _read_intervals(d.get("intervals", []), res)
+        return res
+    except (ValueError, KeyError, TypeError, AttributeError, DataError) as e:
+        raise ValueError(f"{where}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None
+
+
+def _read_intervals(entries, res):
+    """The profiles fit.json keeps: their intervals (the curves are not kept)."""
+    from ._profile import Interval, Profile
+
+    empty = np.zeros(0)
+    return {(e["parameter"], float(e["level"])): Profile(
+        e["parameter"], empty, empty, empty.astype(bool), _float(e["threshold"]), float(e["level"]),
+        # JSON has no infinity: an open end there is null
+        Interval(-math.inf if e["low"] is None else float(e["low"]),
+                 math.inf if e["high"] is None else float(e["high"]), bool(e["open_low"]), bool(e["open_high"])),
+        res.value(e["parameter"]), e["method"]) for e in entries}
+
+
+def _float(x):
+    return math.nan if x is None else float(x)

@@ -26,7 +26,7 @@ LAYERS = (
     {"_checks"},                                          # the input-check table
     {"_runtime", "_cache", "_xla"},                       # the process runtime
     {"_solve", "_exact", "_spin", "_scaling", "_precision"},  # the model
-    {"_io", "_style"},                                    # files and the look of figures
+    {"_io", "_outdir", "_style"},                         # files, output folders, the look of figures
 )
 LAYER = {m: i for i, layer in enumerate(LAYERS) for m in layer}
 

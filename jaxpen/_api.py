@@ -187,7 +187,8 @@ def penetration(
         phi: packing fraction [1], in (0, 1).
         h: drop height above the free surface [m], >= 0 (impact speed sqrt(2 g h)).
         omega: spin relative to the bed [rad/s]; must be 0 where h = 0.
-        Kv, Kz0: dimensionless drag coefficients of Eq. 3 / Eq. 8, > 0.
+        Kv: dimensionless inertial drag coefficient of Eq. 3 / Eq. 8 [1], > 0.
+        Kz0: dimensionless frictional coefficient Kz(0) of Eq. 3 / Eq. 8 [1], > 0.
         g: gravity [m/s^2].
         spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`); its parameters
             are keyword arguments (linear: ``C``, chi = C nu; saturating and
@@ -198,7 +199,9 @@ def penetration(
             follows nu(t) = omega(t) d / v_i (only with method="ode").
         method: "ode" (diffrax solve with a stopping event) or "exact" (Lambert-W
             closed form, valid because Kz(nu) is constant along a trajectory).
-        rtol, atol, max_steps: ODE step-controller tolerances and step budget.
+        rtol: relative tolerance of the ODE's step controller.
+        atol: absolute tolerance of the ODE's step controller (dimensionless state).
+        max_steps: the ODE's step budget.
         check: if True (default) bad input raises ValueError (concrete inputs) or an
             equinox runtime error (under jit/vmap/grad); if False nothing raises and
             `status` flags bad drops, whose values are NaN.

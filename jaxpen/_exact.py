@@ -13,6 +13,7 @@ q = 1 + e xi, which are computed without cancellation.
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from ._precision import check_x64
 
@@ -81,12 +82,13 @@ def _expm1_minus_x(r):
     return jnp.where(jnp.abs(r) < 0.05, series, jnp.expm1(r) - r)
 
 
-def exact_depth_tilde(u0, Kv, Kz):
+def exact_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike) -> jax.Array:
     """Dimensionless final depth delta~ of Eq. 3 with constant Kz (closed form).
 
     Args:
         u0: v~_i^2 = 2 h~ (dimensionless, >= 0).
-        Kv, Kz: drag coefficients (dimensionless, > 0).
+        Kv: inertial drag coefficient (dimensionless, > 0).
+        Kz: frictional coefficient Kz(nu) (dimensionless, > 0).
     Returns:
         delta~, same broadcast shape.
     """

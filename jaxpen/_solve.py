@@ -15,6 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from ._precision import check_x64
 from ._spin import kz_of_nu
@@ -321,12 +322,13 @@ def _depth_jvp(model, tol, primals, tangents):
     return out, (j_u0 * du0 + j_p @ dp, t_u0 * du0 + t_p @ dp, np.zeros(jnp.shape(ok), jax.dtypes.float0))
 
 
-def ode_depth_tilde(u0, Kv, Kz, *, tol=DEFAULT_TOL):
+def ode_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike, *, tol: Tolerances = DEFAULT_TOL) -> tuple:
     """Solve Eq. 3 for one drop (scalars, dimensionless).
 
     Args:
         u0: v~_i^2 = 2 h~ (>= 0).
-        Kv, Kz: coefficients (> 0); Kz is the spin-corrected Kz(nu).
+        Kv: inertial drag coefficient (> 0).
+        Kz: the spin-corrected frictional coefficient Kz(nu) (> 0).
         tol: `Tolerances` (static).
     Returns:
         (delta~, t~_stop, ok): final depth, stop time, and whether the stop event

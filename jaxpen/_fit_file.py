@@ -1,12 +1,23 @@
-"""The checks a fit.json passes on load: one source of truth, shapes, ranges.
+"""fit.json on disk: its compact per-drop arrays, and the checks it passes on load.
 
 fit.json's arrays (`values`, `stderr`, `covariance`, ...) are what every reader
 uses; its `groups` and `shared` sections are a readable copy of them. A file whose
 copy disagrees with its arrays (a hand edit seen by one reader and not another),
 whose arrays have the wrong shape, or whose values lie outside their parameter's
 range is refused with a message that names the key.
+
+Above PACK_MIN drops the per-drop arrays (the data's columns and line numbers, the
+residuals and predictions) are stored as base64 of their little-endian float64 or
+int64 bytes, `{"float64": "..."}`, exact and about half the size of their text (the
+group labels as a table and an index into it), and the data's text as read is not
+kept (its values are). `data_sha256` is the SHA-256
+of the data section as written: data that still match it are those the fit read
+(and checked) from its CSV; any other data pass the CSV's checks again on load.
 """
 
+import base64
+import hashlib
+import json
 import math
 import warnings
 
@@ -26,11 +37,65 @@ def _fail(key, what):
     raise ValueError(f"key {key!r}: {what}")
 
 
+PACK_MIN = 4096  # drops above which the per-drop arrays are packed
+_KINDS = {"float64": "<f8", "int64": "<i8"}
+
+
+def pack(a, kind="float64"):
+    """A 1-D array as {kind: base64 of its little-endian bytes}."""
+    return {kind: base64.b64encode(np.ascontiguousarray(a, dtype=_KINDS[kind]).tobytes()).decode("ascii")}
+
+
+def unpack(v):
+    """The array a `pack` entry holds (a numpy array), or v unchanged."""
+    if isinstance(v, dict) and len(v) == 1 and (kind := next(iter(v))) in _KINDS:
+        try:
+            # not validated here: a damaged array fails its shape check, or the data's digest
+            return np.frombuffer(base64.b64decode(v[kind]), dtype=_KINDS[kind])
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"a packed {kind} array that does not decode ({e})") from None
+    return v
+
+
+def data_digest(data):
+    """The SHA-256 of a Dataset's contents: its values' bytes and the rest as JSON,
+    whatever form fit.json stores them in."""
+    h = hashlib.sha256()
+    rest = {"path": data.path, "header": list(data.header), "row_kind": data.row_kind,
+            "warnings": list(data.warnings), "extra": data.extra, "text": data.text, "columns": sorted(data.columns)}
+    h.update(json.dumps(rest, sort_keys=True, default=list).encode())
+    for k in sorted(data.columns):
+        if data.columns[k] is not None:
+            h.update(np.ascontiguousarray(data.columns[k], dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(data.lines, dtype="<i8").tobytes())
+    h.update("\0".join(data.group.tolist()).encode())
+    return h.hexdigest()
+
+
+def packed(out, data, per_drop):
+    """The fit.json mapping `out` with the data section of the Dataset `data` and
+    the per-drop arrays {key: (N,) array}, packed above PACK_MIN drops, and the
+    data section's `data_sha256`."""
+    section = data.to_dict()
+    if data.n > PACK_MIN:
+        section["columns"] = {k: None if v is None else pack(v) for k, v in data.columns.items()}
+        section["lines"] = pack(data.lines, "int64")
+        labels, index = np.unique(data.group, return_inverse=True)
+        section["group"] = {"labels": labels.tolist(), **pack(index, "int64")}
+        section["text"] = None
+        out.update({k: pack(v) for k, v in per_drop.items()})
+    out["data"] = section
+    out["data_sha256"] = data_digest(data)
+    return out
+
+
 def _array(d, key, shape):
     """d[key] as a float array (None -> NaN) of the given shape."""
     try:
-        a = np.array([math.nan if v is None else v for v in np.ravel(np.array(d[key], dtype=object))],
-                     dtype=float).reshape(np.shape(np.array(d[key], dtype=object)))
+        v = unpack(d[key])
+        a = v.astype(float) if isinstance(v, np.ndarray) else np.array(
+            [math.nan if x is None else x for x in np.ravel(np.array(v, dtype=object))],
+            dtype=float).reshape(np.shape(np.array(v, dtype=object)))
     except (TypeError, ValueError) as e:
         _fail(key, f"not an array of numbers ({e})")
     if a.shape != shape:
@@ -89,10 +154,18 @@ def _copy(d, path, j, values, stderr):
     _agree(key + ".stderr", entry.get("stderr"), float(stderr[j]))
 
 
-def checked_data(d):
-    """The embedded data set of a fit.json, passed through the checks of a CSV
+def checked_data(d, digest=None):
+    """The embedded data set d of a fit.json; unless it matches the SHA-256
+    `digest` it was written with, passed through the checks of a CSV
     (`Dataset.from_columns`): a hand edit cannot bring a drop a CSV would refuse."""
-    data = Dataset.from_dict(d)
+    group = d["group"]
+    if isinstance(group, dict):  # packed: labels and each drop's index into them
+        group = np.asarray(group["labels"], dtype=str)[unpack({"int64": group["int64"]})]
+    unpacked = {**d, "columns": {k: unpack(v) for k, v in d["columns"].items()}, "lines": unpack(d["lines"]),
+                "group": group}
+    data = Dataset.from_dict(unpacked)
+    if digest is not None and digest == data_digest(data):
+        return data
     cols = {k: v for k, v in data.columns.items() if v is not None}
     if "group" in data.header:
         cols["group"] = data.group
@@ -105,13 +178,14 @@ def checked_data(d):
 def read_fit(cls, d, where):
     """The `FitResult` (cls) of a fit.json mapping d; ValueError naming `where` (a
     file) for one that is not complete or not consistent."""
-    from ._objective import prepare
+    from ._objective import OBJECTIVES, layout_for
 
     try:
         check_header(d, FORMAT, VERSION)
-        data = checked_data(d["data"])
-        problem = prepare(data, d["spin_law"], bool(d["decay"]), d["objective"])
-        layout = problem.layout.with_fixed(d["fixed"])
+        data = checked_data(d["data"], d.get("data_sha256"))
+        if d["objective"] not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {d['objective']!r}")
+        layout = layout_for(data, d["spin_law"], bool(d["decay"])).with_fixed(d["fixed"])
         if list(layout.names) != list(d["parameters"]):
             raise ValueError(f"its parameters {d['parameters']} are not those of its data and spin law "
                              f"({list(layout.names)})")
@@ -131,7 +205,6 @@ def read_fit(cls, d, where):
             warnings=tuple(d["warnings"]), excluded=tuple((e["row"], e["reason"]) for e in d["excluded"]),
             extra={k: np.asarray(v) for k, v in d["extra"].items()},
         )
-        res.__dict__["_problem_cache"] = problem  # prepared once, for the layout and the arrays
         res.__dict__["_profiles"] = _read_intervals(d.get("intervals", []), res)
         return res
     except (ValueError, KeyError, TypeError, AttributeError, DataError) as e:

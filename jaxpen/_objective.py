@@ -126,6 +126,24 @@ class Problem:
         return np.sqrt(self.rel**2 + total / np.maximum(count, 1) ** 2)
 
 
+def _drops(ds):
+    """(sorted group labels, group index (N,), spinning (N,), |nu| (N,)) of a Dataset."""
+    c = ds.columns
+    groups = sorted(set(ds.group.tolist()))
+    spins = c["omega"] != 0
+    return groups, np.searchsorted(groups, ds.group), spins, np.abs(spin_ratio(c["omega"], c["d"], c["h"], c["g"]))
+
+
+def _layout(law, decay, groups, gidx, spins, nu):
+    return Layout.for_law(groups, law, decay, float(nu.max()) if spins.any() else 1.0, spin_free=spins.any())
+
+
+def layout_for(ds, spin_law, decay=False):
+    """The parameter `Layout` of a fit of a spin law to a Dataset (without
+    preparing the rest of its `Problem`)."""
+    return _layout(get_spin_law(spin_law), decay, *_drops(ds))
+
+
 def prepare(ds, spin_law="linear", decay=False, objective="depths"):
     """Build the `Problem` for a `Dataset`, a spin law, whether the spin decays
     (then the dimensionless torque stress tau >= 0 is fitted too) and an objective."""
@@ -133,11 +151,9 @@ def prepare(ds, spin_law="linear", decay=False, objective="depths"):
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     law = get_spin_law(spin_law)
     c = ds.columns
-    groups = sorted(set(ds.group.tolist()))
-    gidx = np.searchsorted(groups, ds.group)
-    spins = c["omega"] != 0
-    nu = np.abs(spin_ratio(c["omega"], c["d"], c["h"], c["g"]))
-    layout = Layout.for_law(groups, law, decay, float(nu.max()) if spins.any() else 1.0, spin_free=spins.any())
+    drops = _drops(ds)
+    _, gidx, spins, nu = drops
+    layout = _layout(law, decay, *drops)
 
     weighted = c["sigma"] is not None
     rel = c["sigma"] / c["delta"] if weighted else np.ones(ds.n)

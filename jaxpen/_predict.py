@@ -20,6 +20,7 @@ from ._data import DataError, Dataset
 from ._objective import depth_and_jacobian
 from ._runtime import is_traced
 from ._scaling import length_scale, spin_ratio
+from ._spin import get_spin_law
 from ._stats import delta_method
 
 INPUTS = ("d", "rho", "rho_g", "phi", "h", "omega", "g")
@@ -148,7 +149,7 @@ def _no_derivative_jvp(primals, tangents):
 def predict(result, data=None):
     """`FitResult.predict`."""
     x, gidx, ds = inputs(result, data)
-    law, L = result.problem.law, result.layout
+    law, L = get_spin_law(result.spin_law), result.layout  # not result.problem: no need to prepare the fit's data
     shape = np.shape(gidx)
     if is_traced(x):
         Kv, Kz0, _ = L.split(jnp.asarray(result.values))

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._data import Dataset, load_csv
-from ._fit_file import FORMAT, VERSION
+from ._fit_file import FORMAT, VERSION, packed
 from ._io import READERS, atomic_open, json_safe, read_json
 from ._objective import prepare
 from ._optimize import minimize
@@ -313,7 +313,8 @@ class FitResult:
     # ---- fit.json -----------------------------------------------------------------
 
     def to_dict(self):
-        """The fit.json layout (see README): strict JSON types, None for non-finite."""
+        """The fit.json layout (see README): strict JSON types, None for non-finite;
+        above a few thousand drops the per-drop arrays are packed (`_fit_file`)."""
         pick = lambda n: {"value": self.value(n), "stderr": self.params[n].stderr}
         name = Layout.name
         out = {
@@ -338,9 +339,9 @@ class FitResult:
                            "threshold": p.threshold, "method": p.method} for p in self.profiles.values()],
             "excluded": [{"row": row, "reason": why} for row, why in self.excluded],
             "extra": {k: np.asarray(v).tolist() for k, v in self.extra.items()},
-            "data": self.data.to_dict(),
         }
-        return json_safe(out)
+        per_drop = {k: np.asarray(getattr(self, k)) for k in ("residuals", "predicted", "predicted_stderr")}
+        return packed(json_safe(out), self.data, per_drop)
 
     def to_json(self, path, **sections):
         """Write fit.json at `path`. sections: more top-level entries, e.g.

@@ -55,3 +55,30 @@ def test_an_unedited_file_reads_back_the_fit(noisy_fit, fit_dict):
     back = jaxpen.FitResult.from_dict(fit_dict)
     np.testing.assert_array_equal(back.values, noisy_fit.values)
     np.testing.assert_array_equal(back.covariance, noisy_fit.covariance)
+
+
+def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, monkeypatch):
+    """Above PACK_MIN drops the per-drop arrays are base64 float64: the same numbers,
+    NaN included, and an edited drop still meets the CSV's checks (its digest no
+    longer matches)."""
+    import base64
+
+    from jaxpen import _fit_file
+
+    monkeypatch.setattr(_fit_file, "PACK_MIN", 8)
+    d = noisy_fit.to_dict()
+    assert set(d["data"]["columns"]["d"]) == {"float64"} and set(d["residuals"]) == {"float64"}
+    back = jaxpen.FitResult.from_dict(json.loads(json.dumps(d)))
+    for k in ("residuals", "predicted", "predicted_stderr", "values", "covariance"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(noisy_fit, k))
+    for k, v in noisy_fit.data.columns.items():
+        if v is not None:
+            np.testing.assert_array_equal(back.data.columns[k], v)
+    np.testing.assert_array_equal(back.data.lines, noisy_fit.data.lines)
+    np.testing.assert_array_equal(back.predict().depth, noisy_fit.predict().depth)
+
+    col = np.frombuffer(base64.b64decode(d["data"]["columns"]["d"]["float64"]), "<f8").copy()
+    col[3] = -1.0
+    d["data"]["columns"]["d"] = {"float64": base64.b64encode(col.tobytes()).decode()}
+    with pytest.raises(ValueError, match=r"its data, index 3, column 'd'"):
+        jaxpen.FitResult.from_dict(d)

@@ -1,0 +1,77 @@
+"""Benchmark: fit.json at 10^6 drops: its size, and the time to load it and predict.
+
+Run:  python benchmarks/bench_fitjson.py [--n 1000000]
+
+The fit of the shipped data set is given a data set of n drops (the shipped drops
+repeated, with their residuals and predictions): a result of the size a 10^6-drop
+fit writes, without its eight-minute fit. Prints the file's size against the CSV's,
+FitResult.from_json and a one-drop FitResult.predict from the loaded file (warm:
+compiled on the fit first), and the same for the file in list form (as fit.json
+below the packing size), with the target (under a second) as PASS/MISS.
+"""
+
+import argparse
+import dataclasses
+import os
+import tempfile
+import time
+
+import numpy as np
+
+import jaxpen
+from jaxpen import _fit_file
+
+DROP = {"d": 0.02, "rho": 7800.0, "rho_g": 2500.0, "phi": 0.6, "h": 0.1, "omega": 5.0, "group": "experiment"}
+
+
+def large(res, n):
+    """res with its data (and per-drop arrays) repeated to n drops."""
+    idx = np.arange(n) % res.data.n
+    cols = {k: v[idx] for k, v in res.data.columns.items() if v is not None}
+    data = jaxpen.Dataset.from_columns({**cols, "group": res.data.group[idx]}, name=f"{n} drops")
+    per_drop = {k: np.asarray(getattr(res, k))[idx] for k in ("residuals", "predicted", "predicted_stderr")}
+    return dataclasses.replace(res, data=data, **per_drop)
+
+
+def timed(fn, repeats=3):
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1_000_000)
+    a = ap.parse_args()
+    res = jaxpen.fit(jaxpen.load_example(), fix=jaxpen.EXAMPLE_FIXED)
+    expected = float(res.predict(DROP).depth)
+    big = large(res, a.n)
+    folder = tempfile.mkdtemp()
+    rows = []
+    for form, pack_min in (("packed", _fit_file.PACK_MIN), ("lists", a.n + 1)):
+        _fit_file.PACK_MIN = pack_min
+        path = os.path.join(folder, f"fit_{form}.json")
+        t_write, _ = timed(lambda path=path: big.to_json(path), repeats=1)
+        t_load, back = timed(lambda path=path: jaxpen.FitResult.from_json(path))
+        t_pred, pred = timed(lambda back=back: back.predict(DROP))
+        assert float(pred.depth) == expected, "the loaded fit predicts another depth"
+        rows.append((form, os.path.getsize(path), t_write, t_load, t_pred))
+    csv = os.path.join(folder, "data.csv")
+    np.savetxt(csv, np.column_stack([big.data.columns[k] for k in ("d", "rho", "rho_g", "phi", "h", "omega",
+                                                                   "delta")]), delimiter=",")
+    csv_mb = os.path.getsize(csv) / 1e6
+    print(f"fit.json of {a.n} drops (the CSV of its 7 numeric columns: {csv_mb:.0f} MB)")
+    print(f"{'form':8} {'size MB':>8} {'x CSV':>6} {'write s':>8} {'load s':>7} {'predict s':>9}")
+    for form, size, tw, tl, tp in rows:
+        print(f"{form:8} {size / 1e6:8.1f} {size / 1e6 / csv_mb:6.2f} {tw:8.2f} {tl:7.3f} {tp:9.3f}")
+    packed = rows[0]
+    load_predict = packed[3] + packed[4]
+    print(f"\nload + predict one drop, packed: {load_predict:.3f} s (target < 1 s: "
+          f"{'PASS' if load_predict < 1.0 else 'MISS'}); {rows[1][3] / packed[3]:.1f}x faster to load than lists")
+
+
+if __name__ == "__main__":
+    main()

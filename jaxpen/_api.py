@@ -11,7 +11,7 @@ from jax.typing import ArrayLike
 from . import _cache
 from ._checks import BENIGN, at_index, finish, how_many, invalid, requirement, value_at
 from ._exact import exact_depth_tilde
-from ._precision import needs_x64
+from ._precision import check_x64
 from ._runtime import across_devices, guard, is_traced, map_chunked, run_blocks, traced_batch
 from ._scaling import length_scale, scale
 from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
@@ -168,7 +168,6 @@ def _describe(code, i, s, named):
     return f"{MESSAGES[code - 1]}{at_index(s, i)}: {vals}{how_many(s, 'are invalid')}"
 
 
-@needs_x64
 def penetration(
     d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
@@ -208,6 +207,7 @@ def penetration(
     Returns:
         `Penetration` with fields of the broadcast shape.
     """
+    check_x64("jaxpen.penetration")
     law = law_taking(spin_law, spin_params)
     named = dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g, Kv=Kv, Kz0=Kz0, **spin_params)
     if tau is not None:

@@ -1,6 +1,8 @@
 """Bootstrap: resampled data sets refitted in vmapped blocks of one compiled shape."""
 
+import math
 import time
+import warnings
 from functools import partial
 from typing import NamedTuple
 
@@ -11,9 +13,11 @@ import numpy as np
 from ._objective import _kernel
 from ._optimize import GRAD_TOL, lm_damping, lm_predicted, lm_solve
 from ._runtime import CHUNK, pad
-from ._stats import at_edge
+from ._stats import at_edge, noise_scale
 
 SCHEMES = ("parametric", "bayesian", "cases")
+PASSES = 4  # rounds of n_iter steps for the refits not converged yet
+FAILED = 0.05  # a larger fraction of refits not converged after them is warned of
 
 
 class Resamples(NamedTuple):
@@ -30,8 +34,9 @@ def resample(problem, result, B, *, seed=0, scheme="parametric"):
 
     "parametric" (default): new measurements drawn from the fitted model,
     log delta* = log delta_model + e, e ~ N(0, (s sigma / delta)^2) with s^2 the
-    reduced chi^2 (sigma = delta without a sigma column: s is then the relative
-    scatter), the noise scale the Gauss-Newton errors assume; the references delta0 are
+    noise scale the Gauss-Newton errors assume (`_stats.noise_scale`: the Birge
+    ratio squared max(1, reduced chi^2) with a sigma column; without one, sigma =
+    delta and s is the relative scatter); the references delta0 are
     recomputed from the new omega = 0 drops, so the error a shared reference passes
     to all its ratios is resampled too. "bayesian": Rubin's Bayesian bootstrap,
     n x Dirichlet(1, ..., 1) weights on the measured drops (no drop ever leaves the
@@ -45,7 +50,8 @@ def resample(problem, result, B, *, seed=0, scheme="parametric"):
     log_meas = np.broadcast_to(np.asarray(problem.data.log_meas), (B, n))
     log_ref = np.broadcast_to(np.asarray(problem.data.log_ref), (B, n))
     if scheme == "parametric":
-        new = np.log(result.predicted) + result.residual_scatter * problem.rel * rng.standard_normal((B, n))
+        s = math.sqrt(noise_scale(result.loss, result.n_points, result.n_params, result.weighted))
+        new = np.log(result.predicted) + s * problem.rel * rng.standard_normal((B, n))
         return Resamples(ones, new, problem.ref_mean(new))
     if scheme == "bayesian":
         return Resamples(n * rng.dirichlet(np.ones(n), size=B), log_meas, log_ref)
@@ -106,18 +112,20 @@ _refit_one = jax.jit(_refit, static_argnames=_STATIC)
 
 @partial(jax.jit, static_argnames=_STATIC)
 def _refit_block(theta0, data, samples, law, G, decay, cols, n_iter):
-    """`_refit` of a block of resamples (leading axis of `samples`), vmapped."""
-    return jax.vmap(lambda s: _refit(theta0, data, s, law, G, decay, cols, n_iter))(samples)
+    """`_refit` of a block of resamples (leading axis of theta0 and `samples`), vmapped."""
+    return jax.vmap(lambda t, s: _refit(t, data, s, law, G, decay, cols, n_iter))(theta0, samples)
 
 
-def _refit_many(args, samples, static):
-    """Every resample through one compiled block of about CHUNK drops in all
-    (larger vmapped solver batches run slower per drop on a CPU, see benchmarks/):
-    a host loop over blocks, the last padded with copies of its first resample, so
-    that any B compiles the same program."""
+def _refit_many(thetas, data, samples, static):
+    """Every resample, each from its own start (thetas (B, P)), through one
+    compiled block of about CHUNK drops in all (larger vmapped solver batches run
+    slower per drop on a CPU, see benchmarks/): a host loop over blocks, the last
+    padded with copies of its first resample, so that any B compiles the same
+    program."""
     B, n = samples[0].shape
     per = max(1, CHUNK // n)
-    out = [_refit_block(*args, pad(tuple(a[start:start + per] for a in samples), per), **static)
+    out = [_refit_block(jax.device_put(pad(thetas[start:start + per], per)), data,
+                        pad(tuple(a[start:start + per] for a in samples), per), **static)
            for start in range(0, B, per)]
     return tuple(np.concatenate([np.asarray(o[i]) for o in out])[:B] for i in range(3))
 
@@ -129,7 +137,7 @@ class Bootstrap(NamedTuple):
     converged: (B,) bool; low, high: (P,) 2.5 and 97.5 percentiles of the
     converged refits; sd: (P,) their standard deviation; scheme: the resampling;
     seconds: wall time of the refits; fixed: names not refitted; warnings: what
-    the reader must know (percentiles over less than 90 % converged refits)."""
+    the reader must know (more than 5 % of the refits not converged)."""
 
     names: tuple
     values: np.ndarray
@@ -153,39 +161,56 @@ class Bootstrap(NamedTuple):
                 "sd": dict(zip(self.names, map(float, self.sd))), "warnings": list(self.warnings)}
 
 
-def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, vmapped=True):
+def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, passes=PASSES, vmapped=True):
     """Refit B resampled data sets (`resample`) starting from `result`, in
     vmapped blocks of one compiled shape (or, with vmapped=False, a Python loop
-    of the same refit, for comparison). Returns a `Bootstrap`."""
-    samples = resample(problem, result, B, seed=seed, scheme=scheme)
+    of the same refit, for comparison), n_iter Levenberg-Marquardt steps each;
+    the refits not converged then go on from where they stopped, n_iter steps at
+    a time, up to `passes` rounds in all (a refit dropped as not converged biases
+    the percentiles). Where more than FAILED of them still fail, a warning says so
+    (`Bootstrap.warnings`, and through `warnings.warn`). Returns a `Bootstrap`."""
+    samples = tuple(np.asarray(a, float) for a in resample(problem, result, B, seed=seed, scheme=scheme))
     t0 = time.monotonic()
     L = result.layout
     theta0 = L.inside(L.theta(result.values))  # a refit that starts at a bound stays there
-    args = (jax.device_put(theta0), problem.data)  # jnp.asarray would compile
     static = dict(law=problem.law, G=L.G, decay=L.decay, cols=tuple(np.flatnonzero(L.free).tolist()), n_iter=n_iter)
-    samples = tuple(np.asarray(a, float) for a in samples)
-    if vmapped:
-        thetas, grads, resolved = _refit_many(args, samples, static)
-    else:
-        out = [_refit_one(*args, tuple(jnp.asarray(a[b]) for a in samples), **static) for b in range(B)]
-        thetas, grads, resolved = (jnp.stack([o[i] for o in out]) for i in range(3))
-    values = np.stack([L.natural(t) for t in thetas])
-    # converged as the fit itself: its gradient tolerance, over the parameters not
-    # at a bound (one that runs to its bound keeps a gradient there), or, as the
-    # fit stops where no step lowers the loss beyond its rounding, where the
-    # Gauss-Newton step would gain less than the loss's accuracy (a steep valley
-    # keeps a gradient of a few 1e-5 there)
-    thetas, grads = np.asarray(thetas), np.asarray(grads)
-    interior = ~np.array([at_edge(L, t) for t in thetas])[:, L.free]
-    gnorm = np.linalg.norm(np.where(interior, grads, 0.0), axis=1)
-    ok = (np.isfinite(gnorm) & ((gnorm <= GRAD_TOL * (1.0 + result.loss)) | np.asarray(resolved))
-          & np.all(np.isfinite(values), axis=1))
+    thetas = np.tile(theta0, (B, 1))
+    ok = np.zeros(B, bool)
+    values = np.full(thetas.shape, np.nan)
+    for _ in range(passes):
+        todo = np.flatnonzero(~ok)
+        if todo.size == 0:
+            break
+        part = tuple(a[todo] for a in samples)
+        if vmapped:
+            out = _refit_many(thetas[todo], problem.data, part, static)
+        else:
+            each = [_refit_one(*jax.device_put((thetas[b], problem.data)), tuple(jax.device_put(a[i]) for a in part),
+                               **static) for i, b in enumerate(todo)]
+            out = tuple(np.stack([np.asarray(o[i]) for o in each]) for i in range(3))
+        thetas[todo] = out[0]
+        values[todo] = L.natural(out[0])
+        ok[todo] = _converged(L, result.loss, *out, values[todo])
     nan = np.full(values.shape[1], np.nan)
     low, high = (np.percentile(values[ok], q, axis=0) if ok.any() else nan for q in (2.5, 97.5))
     sd = values[ok].std(axis=0, ddof=1) if ok.sum() > 1 else nan
     notes = []
-    if ok.mean() < 0.9:
-        notes.append(f"only {int(ok.sum())} of {B} refits converged: the percentiles are over those alone and "
-                     "may be biased; prefer the profile intervals (FitResult.conf_interval)")
+    if 1.0 - ok.mean() > FAILED:
+        notes.append(f"{B - int(ok.sum())} of {B} bootstrap refits ({100 * (1 - ok.mean()):.0f} %) did not converge "
+                     f"in {passes * n_iter} steps: the percentiles are over the {int(ok.sum())} converged ones alone "
+                     "and may be biased; prefer the profile intervals (FitResult.conf_interval)")
+        warnings.warn(notes[-1], UserWarning, stacklevel=3)
     return Bootstrap(L.names, values, ok, low, high, sd, scheme, time.monotonic() - t0, tuple(result.fixed),
                      tuple(notes))
+
+
+def _converged(layout, loss, thetas, grads, resolved, values):
+    """(B,) bool: refits converged as the fit itself: its gradient tolerance, over
+    the parameters not at a bound (one that runs to its bound keeps a gradient
+    there), or, as the fit stops where no step lowers the loss beyond its rounding,
+    where the Gauss-Newton step would gain less than the loss's accuracy (a steep
+    valley keeps a gradient of a few 1e-5 there); loss: the fit's."""
+    interior = ~np.array([at_edge(layout, t) for t in thetas])[:, layout.free]
+    gnorm = np.linalg.norm(np.where(interior, grads, 0.0), axis=1)
+    return (np.isfinite(gnorm) & ((gnorm <= GRAD_TOL * (1.0 + loss)) | np.asarray(resolved))
+            & np.all(np.isfinite(values), axis=1))

@@ -80,7 +80,9 @@ QUANTITIES = {
     "Kz0": Quantity("", POSITIVE, 7.0),
     "tau": Quantity("dimensionless torque stress of the spin decay", NONNEGATIVE, 0.0),
     "C": Quantity("spin law slope", NONNEGATIVE, 0.08),
-    "chi_max": Quantity("saturation of the spin law", UNIT, 0.7),
+    # chi_max = 1 is a valid law: chi < 1 at every finite nu, so Kz(nu) > 0 (and a fit's
+    # logistic parameter reaches 1.0 in float64 well inside its range)
+    "chi_max": Quantity("saturation of the spin law", Interval(0.0, 1.0, hi_closed=True), 0.7),
     "delta": Quantity("measured final depth, m", POSITIVE, None),
     "sigma": Quantity("depth uncertainty, m", POSITIVE, None),
 }
@@ -129,7 +131,7 @@ def finish(out, messages, describe, guarded=()):
     (0 where fine, else 1 + the index of the reason in `messages`).
 
     Traced status (under jit/vmap/grad): out with its fields named in `guarded`
-    made to raise at run time (equinox) with the message of the first bad entry;
+    made to raise at run time (`_runtime.guard`) with the message of the first bad entry;
     nothing raises while tracing. Concrete status: ValueError(describe(code, i,
     status)) for the first bad entry, i its flat index and status a numpy array,
     when there is one; else out, unchanged."""

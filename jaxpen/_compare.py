@@ -11,6 +11,7 @@ from ._api import penetration
 from ._data import configuration_keys
 from ._io import atomic_open
 from ._objective import Evaluator, prepare, shared_law
+from ._precision import check_x64
 from ._predict import spin_values
 from ._result import DataLike, as_dataset, fit_problem
 from ._runtime import SMALL
@@ -45,16 +46,20 @@ class Comparison:
 
     rows: one dict per model (model, k, loss, reduced_chi2, aic, delta_aic, bic,
     cv_rmse: the k-fold cross-validated RMS weighted residual, converged,
-    parameters, warnings); fits: {model: `FitResult`}; folds: k."""
+    parameters, warnings); fits: {model: `FitResult`}; folds: k; fixed: the
+    parameters held fixed. warnings: what the reader must know of the ranking: the
+    models tied at the lowest AIC (`tied`), named together, when there are several."""
 
     rows: list
     fits: dict
     folds: int
     fixed: dict
+    warnings: tuple = ()
 
     @property
     def best(self):
-        """The `FitResult` with the lowest AIC."""
+        """The `FitResult` with the lowest AIC (the first of those tied with it, if
+        any: see `warnings`)."""
         return self.fits[min(self.rows, key=lambda r: r["aic"])["model"]]
 
     def __str__(self):
@@ -79,7 +84,9 @@ def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: 
     """Fit every spin law of `SPIN_LAWS`, with and without decay, to one data set
     (a `Dataset`, a CSV path or a mapping of columns) and rank them by AIC, with a
     k-fold cross-validated prediction error. search: as for `fit`. Returns a
-    `Comparison`."""
+    `Comparison`; models tied at the lowest AIC (dAIC < 2, `tied`) are named
+    together in its `warnings` and its printout, which then names no winner."""
+    check_x64("jaxpen.compare")
     ds = as_dataset(data)
     fix = dict(fix or {})
     rows, fits = [], {}
@@ -107,7 +114,43 @@ def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: 
     best = min(r["aic"] for r in rows)
     for r in rows:
         r["delta_aic"] = r["aic"] - best
-    return Comparison(rows, fits, folds, fix)
+    tie = tied(rows)
+    return Comparison(rows, fits, folds, fix, warnings=(_tie_text(tie),) if len(tie) > 1 else ())
+
+
+# Models within 2 AIC units of the lowest are tied: their relative likelihood
+# exp(-dAIC / 2) is above exp(-1) = 0.37, "substantial support" (Burnham & Anderson,
+# Model Selection and Multimodel Inference, 2002, sec. 2.6); for two models of
+# equal k, a chi^2 difference below 2.
+TIE_AIC = 2.0
+
+
+def _nested(small, big):
+    """Whether model `small` is a special case of model `big` (names as in the
+    rows): a law inside its decay variant, and the linear law inside every law (its
+    limit C nu / chi_max -> 0)."""
+    def law(m):
+        return m.removesuffix(" + decay")
+
+    return small != big and law(small) in (law(big), "linear") and (big.endswith("decay") or
+                                                                    not small.endswith("decay"))
+
+
+def tied(rows):
+    """The rows tied at the lowest AIC, the lowest first: those with delta_aic <
+    `TIE_AIC`, except the models the best one is a special case of (`_nested`): they
+    add parameters, and a dAIC below 2 there only says that what the parameters add
+    is not supported (Arnold, J. Wildl. Manage. 74, 1175, 2010), as the decay
+    variant of a law whose decay the data do not show scores exactly 2."""
+    best = min(rows, key=lambda r: r["aic"])
+    return sorted((r for r in rows if r["aic"] - best["aic"] < TIE_AIC and not _nested(best["model"], r["model"])),
+                  key=lambda r: r["aic"])
+
+
+def _tie_text(tie):
+    names = [f"{r['model']} ({r['k']} parameters)" for r in tie]
+    return (f"tied: {', '.join(names[:-1])} and {names[-1]} lie within {TIE_AIC:g} AIC units of each other "
+            f"(dAIC up to {tie[-1]['delta_aic']:.2f}): the data do not choose between them")
 
 
 def table(rows, folds):
@@ -122,9 +165,14 @@ def table(rows, folds):
 
 def _verdict(rows):
     lin = next(r for r in rows if r["model"] == "linear")
-    best = min(rows, key=lambda r: r["aic"])
-    text = [f"Lowest AIC: {best['model']} ({best['k']} parameters); the linear law is {lin['delta_aic']:.1f} "
-            f"AIC units above it (reduced chi^2 {lin['reduced_chi2']:.2f} against {best['reduced_chi2']:.2f})."]
+    tie = tied(rows)
+    best = tie[0]
+    if len(tie) > 1:
+        head, it = f"Tied at the lowest AIC: {_tie_text(tie).removeprefix('tied: ')}; no single winner", "the lowest"
+    else:
+        head, it = f"Lowest AIC: {best['model']} ({best['k']} parameters)", "it"
+    text = [f"{head}; the linear law is {lin['delta_aic']:.1f} AIC units above {it} (reduced chi^2 "
+            f"{lin['reduced_chi2']:.2f} against {best['reduced_chi2']:.2f})."]
     for w in lin["warnings"]:
         if "edge of its allowed range" in w:
             text.append(f"linear: {w}")

@@ -14,9 +14,8 @@ is kept as text and written back by `write_predictions`.
 `load_csv` reads a file, `Dataset.from_columns` takes columns in memory (a dict of
 arrays, a DataFrame), both with the same checks, and both warn (`UnitWarning`) of
 values valid but outside the plausible SI ranges of `PLAUSIBLE` (the table is in
-`jaxpen._plausible`; a column in mm, cm, g/cm^3 or rpm), keeping the messages in
-`Dataset.warnings`. `load_example` loads the data set
-that ships with the package.
+`jaxpen._plausible`; a column in mm, cm, g/cm^3 or rpm, or two columns swapped),
+keeping the messages in `Dataset.warnings`. `load_example` loads the shipped data.
 
 numpy and the standard library only: loading a file never imports a solver.
 """
@@ -38,7 +37,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._checks import QUANTITIES
-from ._io import write_csv
+from ._io import header_help, write_csv
 from ._plausible import PLAUSIBLE, SI_UNITS, UNITS, Plausible, plausibility  # noqa: F401 (the table, here too)
 
 if TYPE_CHECKING:  # the annotation only: a loaded file imports no solver code
@@ -59,7 +58,8 @@ class DataError(ValueError):
 class UnitWarning(UserWarning):
     """Values outside the plausible SI ranges of `PLAUSIBLE`: most likely given in
     another unit (mm, cm, g/cm^3, rpm), which the message names when one fixes the
-    whole column. The messages are also kept on the `Dataset` (`warnings`) and in
+    whole column, or in another column's place, which it names when exchanging the
+    two makes both plausible. The messages are also kept on the `Dataset` (`warnings`) and in
     the `FitResult` of a fit of it."""
 
 
@@ -283,9 +283,10 @@ def _read_rows(path):
     return header, rows
 
 
-def _check_header(source, row, header, required):
+def _check_header(source, row, header, required, delimiter=None):
     """Column names stripped; refuses unnamed, duplicate and missing required ones.
-    row: how messages name the header ("line 1" in a file, None for columns)."""
+    row: how messages name the header ("line 1" in a file, None for columns);
+    delimiter: the file's (None for columns), for `jaxpen._io.header_help`."""
     header = [name.strip() for name in header]
     for i, name in enumerate(header):
         if name == "":
@@ -296,14 +297,13 @@ def _check_header(source, row, header, required):
     if missing:
         raise DataError(
             f"{_where(source, row)}: missing required column(s) {', '.join(map(repr, missing))}"
-            f" (required: {', '.join(required)})"
+            f" (required: {', '.join(required)}). {header_help(header, required, delimiter, _UNITS)}"
         )
     return header
 
 
 _KNOWN = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
-
-
+_UNITS = {**SI_UNITS, "g": "m/s^2", "group": "1"}  # every known column's SI unit ("1": none), for `header_help`
 def _numeric_arrays(mapping, keys, header):
     """{column: float64 array} of the numeric columns when every one was given as an
     array of numpy's int or float kinds (never a list: numpy reads a True among
@@ -383,17 +383,22 @@ def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear
     duplicate columns, a row of the wrong length, a value that is empty, not a
     number or not finite, a value out of range (d, rho, rho_g, delta, sigma, g > 0;
     h >= 0; 0 < phi < 1), an empty group label, and a drop with h = 0 and omega != 0
-    (nu = omega d / sqrt(2 g h) undefined, so no spin law applies).
+    (nu = omega d / sqrt(2 g h) undefined, so no spin law applies). The file is read
+    comma-delimited; a missing column's message shows the header read, and says
+    when another delimiter (;, tab, |, space) splits it into the required names
+    and which names carry a unit ("d[m]", "d (m)", "d_m"; values are SI).
 
     Warns `UnitWarning` at most once per column for values valid but outside the
     plausible SI ranges of `PLAUSIBLE` (d 0.2 mm to 0.5 m; rho, rho_g 50 to 25000
-    kg/m^3; h up to 10 m; delta 10 um to 1 m and 0.01 to 100 d; sigma 1e-4 to 1
-    delta; rim speed |omega| d / 2 up to 30 m/s; nu up to 30), naming the file, the
-    first such row, the column, how many rows, and the units (cm, mm, g/cm^3, rpm)
-    under which the whole column would be plausible, e.g. "data.csv, line 5, column
-    'h': 100 (21 of 103 rows above 10 m; plausible: h from 0 to 10 m); the whole
-    column is plausible in cm or mm: give h in m". The messages are kept in
-    `Dataset.warnings`.
+    kg/m^3; phi 0.3 to 0.74; h up to 10 m; delta 10 um to 1 m and 0.01 to 20 d;
+    sigma 1e-4 to 1 delta; rim speed |omega| d / 2 up to 30 m/s; nu up to 30),
+    naming the file, the first such row, the column, how many rows, and the units
+    (cm, mm, g/cm^3, rpm) under which the whole column would be plausible, e.g.
+    "data.csv, line 5, column 'h': 100 (21 of 103 rows above 10 m; plausible: h
+    from 0 to 10 m); the whole column is plausible in cm or mm: give h in m", or the
+    column it looks swapped with (one warning for both). Spins that are all round
+    rad/s values written in rpm (19.0986 for 2 rad/s) warn too (`_plausible`). The
+    messages are kept in `Dataset.warnings`, first in those of a fit of the data.
 
     measured: if False (for prediction), the ``delta`` column is optional; its
     entry in ``columns`` is then None when absent.
@@ -412,7 +417,7 @@ def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear
     header, rows = _read_rows(path)
     if not any(s.strip() for s in header):
         raise DataError(f"{_where(path, 'line 1')}: empty header row")
-    header = _check_header(path, "line 1", header, _required(measured))
+    header = _check_header(path, "line 1", header, _required(measured), delimiter=",")
     if not rows:
         raise DataError(f"{_where(path)}: header but no data rows")
     for line, fields in rows:

@@ -21,10 +21,13 @@ rule). Each drop runs, as a pure function of scalars:
 
 Batches are broadcast numpy-style, vmapped, and jitted once per shape, like
 `penetration`. Unreachable targets raise `ValueError` (concrete inputs) stating
-the reachable range in mm, or an equinox runtime error under jit/vmap/grad; with
-``check=False`` the `Design` result carries a ``status`` instead.
+the reachable range in mm, or a runtime error naming the check and the drop under
+jit/vmap/grad (`_runtime.guard`); with ``check=False`` the `Design` result carries
+a ``status`` instead. Designs far outside the model's validity warn (see
+`design_height`), and a `Design` keeps the warnings.
 """
 
+import warnings
 from functools import partial
 from typing import NamedTuple
 
@@ -48,7 +51,9 @@ from ._design_search import (
     spin_map,
 )
 from ._exact import exact_depth_tilde
-from ._runtime import bucket, is_traced, map_chunked, pad, traced_batch
+from ._plausible import validity
+from ._precision import check_x64
+from ._runtime import bucket, is_traced, map_chunked, no_derivative, pad, traced_batch
 from ._scaling import impact_speed, length_scale, spin_ratio
 from ._solve import Tolerances
 from ._spin import SpinLaw, builtin_name, kz_of_nu, law_taking
@@ -98,7 +103,14 @@ class Design(NamedTuple):
     n_roots: how many solutions the search found (> 1: the depth is not monotone in
         the unknown; value is the smallest, or the largest with root="largest");
     status: 0 where designed, else 1 + the index of the reason in the
-        `DESIGN_MESSAGES` table.
+        `DESIGN_MESSAGES` table;
+    warnings: designs outside the model's validity, and reachable depths far
+        beyond it (a tuple of str, also given through `warnings.warn`; empty
+        under a transformation).
+
+    value and nu are differentiable in every input (the implicit function
+    theorem at the root); reach_lo, reach_hi, lo_at and hi_at come from the
+    search's grid and have no derivative: NaN under differentiation.
     """
 
     value: jnp.ndarray
@@ -109,6 +121,7 @@ class Design(NamedTuple):
     hi_at: jnp.ndarray
     n_roots: jnp.ndarray
     status: jnp.ndarray
+    warnings: tuple = ()
 
 
 # --------------------------------------------------------------------------- kernels
@@ -131,9 +144,11 @@ def _input_status(x, kind, law):
     return status, xs
 
 
-def _assemble(status, x_ok, br, value, nu, at):
+def _assemble(status, x_ok, br, value, nu, at, x):
     """Assemble a `Design` from the bracket, the root (value, nu) and the statuses;
-    at maps the search variable to the unknown."""
+    at maps the search variable to the unknown. The reachable range and where it
+    lies come from the search's grid: their derivatives in the drop's inputs x are
+    NaN (`no_derivative`), not the 0 of the grid's stop_gradient."""
     t = x_ok["target"]
     nan = jnp.nan
     status_ok = status == 0
@@ -142,10 +157,10 @@ def _assemble(status, x_ok, br, value, nu, at):
     return Design(
         value=v,
         nu=jnp.where(status_ok, nu, nan),
-        reach_lo=jnp.where(reach_ok, t * jnp.exp(br["f_min"]), nan),
-        reach_hi=jnp.where(reach_ok, t * jnp.exp(br["f_max"]), nan),
-        lo_at=jnp.where(reach_ok, at(br["s_min"]), nan),
-        hi_at=jnp.where(reach_ok, at(br["s_max"]), nan),
+        reach_lo=no_derivative(jnp.where(reach_ok, t * jnp.exp(br["f_min"]), nan), x),
+        reach_hi=no_derivative(jnp.where(reach_ok, t * jnp.exp(br["f_max"]), nan), x),
+        lo_at=no_derivative(jnp.where(reach_ok, at(br["s_min"]), nan), x),
+        hi_at=no_derivative(jnp.where(reach_ok, at(br["s_max"]), nan), x),
         n_roots=jnp.where(status_ok, br["n_roots"], 0),
         status=status,
     )
@@ -155,11 +170,15 @@ _TRACED = tuple(m + (" (call with concrete inputs, outside jit/vmap/grad, to see
                      if _CODE[m] in _RANGE_CODES else "") for m in MESSAGES)
 
 
-def _guard(a, status, guard):
-    """a, made to raise at run time (equinox) where status > 0, if guard. It is put on
-    values the derivatives need (the root finder's arguments and its root), so the
-    check survives jax.grad under jit, which drops checks on unused primal outputs."""
-    return _runtime.guard(status, _TRACED)(a) if guard else a
+def _guard(a, status, guard, x, kind):
+    """a, made to raise at run time (`_runtime.guard`, naming the check and the
+    drop's inputs x) where status > 0, if guard. It is put on values the
+    derivatives need (the root finder's arguments and its root), so the check
+    survives jax.grad under jit, which drops checks on unused primal outputs."""
+    if not guard:
+        return a
+    values = {k: v for k, v in x.items() if k != "largest"}
+    return _runtime.guard(status, _TRACED, values=values, where=f"design_{kind}: ")(a)
 
 
 def _unreachable_status(br, shallow, deep):
@@ -209,12 +228,12 @@ def _height_one(x, law, tol, guard):
         depth, _ = drop(xa, base_a + b_a * jnp.expm1(s), xa["omega"], law, tol)
         return sign_a * FSCALE * jnp.log(depth / xa["target"])
 
-    s_root, conv = bisect(residual, lo, hi, (xr, base_r, b_r, _guard(sign, status, guard)))
+    s_root, conv = bisect(residual, lo, hi, (xr, base_r, b_r, _guard(sign, status, guard, x, "height")))
     status = jnp.where((status == 0) & ~conv, _CODE[NOT_CONVERGED], status)
-    s_root = _guard(s_root, status, guard)
+    s_root = _guard(s_root, status, guard, x, "height")
     h = base_r + b_r * jnp.expm1(s_root)
     nu = spin_ratio(xr["omega"], xr["d"], h, xr["g"])
-    return _assemble(status, sg, br, h, nu, h_of)
+    return _assemble(status, sg, br, h, nu, h_of, x)
 
 
 def _spin_one(x, law, tol, guard):
@@ -257,11 +276,11 @@ def _spin_one(x, law, tol, guard):
         depth, _ = drop(xa, xa["h"], nu_map(t, p_a) * scale_a, law, tol)
         return sign_a * FSCALE * jnp.log(depth / xa["target"])
 
-    t_root, conv = bisect(residual, lo, hi, (xr, p_r, scale_r, _guard(sign, status, guard)))
+    t_root, conv = bisect(residual, lo, hi, (xr, p_r, scale_r, _guard(sign, status, guard, x, "spin")))
     status = jnp.where((status == 0) & ~conv, _CODE[NOT_CONVERGED], status)
-    t_root = _guard(t_root, status, guard)
+    t_root = _guard(t_root, status, guard, x, "spin")
     nu = nu_map(t_root, p_r)
-    return _assemble(status, sg, br, nu * scale_r, nu, om_of)
+    return _assemble(status, sg, br, nu * scale_r, nu, om_of, x)
 
 
 def _evaluate_impl(x, kind, law, tol, guard):
@@ -319,7 +338,7 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     if tau is not None:
         named["tau"] = tau
     # Traced (under jit/vmap/grad): no ValueError can be raised, so the checks run
-    # inside (equinox), and no padding (an outer vmap would multiply it). Concrete:
+    # inside (`_runtime.guard`), and no padding (an outer vmap would multiply it). Concrete:
     # numpy, so that no eager jax op compiles a program of its own.
     traced = any(is_traced(v) for v in named.values())
     xp = jnp if traced else np
@@ -340,9 +359,17 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
         r = _cache.call("design", _evaluate, static, (flat,), lambda leaves: Design(*leaves))
         r = jax.tree.map(lambda a: jax.device_put(np.asarray(a)[:n].reshape(shape)), r)
     if not check:
-        return r
+        return r if traced else _warned(r._replace(warnings=validity(kind, r, named)))
     # traced: guarded inside the kernel already, on the values its derivatives need
-    return finish(r, _TRACED, lambda code, i, s: _describe(kind, code, i, s, r, named)).value
+    r = finish(r, _TRACED, lambda code, i, s: _describe(kind, code, i, s, r, named))
+    return r.value if traced else _warned(r._replace(warnings=validity(kind, r, named, reach=False))).value
+
+
+def _warned(r):
+    """r, its warnings given through `warnings.warn` too (at the caller of the design)."""
+    for w in r.warnings:
+        warnings.warn(w, UserWarning, stacklevel=4)
+    return r
 
 
 def design_height(
@@ -396,14 +423,27 @@ def design_height(
     counts the heights found. (The smallest root is often a drop of microns, where
     spin does all the work; the largest is the "ordinary" drop.)
 
+    Validity. A design is a prediction only where the model holds. It warns
+    (`warnings.warn`, and `Design.warnings`) for a designed drop far outside the
+    drops the model was made for, "far" meaning beyond twice the top of the
+    published range: a depth over 20 d (impact experiments into dry grains stop
+    within ~10 d; deeper stops are known only in beds whose friction stops growing
+    with depth, unlike the model's depth-linear one), an impact speed sqrt(2 g h) over 13 m/s
+    (the drag law was calibrated at 0.2 to 6.5 m/s), or |nu| over 30 (the largest
+    published spinning drop: nu = 14.2). With check=False it also warns when the
+    reachable range's top lies beyond 20 d: it is the model's depth there, not a
+    depth any bed is known to give. Under jit/vmap/grad nothing is judged.
+
     Raises:
         ValueError (concrete inputs) naming the reachable range in mm when the target
         is shallower than the depth at h = 0 (omega = 0) or than the minimum over h
         (omega != 0), deeper than the depth at 100 m and at the low end, or when the
-        inputs are invalid. Under jit/vmap/grad an equinox runtime error instead.
+        inputs are invalid. Under jit/vmap/grad a runtime error instead, whose last line
+        states the check and the drop's inputs.
     Returns:
         h [m] (array of the broadcast shape), or a `Design` with check=False.
     """
+    check_x64("jaxpen.design_height")
     return _run("height", dict(omega=omega), dict(target=target, d=d, rho=rho, rho_g=rho_g, phi=phi, g=g,
                                                    Kv=Kv, Kz0=Kz0),
                 spin_law=spin_law, tau=tau, root=root, rtol=rtol, atol=atol, max_steps=max_steps, check=check,
@@ -431,7 +471,8 @@ def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLik
     - any other registered law: nu = e^t - 1 up to nu = 1e6.
     The depth is evaluated on 32 points of t, the root bracketed (the smallest spin,
     or the largest with root="largest", should the depth not be monotone) and
-    bisected.
+    bisected. Designs far outside the model's validity warn as in `design_height`
+    (the linear law's reachable range runs to C nu = 1 - 1e-3, metres deep).
 
     Raises:
         ValueError (concrete inputs) naming the reachable range in mm: "spin only
@@ -439,10 +480,11 @@ def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLik
         law allows (saturating laws: the depth at nu -> infinity, where Kz = Kz0 (1 -
         chi_max); linear law: the depth at C nu = 1 - 1e-3, the law being invalid
         beyond nu = 1/C); or invalid inputs (C must be > 0: without it spin does
-        nothing). Under jit/vmap/grad an equinox runtime error instead.
+        nothing). Under jit/vmap/grad a runtime error instead (as design_height).
     Returns:
         omega [rad/s] (array of the broadcast shape), or a `Design` with check=False.
     """
+    check_x64("jaxpen.design_spin")
     return _run("spin", dict(h=h), dict(target=target, d=d, rho=rho, rho_g=rho_g, phi=phi, g=g, Kv=Kv, Kz0=Kz0),
                 spin_law=spin_law, tau=tau, root=root, rtol=rtol, atol=atol, max_steps=max_steps, check=check,
                 spin_params=spin_params)

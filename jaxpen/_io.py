@@ -1,9 +1,11 @@
-"""Output files that are never half-written, and the JSON documents jaxpen writes."""
+"""Output files that are never half-written, the JSON documents jaxpen writes, and
+the diagnosis of a CSV header that is not the one expected."""
 
 import csv
 import json
 import math
 import os
+import re
 import tempfile
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -94,3 +96,56 @@ def check_header(d, fmt, version):
         raise ValueError(f"no \"format\": \"{fmt}\" entry")
     if d.get("version") != version:
         raise ValueError(f"layout version {d.get('version')!r}, this jaxpen reads {version}")
+
+
+_DELIMITERS = {",": "comma", ";": "semicolon", "\t": "tab", "|": "vertical bar", " ": "space"}
+# A unit after a column name: "d[m]", "d [m]", "d (m)", or unit words after "_" or a
+# space ("d_m", "rho_kg_m3", "omega rad/s"; not "delta_pred").
+_UNIT_WORD = r"(?:mm|cm|um|m|kg|g|rad|s|rpm|m\^?3|cm\^?3|s\^?2|1)"
+_UNIT_SUFFIX = re.compile(rf"\s*(?:\[[^\]]*\]|\([^)]*\))|[_\s]{_UNIT_WORD}(?:[_/.]{_UNIT_WORD})*")
+
+
+def unit_named(name, known):
+    """The column of `known` (names) that `name` stands for when it is that name
+    followed by a unit ("d[m]" -> "d"); None otherwise."""
+    if name in known:
+        return None
+    for c in sorted(known, key=len, reverse=True):  # "rho_g[kg/m^3]" is rho_g, not rho
+        if name.lower().startswith(c) and _UNIT_SUFFIX.fullmatch(name[len(c):]):
+            return c
+    return None
+
+
+def header_help(header, required, delimiter, units):
+    """What a CSV reader's "missing required column" message adds: the header as
+    read (with `delimiter`; None for columns given in memory) and, where they
+    apply, hints: another delimiter that splits it into more of the `required`
+    names, names that carry a unit. units: every known column name -> its SI unit
+    ("1": dimensionless), which the hint quotes."""
+    def shown(names):
+        text = ", ".join(map(repr, names))
+        return text if len(text) <= 300 else text[:297] + "..."
+
+    def known(names):
+        return sum(n in required or unit_named(n, units) in required for n in names)
+
+    if delimiter is None:
+        out = [f"The columns given are named {shown(header)}"]
+    else:
+        out = [f"Read as {_DELIMITERS[delimiter]}-delimited, the header has {len(header)} column(s): {shown(header)}"]
+    names = header
+    if delimiter is not None:
+        line = delimiter.join(header)
+        for d in _DELIMITERS:
+            split = [n.strip() for n in (line.split() if d == " " else line.split(d))]
+            if d != delimiter and known(split) > known(names):
+                names = split
+                out.append(f"it looks {_DELIMITERS[d]}-delimited ({d!r} splits it into {shown(split)}): save the "
+                           f"file with {_DELIMITERS[delimiter]}s between the columns and '.' as the decimal point")
+    named = {n: c for n in names if (c := unit_named(n, units)) and c not in names}
+    if named:
+        said = [f"{c} in {units[c]}" for c in dict.fromkeys(named.values()) if units[c] != "1"]
+        out.append("names carry units (" + ", ".join(f"{n!r} is {c!r}" for n, c in named.items())
+                   + "): name the columns without units; values are read in SI units"
+                   + (f" ({', '.join(said)})" if said else ""))
+    return "; ".join(out)

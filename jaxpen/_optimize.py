@@ -30,7 +30,10 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
     Armijo line search on the host. The line search reuses the one compiled kernel
     instead of tracing the solver again inside optax's zoom search, which would
     triple the compile time. Stops when the loss falls by less than ftol
-    (relative) in a step. Returns (theta, iterations)."""
+    (relative) in a step, or when no step lowers it: where the line search finds
+    no lower loss along the L-BFGS direction, steepest descent is tried once, and
+    where that fails too the last point is kept (a point of higher or infinite loss
+    never is). Returns (theta, iterations)."""
     free = ev.free
     theta = np.array(theta0, float)
     x = jax.device_put(theta[free])
@@ -43,18 +46,15 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
         g = ev.grad(theta)
         direction, state = _kept("lbfgs update", update, (jax.device_put(g), state, x), (x, state))
         direction = -np.asarray(direction)
-        slope = float(g @ direction)
-        if slope >= 0:  # not a descent direction (stale curvature): steepest descent
-            direction, slope = -g, -float(g @ g)
-        step = 1.0
-        while True:
-            trial = theta.copy()
-            trial[free] = np.clip(trial[free] + step * direction, -THETA_MAX, THETA_MAX)
-            f_new = ev.loss(trial)
-            if f_new <= f + 1e-4 * step * slope or step < 1e-12:
-                break
-            step *= 0.5
-        theta, x = trial, jax.device_put(trial[free])
+        found = None
+        if float(g @ direction) < 0:  # else not a descent direction (stale curvature)
+            found = _line_search(ev, theta, f, direction, float(g @ direction))
+        if found is None:  # steepest descent
+            found = _line_search(ev, theta, f, -g, -float(g @ g))
+        if found is None:  # no step lowers the loss: theta is kept
+            break
+        theta, f_new = found
+        x = jax.device_put(theta[free])
         done = f - f_new <= ftol * max(f, 1e-300)
         f = f_new
         if progress and time.monotonic() - last > 1.0:
@@ -63,6 +63,22 @@ def _lbfgs(ev, theta0, *, max_iter=200, ftol=1e-10, progress=False):
         if done:
             break
     return theta, it
+
+
+def _line_search(ev, theta, f, direction, slope):
+    """Backtracking from a full step along `direction` (slope: the loss's
+    derivative along it, < 0): (trial theta, its loss) at the first Armijo point,
+    or at a step below 1e-12 whose loss is below f; None where none is."""
+    step = 1.0
+    while True:
+        trial = theta.copy()
+        trial[ev.free] = np.clip(trial[ev.free] + step * direction, -THETA_MAX, THETA_MAX)
+        f_new = ev.loss(trial)
+        if f_new <= f + 1e-4 * step * slope:
+            return trial, f_new
+        if step < 1e-12:
+            return (trial, f_new) if f_new < f else None
+        step *= 0.5
 
 
 _ROUNDING = 1e-14  # relative rounding of a loss summed over ~100 drops, with margin
@@ -100,8 +116,12 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
     accepted steps in a row lower the loss by less than ftol (relative): a
     parameter running to the edge of its range (tau -> 0 is theta -> -inf) takes
     full-size steps that no longer change the loss. Where no step can lower the
-    loss by more than its rounding, a step is taken if it lowers the gradient, and
-    LM stops when it does not. Returns (theta, iterations, converged)."""
+    loss by more than its rounding, a step is taken if it lowers the norm of the
+    gradient, and LM stops when it does not. That stop, and a damping above 1e16
+    (no step lowers the loss), count as converged only where the gradient passes
+    the test of `minimize` (|grad loss| <= GRAD_TOL (1 + loss), over the
+    parameters not held at |theta| = THETA_MAX): else LM is stuck, not converged.
+    Returns (theta, iterations, converged)."""
     free = ev.free
     theta = np.array(theta0, float)
     lam, nu = 1e-3, 2.0
@@ -132,14 +152,17 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
                 break
             lam, nu = (float(v) for v in lm_damping(lam, nu, False, 1.0))
         small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
-        if f_new < f or (unresolved and np.linalg.norm(ev.grad(trial)) < 2.0 * np.linalg.norm(grad)):
+        gnorm = 2.0 * np.linalg.norm(g)  # |grad loss| at theta (g = J^T r is half of it)
+        if f_new < f or (unresolved and np.linalg.norm(ev.grad(trial)[act]) < gnorm):
             rho = (f - f_new) / predicted if predicted > 0 else 1.0
             theta = trial
             lam, nu = (float(v) for v in lm_damping(lam, nu, True, rho))
             flat = flat + 1 if f - f_new <= ftol * f else 0
-        elif unresolved:  # neither the loss nor the gradient falls: the optimum, to rounding
-            return theta, it, True
-        if small or lam > 1e16 or flat >= 2:
+        elif unresolved or lam > 1e16:  # neither the loss nor the gradient falls: the optimum, to rounding, or stuck
+            return theta, it, bool(gnorm <= GRAD_TOL * (1.0 + f))
+        if lam > 1e16:  # a step taken at a damping that large is no sign of convergence
+            return theta, it, bool(np.linalg.norm(ev.grad(theta)[act]) <= GRAD_TOL * (1.0 + f_new))
+        if small or flat >= 2:
             return theta, it, True
     return theta, max_iter, False
 

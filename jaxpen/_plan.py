@@ -39,7 +39,7 @@ from ._data import Dataset
 from ._fisher import COLUMNS, covariance, discriminate, information, select
 from ._io import write_csv, write_text
 from ._params import Layout
-from ._precision import needs_x64
+from ._precision import check_x64
 from ._predict import extrapolated
 from ._result import FitResult
 from ._scaling import spin_ratio
@@ -305,7 +305,6 @@ def _bed(bed, existing, group):
     return rho_g, phi
 
 
-@needs_x64
 def plan(knowledge: "FitResult | Mapping[str, float]", n: int, *, spheres: Sequence[tuple[float, float]],
          h: tuple[float, float], omega: tuple[float, float], bed: tuple[float, float] | None = None,
          criterion: str = "D", against: str | None = None, noise: float | None = None, group: str | None = None,
@@ -334,6 +333,7 @@ def plan(knowledge: "FitResult | Mapping[str, float]", n: int, *, spheres: Seque
         plan flags each such drop (drops["extrapolated"]) and warns.
     Returns a `Plan`.
     """
+    check_x64("jaxpen.plan")
     layout, values, law, group, existing, sd_old, noise = _knowledge(
         knowledge, spin_law=spin_law, noise=noise, group=group)
     names, free, decay = layout.names, layout.free, layout.decay
@@ -426,7 +426,6 @@ def plan(knowledge: "FitResult | Mapping[str, float]", n: int, *, spheres: Seque
                 n_valid=int(valid.sum()), candidates={k: v[n_old:] for k, v in cols.items()})
 
 
-@needs_x64
 def predicted_stderr(knowledge: "FitResult | Mapping[str, float]", drops: Mapping, *, noise: float | None = None,
                      group: str | None = None, spin_law: str = "linear") -> dict[str, float | None]:
     """Predicted standard errors {name: stderr [natural units]} of the parameters
@@ -435,6 +434,7 @@ def predicted_stderr(knowledge: "FitResult | Mapping[str, float]", drops: Mappin
     knowledge (a `FitResult` and its data, or parameter values as for `plan`).
     None for an undetermined parameter. Raises ValueError for a drop the model
     cannot predict."""
+    check_x64("jaxpen.predicted_stderr")
     layout, values, law, group, existing, sd_old, noise = _knowledge(
         knowledge, spin_law=spin_law, noise=noise, group=group)
     ds = Dataset.from_columns({k: v for k, v in drops.items() if k in COLUMNS}, name="drops", measured=False)

@@ -23,7 +23,7 @@ from . import _cache, _sample
 from ._diagnostics import ess, hpd_interval, rhat
 from ._io import atomic_open, check_header, json_safe, read_document, read_json
 from ._objective import _model
-from ._precision import needs_x64
+from ._precision import check_x64
 from ._predict import extrapolated, inputs
 from ._priors import Prior, as_arrays, resolve
 from ._runtime import SMALL, bucket, is_traced, pad
@@ -73,10 +73,10 @@ class LogPosterior(NamedTuple):
     to_natural: object
 
 
-@needs_x64
 def log_posterior(fit, priors=None):
     """The `LogPosterior` that `FitResult.sample` samples (the same likelihood and
     priors), to use with another sampler."""
+    check_x64("jaxpen.log_posterior")
     if fit.method != "joint":
         raise ValueError("log_posterior: the posterior uses the joint fit's likelihood; pass the result of jaxpen.fit")
     L = fit.layout
@@ -101,12 +101,12 @@ def _natural(fit, z):
     return np.concatenate([_all_natural(fit, z)[..., fit.layout.free], np.exp(z[..., -1:])], axis=-1)
 
 
-@needs_x64
 def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000, target_accept=TARGET_ACCEPT):
     """The posteriors of joint fits of one design (the same parameters, fixed
     values, objective and number of drops: replicas of a simulation study), run
     as one compiled, vmapped batch of len(fits) x chains chains. Returns a list of
     `Posterior` (see `FitResult.sample` for the arguments; seed seeds the batch)."""
+    check_x64("jaxpen.sample_fits")
     _check_counts(draws, chains, warmup, target_accept)
     fits = list(fits)
     if not fits:
@@ -289,7 +289,6 @@ class Posterior:
 
     # ---- predictions ----------------------------------------------------------------
 
-    @needs_x64
     def predict(self, data=None, *, level=0.95, max_draws=1000, seed=0):
         """Posterior predictive depths [m] of drops (data as `FitResult.predict`
         takes it: None for the fitted drops, a `Dataset`, a CSV path or a mapping
@@ -299,6 +298,7 @@ class Posterior:
         fitted data's median relative error sigma / delta with a sigma column).
         Drops outside the fitted range are flagged and warned about, as by
         `FitResult.predict`."""
+        check_x64("jaxpen.Posterior.predict")
         fit = self.fit
         x, gidx, ds = inputs(fit, data)
         if is_traced(x):

@@ -4,10 +4,10 @@
 to rtol 1e-12 and the fit's statistics difference losses near their rounding, which
 float32 (7 digits) cannot hold. Code that turns the mode off after the import would
 get float32 results, or a solver that fails for want of precision, without a word;
-so every public entry point checks the mode when it is called and refuses otherwise.
+so every public entry point checks the mode when it is called (`check_x64`, its
+first statement: a wrapper would add a frame to its warnings' stack level) and
+refuses otherwise.
 """
-
-import functools
 
 import jax
 
@@ -23,15 +23,3 @@ def check_x64(what):
     if not jax.config.jax_enable_x64:
         raise PrecisionError(f"{what}: jaxpen computes in float64, but JAX's float64 mode (jax_enable_x64) is off, "
                              f"turned off after jaxpen was imported; {FIX}")
-
-
-def needs_x64(fn):
-    """fn, checking the float64 mode (`check_x64`) at each call."""
-    what = f"jaxpen.{fn.__qualname__}"
-
-    @functools.wraps(fn)
-    def checked(*args, **kwargs):
-        check_x64(what)
-        return fn(*args, **kwargs)
-
-    return checked

@@ -18,7 +18,7 @@ from ._api import MESSAGES, penetration
 from ._checks import at_index, finish, how_many
 from ._data import DataError, Dataset
 from ._objective import depth_and_jacobian
-from ._runtime import is_traced
+from ._runtime import is_traced, no_derivative
 from ._scaling import length_scale, spin_ratio
 from ._spin import get_spin_law
 from ._stats import delta_method
@@ -133,19 +133,6 @@ def _describe(code, i, status, ds):
     return f"predict: {where}: {MESSAGES[code - 1]}{how_many(status, 'cannot be predicted')}"
 
 
-@jax.custom_jvp
-def _no_derivative(value, anchor):
-    """value, whose derivative with respect to whatever `anchor` depends on is NaN:
-    the stderr of a spin-decay fit has none (see predict), and NaN says so where
-    a number would be wrong."""
-    return value
-
-
-@_no_derivative.defjvp
-def _no_derivative_jvp(primals, tangents):
-    return primals[0], jnp.full_like(primals[0], jnp.nan)
-
-
 def predict(result, data=None):
     """`FitResult.predict`."""
     x, gidx, ds = inputs(result, data)
@@ -162,7 +149,7 @@ def predict(result, data=None):
         fixed = jax.lax.stop_gradient(x)
         stderr = delta_method(depth_and_jacobian(values, fixed, g, law, L.decay, L.G)[1], cov)
         if L.decay:  # no closed form: the stderr has no derivative
-            stderr = _no_derivative(stderr, sum(jnp.sum(v) for v in x.values()))
+            stderr = no_derivative(stderr, x)
         else:  # the ODE's value, differentiated through the closed form (its model to ~1e-11)
             exact = delta_method(depth_and_jacobian(values, x, g, law, False, L.G, "exact")[1], cov)
             stderr = stderr + (exact - jax.lax.stop_gradient(exact))

@@ -2,16 +2,25 @@
 
 The profile of a parameter p is the least loss with p held at each value and every
 other free parameter re-optimised. Its interval at `level` is where the profile
-rises less than a threshold above the optimum, on the fit's own noise scale
-s^2 = loss / (n - k) (the scale its standard errors use):
+rises less than a threshold above the optimum, on the fit's own noise scale s^2
+(`_stats.noise_scale`, the scale its standard errors use):
 
-- with a sigma column: loss - loss_min <= s^2 chi2_1(level) (the likelihood-ratio
-  interval; for a quadratic profile it is value +- z stderr);
+- with a sigma column: loss - loss_min <= s^2 chi2_1(level), s^2 = max(1, chi^2 /
+  (n - k)) (the likelihood-ratio interval, scaled up by the Birge ratio where the
+  scatter exceeds the stated errors, never down; for a quadratic profile it is
+  value +- z stderr);
 - without one (sigma estimated from the residuals): loss - loss_min <= s^2 F(level;
-  1, n - k), the F-based interval that accounts for the estimated scale.
+  1, n - k), s^2 = loss / (n - k), the F-based interval that accounts for the
+  estimated scale.
+
+A profile point below the fit's loss means the fit was not at its optimum: the
+optimum is refitted from there (every free parameter), the interval is that of
+the better optimum, and the `Profile`'s warnings say so.
 
 An end that the profile never reaches before the parameter's bound (0 for Kv, Kz0
-and tau, chi_max = 1, or the linear law's C nu < 1) is that bound, flagged open.
+and tau, chi_max = 1, or the linear law's C nu < 1), or before the model is no
+longer defined (an infinite loss, as where chi_max rounds to 1), is that bound,
+flagged open.
 
 The refits run on the fit's own compiled kernel, with its Levenberg-Marquardt, each
 warm-started from the last point of the walk away from the optimum (its first
@@ -19,16 +28,18 @@ step from the fit's covariance, exact for a quadratic profile): a point takes a
 few kernel calls, and nothing new is compiled.
 """
 
+import dataclasses
 import math
+import warnings
 from typing import NamedTuple
 
 import numpy as np
 
 from ._objective import Evaluator
-from ._optimize import _levenberg_marquardt
+from ._optimize import _levenberg_marquardt, minimize
 from ._params import THETA_MAX
 from ._special import chi2_1_ppf, f_1_ppf
-from ._stats import at_edge
+from ._stats import at_edge, noise_scale, statistics
 
 _GROWTH = 1.2  # the walk's steps in theta, in standard errors: 0.5, 1, ..., 3, then 20 % longer each
 
@@ -40,6 +51,10 @@ def _steps():
         k = k + 0.5 if k < 3.0 else k * _GROWTH
 _REFINE = 8  # at most this many refits onto the threshold once it is bracketed,
 _RISE_TOL = 0.01  # until a refit's rise is within 1 % of it (the end then from the last bracket)
+# A profile point this far below the fit's loss (relative to the threshold) shows the
+# fit short of its optimum; a dip smaller than this moves the interval's ends by
+# about a millionth of its half-width, below what the refits resolve.
+_DIP = 1e-6
 
 
 class Interval(NamedTuple):
@@ -67,7 +82,9 @@ class Profile(NamedTuple):
     delta_loss (m,): the least loss there minus the fit's; converged (m,): the refit
     at each value converged; threshold: the rise that bounds the interval; level;
     interval: the `Interval`; value: the fitted value; method: "chi2" (sigma given)
-    or "F" (sigma estimated)."""
+    or "F" (sigma estimated); warnings: what the reader must know (a profile that
+    found a better optimum than the fit's, which it is then about: value,
+    delta_loss and interval)."""
 
     name: str
     values: np.ndarray
@@ -78,6 +95,7 @@ class Profile(NamedTuple):
     interval: Interval
     value: float
     method: str
+    warnings: tuple = ()
 
     def figure(self, titles=False):
         """The profile against the parameter, with the threshold and the interval
@@ -125,14 +143,47 @@ def threshold(result, level):
     dof = result.n_points - result.n_params
     if dof <= 0:
         return math.nan, "none"
-    s2 = result.loss / dof
+    s2 = noise_scale(result.loss, result.n_points, result.n_params, result.weighted)
     if result.weighted:
         return s2 * chi2_1_ppf(level), "chi2"
     return s2 * f_1_ppf(level, dof), "F"
 
 
 def profile(result, name, level=0.95):
-    """The `Profile` of parameter `name` of a joint `FitResult`."""
+    """The `Profile` of parameter `name` of a joint `FitResult`. Where a point of
+    the profile lies below the fit's loss (by more than _DIP of the threshold), the
+    fit was short of its optimum: every free parameter is refitted from that point,
+    and the profile is that of the better optimum, with a warning (in
+    `Profile.warnings` and through `warnings.warn`)."""
+    prof, lowest = _walk(result, name, level)
+    dip = -float(prof.delta_loss.min())
+    if dip <= _DIP * prof.threshold:
+        return prof
+    better = _refit(result, lowest)
+    prof, _ = _walk(better, name, level)
+    note = (f"the profile of {name} went {dip:.3g} below the fit's loss ({result.loss:.6g}): the fit was not at "
+            f"its optimum. Refitted from the profile's lowest point (every free parameter): loss {better.loss:.6g}, "
+            f"{name} = {better.value(name):.5g} (the fit's {result.value(name):.5g})"
+            + ("" if better.converged else ", not converged either")
+            + "; the profile and its interval are about that optimum: refit the data (e.g. start from these values)")
+    warnings.warn(note, UserWarning, stacklevel=3)
+    return prof._replace(warnings=prof.warnings + (note,))
+
+
+def _refit(result, theta):
+    """`result` refitted (Levenberg-Marquardt over its free parameters) from theta:
+    the fit's own minimiser and statistics, as `jaxpen.fit` runs them."""
+    problem, L = result.problem, result.layout
+    theta, its, gnorm, ok, ev = minimize(problem, theta, np.ones(problem.ds.n), L.free, lbfgs=False)
+    st = statistics(problem, ev, theta)
+    st.pop("warnings")
+    better = dataclasses.replace(result, values=L.natural(theta), converged=ok, iterations=its, grad_norm=gnorm, **st)
+    object.__setattr__(better, "_problem_cache", problem)  # the same prepared data
+    return better
+
+
+def _walk(result, name, level):
+    """(the `Profile` of `name` about `result`'s values, theta of its lowest point)."""
     L = result.layout
     j = L.index(name)
     if not L.free[j]:
@@ -163,6 +214,7 @@ def profile(result, name, level=0.95):
         (theta, loss rise, converged). From `start` moved along the fit's covariance
         and, where that rises above the threshold, from `start` itself too (a warm
         start far off can end in a poor local minimum): the lower loss."""
+        nonlocal lowest
         best = None
         for move in (shift, 0.0):
             theta = start + move * (tj - start[j])
@@ -174,9 +226,12 @@ def profile(result, name, level=0.95):
                 best = (theta, rise, ok)
             if best[1] <= thr:
                 break
+        if best[1] < lowest[0]:
+            lowest = (best[1], best[0])
         return best
 
     points = [(theta_hat[j], 0.0, True)]
+    lowest = (0.0, theta_hat)  # (rise, theta) of the lowest point
     ends = []
     for sign in (-1.0, 1.0):
         # the bracket's ends as (theta_j, rise, theta): the last point inside, the first beyond
@@ -186,6 +241,8 @@ def profile(result, name, level=0.95):
             if abs(tj) >= THETA_MAX:
                 tj, at_bound = math.copysign(THETA_MAX, sign), True
             theta, rise, ok = refit(inside[2], tj)
+            if not math.isfinite(rise):  # no model there: within rounding of a finite bound (chi_max = 1.0)
+                break
             points.append((tj, rise, ok))
             if rise > thr:
                 crossed = (tj, rise, theta)
@@ -219,7 +276,7 @@ def profile(result, name, level=0.95):
     t, dl, ok = (np.array(a) for a in zip(*points))
     values = np.array([_natural(L, j, theta_hat, v) for v in t])
     return Profile(name, values, dl, ok.astype(bool), thr, level, Interval(float(lo), float(hi), open_lo, open_hi),
-                   float(result.values[j]), method)
+                   float(result.values[j]), method), lowest[1]
 
 
 def _crossing(inside, crossed, thr):

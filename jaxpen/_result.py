@@ -21,7 +21,7 @@ from ._io import READERS, atomic_open, json_safe, read_json
 from ._objective import prepare
 from ._optimize import minimize
 from ._params import PER_GROUP, Layout
-from ._precision import needs_x64
+from ._precision import check_x64
 from ._stats import statistics
 from ._stepwise import stepwise
 
@@ -198,18 +198,17 @@ class FitResult:
 
         return save(self.figures(baseline=baseline, titles=titles), outdir, dpi=dpi, formats=formats)
 
-    @needs_x64
     def bootstrap(self, B=200, *, scheme="parametric", seed=0):
         """Refit B resampled data sets in vmapped blocks; returns a
         `Bootstrap` (percentile intervals, refitted values). scheme: "parametric"
         (new depths from the fit with the stated errors), "bayesian" (Dirichlet
         weights) or "cases" (resampling with replacement)."""
+        check_x64("jaxpen.FitResult.bootstrap")
         from ._bootstrap import bootstrap
 
         self._joint_only("the bootstrap")
         return bootstrap(self.problem, self, int(B), scheme=scheme, seed=seed)
 
-    @needs_x64
     def sample(self, draws=1000, chains=4, *, priors=None, seed=0, warmup=1000, target_accept=0.95):
         """The posterior of this fit's parameters by NUTS (blackjax; the `bayes`
         extra), on the fit's own likelihood: its objective and weights, with the
@@ -229,6 +228,7 @@ class FitResult:
         fixed. seed: the random seed. Returns a `Posterior`, whose warnings (also
         given through `warnings.warn`) name any parameter with R-hat >= 1.01 or
         ESS < 400, and divergent transitions."""
+        check_x64("jaxpen.FitResult.sample")
         import warnings
 
         from ._posterior import sample_fits
@@ -240,11 +240,11 @@ class FitResult:
             warnings.warn(note, UserWarning, stacklevel=2)
         return post
 
-    @needs_x64
     def profile(self, name, *, level=0.95):
         """The profile likelihood of parameter `name`: the least loss with it held
         at each value and the other free parameters refitted, and its `level`
         interval (see `conf_interval`). Returns a `Profile` (`.figure()` draws it)."""
+        check_x64("jaxpen.FitResult.profile")
         from ._profile import profile
 
         self._joint_only("profile")
@@ -274,7 +274,6 @@ class FitResult:
 
     # ---- prediction -------------------------------------------------------------
 
-    @needs_x64
     def predict(self, data=None):
         """Depths [m] and delta-method standard errors [m] of drops under this fit.
 
@@ -294,11 +293,11 @@ class FitResult:
         input column (the stderr through the closed form; with spin decay, whose
         stderr has none, its derivative is NaN).
         """
+        check_x64("jaxpen.FitResult.predict")
         from ._predict import predict
 
         return predict(self, data)
 
-    @needs_x64
     def model(self, d, rho, rho_g, phi, h, omega, *, g=9.81, group=None):
         """The fitted model as a pure function: the depth [m] of drops with sphere
         diameter d [m], density rho [kg/m^3], grain density rho_g [kg/m^3], packing
@@ -306,6 +305,7 @@ class FitResult:
         at this fit's values for `group` (default the only group). It composes
         with `jax.jit`, `jax.vmap`, `jax.grad`, `jax.jacfwd` and `jax.jacrev` in
         every argument, like `jaxpen.penetration_depth`."""
+        check_x64("jaxpen.FitResult.model")
         from ._predict import model
 
         return model(self, d, rho, rho_g, phi, h, omega, g=g, group=group)
@@ -415,7 +415,6 @@ def _check_determined(problem, layout, n):
                      + " (fix={" + ", ".join(f"'{nm}': VALUE" for nm in suggest) + "} in Python)")
 
 
-@needs_x64
 def fit(data: DataLike, *, spin_law: str = "linear", decay: bool = False, fix: Mapping[str, float] | None = None,
         start: Mapping[str, float] | None = None, objective: str = "depths", search: str = "auto",
         progress: bool = False) -> "FitResult":
@@ -441,11 +440,11 @@ def fit(data: DataLike, *, spin_law: str = "linear", decay: bool = False, fix: M
     The optimiser is optax's L-BFGS, then a Levenberg-Marquardt polish, on the
     forward-mode Jacobian through the ODE solve. Returns a `FitResult`.
     """
+    check_x64("jaxpen.fit")
     ds = as_dataset(data, spin_law=spin_law)
     return fit_problem(prepare(ds, spin_law, decay, objective), start=start, fix=fix, search=search, progress=progress)
 
 
-@needs_x64
 def fit_stepwise(data: DataLike, *, fix: Mapping[str, float] | None = None, objective: str = "depths",
                  search: str = "auto") -> "FitResult":
     """The paper's stepwise procedure (linear spin law): Kv, Kz0 per group on the
@@ -455,6 +454,7 @@ def fit_stepwise(data: DataLike, *, fix: Mapping[str, float] | None = None, obje
     (its C stderr is that of the slope regression, as in the paper), whose
     `warnings` begin with those of the data (`Dataset.warnings`). search: as for
     `fit`, for step 1."""
+    check_x64("jaxpen.fit_stepwise")
     ds = as_dataset(data)
     problem = prepare(ds, "linear", False, objective)
     layout = problem.layout.with_fixed(fix)

@@ -1,5 +1,6 @@
 """The process runtime below the public API: compute threads, concrete batches in
-padded blocks, traced batches and their layout over devices, run-time guards.
+padded blocks, traced batches and their layout over devices, run-time guards
+that name the failed check.
 
 It knows nothing of the physics: a caller says which program a block runs, how a
 batch is ordered and what a status code means.
@@ -167,15 +168,78 @@ def _pool():
     return pool
 
 
-def guard(status, messages):
-    """A function a -> a that raises at run time (equinox.branched_error_if) with
-    messages[code - 1] for the first nonzero code in `status` (any shape), when
-    there is one."""
-    import equinox as eqx  # only once a check is traced: `import jaxpen` stays without equinox's import time
+def guard(status, messages, values=None, where=""):
+    """A function a -> a that raises ValueError at run time, under jit, vmap and
+    derivatives, for the first entry of `status` (an int array, any shape) with a
+    nonzero code, when there is one: messages[code - 1] first, then the entry's
+    values (`values`: name -> array broadcastable to status's shape, e.g. the
+    drop's inputs), its index and how many entries fail, e.g. "penetration: h (drop
+    height, m) must be finite and >= 0: d=0.02, h=-1". where: a prefix naming the
+    function. Derivatives pass through a unchanged.
 
-    bad = jnp.ravel(status) > 0
-    first = jnp.ravel(status)[jnp.argmax(bad)]
-    return lambda a: eqx.branched_error_if(a, jnp.any(bad), jnp.maximum(first - 1, 0), messages)
+    The runtime wraps the error, and no callback can change how: the exception
+    (jax.errors.JaxRuntimeError, or a ValueError from jaxlib's fast dispatch path)
+    has a text that begins "INTERNAL: CpuCallback error calling callback", then
+    the callback's traceback, and ends with "ValueError: " and this message: the
+    last line of the printed error. jax logs the same traceback ("jax.pure_callback
+    failed") first. Concrete inputs never come here: the callers raise the
+    message as a plain ValueError."""
+    from equinox.internal import unvmap_any  # only once a check is traced: `import jaxpen` stays without it
+
+    names = tuple(values or ())
+    vals = tuple(jnp.asarray(values[k]) for k in names)
+    status = jnp.asarray(status)
+    pred = unvmap_any(jnp.any(status > 0))  # over an enclosing vmap's lanes too: the cond stays a cond
+    meta = (tuple(messages), names, where)
+    return lambda a: _checked(meta, a, status, pred, *vals)
+
+
+def _first_failure(a, status, *values, messages, names, where):
+    """The callback of `guard` (on the host, numpy arrays; under vmap with the lanes
+    leading): raises for the first bad entry of status; returns a where none is."""
+    s = np.asarray(status)
+    bad = np.flatnonzero(s.reshape(-1) > 0)
+    if bad.size == 0:
+        return a
+    i = int(bad[0])
+    shown = ", ".join(f"{k}={float(np.broadcast_to(v, s.shape).flat[i]):.6g}" for k, v in zip(names, values))
+    at = f" (entry {i} of {s.size} checked; {bad.size} fail)" if s.size > 1 else ""
+    raise ValueError(f"{where}{messages[int(s.reshape(-1)[i]) - 1]}{': ' + shown if shown else ''}{at}")
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _checked(meta, a, status, pred, *values):
+    messages, names, where = meta
+    struct = jax.ShapeDtypeStruct(jnp.shape(a), jnp.result_type(a))
+    callback = partial(_first_failure, messages=messages, names=names, where=where)
+
+    def fail():  # a pure callback whose result is a: the check runs before a is used
+        return jax.pure_callback(callback, struct, a, status, *values, vmap_method="broadcast_all")
+
+    return jax.lax.cond(pred, fail, lambda: a)
+
+
+@_checked.defjvp
+def _checked_jvp(meta, primals, tangents):
+    return _checked(meta, *primals), tangents[0]
+
+
+def no_derivative(value, anchor):
+    """value, whose derivative with respect to whatever the pytree `anchor` depends
+    on is NaN: for a result that has none, NaN says so where a number (a 0 from a
+    stop_gradient) would be wrong."""
+    return _no_derivative(value, sum(jnp.sum(a) for a in jax.tree.leaves(anchor)))
+
+
+@jax.custom_jvp
+def _no_derivative(value, anchor):
+    return value
+
+
+@_no_derivative.defjvp
+def _no_derivative_jvp(primals, tangents):
+    # linear in the anchor's tangent, so that reverse mode transposes it into NaN too
+    return primals[0], jnp.full_like(primals[0], jnp.nan) * tangents[1]
 
 
 def map_replicas(fn, n):

@@ -1,5 +1,6 @@
 """The few distribution functions the statistics need, in plain Python floats:
-the chi^2 survival function, and the chi^2(1) and F(1, m) quantiles. (SciPy is
+the chi^2 distribution and survival functions, the F(1, m) survival function, and
+the chi^2(1) and F(1, m) quantiles. (SciPy is
 not a dependency; these are the textbook series and continued fractions, tested
 against SciPy.)"""
 
@@ -50,6 +51,15 @@ def chi2_sf(x, k):
     return 1.0 - _gammainc_lower_series(a, y) if y < a + 1.0 else _gammainc_upper_fraction(a, y)
 
 
+def chi2_cdf(x, k):
+    """P(X <= x) for X ~ chi^2 with k degrees of freedom (the lower tail: small for
+    a fit too good for its stated errors), without the cancellation of 1 - chi2_sf."""
+    if x <= 0:
+        return 0.0
+    a, y = 0.5 * k, 0.5 * x
+    return _gammainc_lower_series(a, y) if y < a + 1.0 else 1.0 - _gammainc_upper_fraction(a, y)
+
+
 def chi2_1_ppf(level):
     """The `level` quantile of chi^2 with one degree of freedom: z^2 at (1 + level) / 2."""
     return NormalDist().inv_cdf(0.5 * (1.0 + level)) ** 2
@@ -89,6 +99,11 @@ def _betacf(a, b, x):
         if abs(d * c - 1.0) < _EPS:
             break
     return h
+
+
+def f_1_sf(x, m):
+    """P(F > x) for F ~ F(1, m): the two-sided tail of Student's t_m at sqrt(x)."""
+    return 1.0 if x <= 0 else 2.0 * _t_sf(math.sqrt(x), m)
 
 
 def f_1_ppf(level, m):

@@ -2,17 +2,62 @@
 delta-method prediction errors and the warnings a reader needs."""
 
 import math
+from statistics import NormalDist
 
 import jax.numpy as jnp
 import numpy as np
 
 from ._params import THETA_MAX, Layout
-from ._special import chi2_sf
+from ._special import chi2_cdf, chi2_sf, f_1_sf
 
 RANK_TOL = 1e-6  # singular value of the column-scaled Jacobian, relative to the largest, below
                  # which a direction of the parameters is not determined (cond(J^T J) > 1e12)
 MIX = 0.1  # a parameter whose share of such a direction exceeds this is not determined
-MISFIT_P = 1e-3  # with a sigma column, a chi^2 less likely than this under the model gets a warning
+MISFIT_P = 1e-3  # a chi^2 (either tail, with a sigma column) or a score statistic less likely than
+                 # this under the model gets a warning
+Z95 = NormalDist().inv_cdf(0.975)  # a parameter within Z95 standard errors of 0 is not told from 0
+
+
+def noise_scale(loss, n, k, weighted):
+    """s^2, the factor of the Gauss-Newton covariance and of the profile threshold.
+    With a sigma column, the square of the Birge ratio, max(1, chi^2 / (n - k)): the
+    stated errors are scaled up where the scatter exceeds them, never down. Without
+    one, the estimated variance loss / (n - k). NaN without a residual degree of
+    freedom."""
+    if n <= k:
+        return math.nan
+    s2 = loss / (n - k)
+    return max(1.0, s2) if weighted else s2
+
+
+def curvature_pvalue(problem, e, theta, free, n, s2):
+    """p-value of the score (Lagrange-multiplier) test of the linear law against
+    curvature in chi(nu): chi = C nu + b nu^2 at b = 0, whose residual direction is
+    z = nu dr/dC (C -> C (1 + a nu) at a = 0). With z_perp its part orthogonal to
+    the columns of the Jacobian e.J (the free parameters) and r the residuals, the
+    statistic is q = (z_perp . r)^2 / |z_perp|^2. With a sigma column, q / s^2 ~
+    chi^2(1) (s^2 the Birge-scaled `noise_scale`); without, the noise is estimated
+    from the residuals the extended model leaves, q / ((r . r - q) / (n - k - 1)) ~
+    F(1, n - k - 1), exact for a linear model at any n - k. None where the test does
+    not apply: C not fitted or at its bound, z within the span of J (a single nu),
+    n - k - 1 < 1 (n residuals, k free parameters), or residuals that vanish to the
+    solver's precision (as for `information`)."""
+    L = problem.layout
+    if L.law != "linear" or not free[j := L.index("C")] or at_edge(L, theta)[j] or e.r @ e.r <= n * 1e-20:
+        return None
+    k = int(free.sum())
+    z = problem.nu * e.J[:, int(np.sum(free[:j]))]
+    scale = np.linalg.norm(e.J, axis=0)
+    Js = e.J / np.where(scale > 0, scale, 1.0)
+    z_perp = z - Js @ np.linalg.lstsq(Js, z, rcond=None)[0]
+    zz = float(z_perp @ z_perp)
+    if zz <= 1e-12 * float(z @ z) or n - k - 1 < 1:
+        return None
+    q = float(z_perp @ e.r) ** 2 / zz
+    if problem.weighted:
+        return chi2_sf(q / s2, 1)
+    rest = float(e.r @ e.r) - q
+    return 0.0 if rest <= 0 else f_1_sf(q / (rest / (n - k - 1)), n - k - 1)
 
 
 def delta_method(jac, cov):
@@ -65,7 +110,8 @@ def statistics(problem, ev, theta):
     """Fit statistics at theta from the evaluator `ev` (its rows and free mask).
 
     The covariance of the natural parameters is Gauss-Newton, s^2 (J^T J)^-1 with
-    s^2 = loss / (n - k), on the directions the data determine, mapped by the delta
+    s^2 the `noise_scale` (loss / (n - k) without a sigma column, the Birge ratio
+    squared max(1, chi^2 / (n - k)) with one), on the directions the data determine, mapped by the delta
     method: zero rows and columns for fixed parameters, NaN for parameters the data
     do not determine (a null direction of J, or no residual degree of freedom), whose
     stderr is NaN. Returns it with standard errors, correlations, loss, counts,
@@ -80,7 +126,7 @@ def statistics(problem, ev, theta):
     names = [nm for nm, f in zip(L.names, free) if f]
     notes = []
     factor, null = _null_space(e.J)
-    s2 = rss / (n - k) if n > k else math.nan
+    s2 = noise_scale(rss, n, k, problem.weighted)
     cov_t = factor @ factor.T * s2
     undetermined = np.any(np.abs(null) > MIX, axis=0) | (n <= k) | _runaway(L, theta)[free]
     for v in null:
@@ -105,18 +151,46 @@ def statistics(problem, ev, theta):
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     info = information(rss, n, k, problem.weighted)
-    if problem.weighted and n > k and (pvalue := chi2_sf(rss, n - k)) < MISFIT_P:
-        notes.append(f"the model does not describe the data within their stated errors: chi^2 = {rss:.4g} for "
-                     f"{n - k} degrees of freedom (reduced chi^2 {rss / (n - k):.3g}, p = {pvalue:.2g}); the "
-                     "standard errors are scaled up by it, but try the other spin laws (jaxpen.compare) and check "
-                     "the sigma column")
+    notes += _scale_notes(problem, rss, n, k)
     if not problem.weighted and not np.isfinite(info["aic"]):
         notes.append("the residuals vanish (to the solver's precision): without a sigma column the likelihood, "
                      "and so AIC and BIC, are undefined")
+    values = L.natural(theta)
+    if "C" in L.names and free[jC := L.index("C")] and np.isfinite(se[jC]) and abs(values[jC]) < Z95 * se[jC]:
+        notes.append(f"C = {values[jC]:.3g} +- {se[jC]:.2g} is not distinguishable from zero (its 95 % interval, "
+                     f"C +- {Z95:.2f} stderr, contains 0): these data do not detect the effect of spin")
+    if (p := curvature_pvalue(problem, e, theta, free, n, s2)) is not None and p < MISFIT_P:
+        misfit = ("the linear law misfits the spin dependence: the score test for curvature in chi(nu) (chi = C nu "
+                  f"+ b nu^2 against b = 0) gives p = {p:.2g}; try spin_law=\"saturating\" (or jaxpen.compare)")
+        at = [i for i, w in enumerate(notes) if w.startswith("the model does not describe")]
+        if at:  # the chi^2 misfit, located
+            notes[at[0]] += "; " + misfit
+        else:
+            notes.append(misfit)
     return dict(covariance=cov, stderr=se, correlation=corr, loss=rss, n_points=n, n_params=k,
                 reduced_chi2=rss / (n - k) if n > k else math.nan, residuals=e.r, predicted=e.depth,
                 predicted_stderr=e.depth * np.asarray(delta_method(e.J_logd, cov_t)), identified=not undetermined.any(),
                 warnings=notes + bound_notes(problem, theta, free), **info)
+
+
+def _scale_notes(problem, rss, n, k):
+    """With a sigma column, a warning for a chi^2 in either tail beyond MISFIT_P:
+    a misfit (the errors then scaled up by the Birge ratio), or a fit too good for
+    the stated errors (the errors then kept, never scaled down)."""
+    if not problem.weighted or n <= k:
+        return []
+    dof, red = n - k, rss / (n - k)
+    if (p := chi2_sf(rss, dof)) < MISFIT_P:
+        return [f"the model does not describe the data within their stated errors: chi^2 = {rss:.4g} for {dof} "
+                f"degrees of freedom (reduced chi^2 {red:.3g}, p = {p:.2g}); the standard errors and profile "
+                f"intervals are scaled up by the Birge ratio sqrt(reduced chi^2) = {math.sqrt(red):.3g}, but try "
+                "the other spin laws (jaxpen.compare) and check the sigma column"]
+    if (p := chi2_cdf(rss, dof)) < MISFIT_P:
+        return [f"the fit is better than its stated errors allow: chi^2 = {rss:.4g} for {dof} degrees of freedom "
+                f"(reduced chi^2 {red:.3g}, P(chi^2 <= {rss:.4g}) = {p:.2g}): the sigma column looks overstated "
+                "(or the drops are not independent); the standard errors and profile intervals are those of the "
+                "stated sigmas, not scaled down"]
+    return []
 
 
 def _runaway(layout, theta):

@@ -84,7 +84,10 @@ def stepwise(problem, layout, *, search="auto", progress=False):
     values = np.concatenate([Kv, Kz0, [C]])
     se = np.concatenate([st1["stderr"][:2 * G], [se_C]])
 
-    notes = []
+    notes = [] if ok else [f"the stepwise fit did not converge: its step 1 (Kv, Kz0 on the omega = 0 drops) stopped "
+                           f"with |grad loss| = {gnorm:.3g} after {its['lbfgs']} L-BFGS and "
+                           f"{its['levenberg_marquardt']} Levenberg-Marquardt steps; its values and standard errors "
+                           "are not those of an optimum"]
     k = int(free.sum()) + 1
     C_max = float(layout.hi[0])
     if C < C_max:

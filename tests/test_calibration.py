@@ -1,7 +1,9 @@
 """A small calibration check of the default objective's standard errors by
 simulation (benchmarks/calibration.py is the full study, R = 200): replicas from
 known parameters with fresh noise, refitted; z = (value - truth) / stderr must
-spread as a unit normal (t with n - k = 15 dof: sd 1.07, 95 % coverage 0.93)."""
+spread about as a unit normal. With the sigma column stated, the errors are
+scaled by the Birge ratio max(1, sqrt(chi^2 / 15)) (n - k = 15): z then spreads
+as N(0, 1) / max(1, sqrt(chi2_15 / 15)), sd 0.95, 95 % coverage 0.96."""
 
 import numpy as np
 from conftest import C_TRUE, TRUTH, columns

@@ -167,7 +167,8 @@ def res_depth(res, h):
 
 # ---- designs ---------------------------------------------------------------------
 
-DESIGN_ARGS = np.array([0.04, 0.02, 7800.0, 2500.0, 0.6, 30.0, 0.4, 7.0, 0.05])  # target, d, rho, rho_g, phi, omega, Kv, Kz0, C
+# target, d, rho, rho_g, phi, omega, Kv, Kz0, C
+DESIGN_ARGS = np.array([0.04, 0.02, 7800.0, 2500.0, 0.6, 30.0, 0.4, 7.0, 0.05])
 
 
 def _design(q, **kw):
@@ -189,7 +190,7 @@ def test_design_search_fields_have_no_derivative_and_say_so():
     """The reachable range and where it is found come from the search's grid: not
     differentiable, so NaN under differentiation rather than a silent 0."""
     for field in ("reach_lo", "reach_hi", "lo_at", "hi_at"):
-        g = jax.grad(lambda q: getattr(_design(q, check=False), field))(jnp.asarray(DESIGN_ARGS))
+        g = jax.grad(lambda q, f=field: getattr(_design(q, check=False), f))(jnp.asarray(DESIGN_ARGS))
         assert np.all(np.isnan(g)), field
 
 

@@ -88,6 +88,54 @@ def test_missing_columns_all_listed(tmp_path):
     assert "line 1" in msg and "'omega'" in msg and "'delta'" in msg
 
 
+# A header that is not the required names shows what was read, the delimiter
+# assumed, and what looks wrong: another delimiter, names with units.
+SEMICOLON_ROW = "0,02;14920;2500;0,6;0,1;0;0,05"  # a spreadsheet's export with decimal commas
+
+
+@pytest.mark.parametrize("sep, name, row", [(";", "semicolon", SEMICOLON_ROW), ("\t", "tab", ROW.replace(",", "\t")),
+                                            ("|", "vertical bar", ROW.replace(",", "|"))])
+def test_another_delimiter_is_named_with_the_header_read(tmp_path, sep, name, row):
+    msg = error(good(tmp_path, header=HEADER.replace(",", sep), rows=[row]))
+    assert msg.startswith(f"{tmp_path / 'data.csv'}, line 1: missing required column(s) 'd', 'rho'"), msg
+    assert f"Read as comma-delimited, the header has 1 column(s): {HEADER.replace(',', sep)!r}" in msg, msg
+    assert f"it looks {name}-delimited ({sep!r} splits it into 'd', 'rho', 'rho_g', 'phi', 'h', 'omega', 'delta')" \
+        in msg, msg
+    assert "save the file with commas between the columns and '.' as the decimal point" in msg, msg
+    assert "units" not in msg
+
+
+def test_unit_suffixes_are_named_with_the_columns_they_stand_for(tmp_path):
+    header = "d[m],rho (kg/m^3),rho_g [kg/m^3],phi,h_m,omega rad/s,delta_mm"
+    msg = error(good(tmp_path, header=header, rows=[ROW]))
+    assert "line 1: missing required column(s) 'd', 'rho', 'rho_g', 'h', 'omega', 'delta'" in msg, msg
+    assert "Read as comma-delimited, the header has 7 column(s): 'd[m]', 'rho (kg/m^3)'" in msg, msg
+    assert ("names carry units ('d[m]' is 'd', 'rho (kg/m^3)' is 'rho', 'rho_g [kg/m^3]' is 'rho_g', 'h_m' is 'h', "
+            "'omega rad/s' is 'omega', 'delta_mm' is 'delta'): name the columns without units; values are read in "
+            "SI units (d in m, rho in kg/m^3, rho_g in kg/m^3, h in m, omega in rad/s, delta in m)") in msg, msg
+    assert "delimited (" not in msg  # no other delimiter reads it better
+    # both at once: a semicolon file with units
+    msg = error(good(tmp_path, header="d (m);" + HEADER.replace(",", ";")[2:], rows=[SEMICOLON_ROW]))
+    assert "it looks semicolon-delimited" in msg and "names carry units ('d (m)' is 'd')" in msg, msg
+
+
+def test_a_header_short_of_a_column_gets_no_false_hint(tmp_path):
+    # delta_pred (a predictions file) is not delta with a unit; the header is comma-delimited
+    msg = error(good(tmp_path, header="d,rho,rho_g,phi,h,omega,delta_pred", rows=[ROW]))
+    assert msg.endswith("line 1: missing required column(s) 'delta' (required: d, rho, rho_g, phi, h, omega, delta). "
+                        "Read as comma-delimited, the header has 7 column(s): 'd', 'rho', 'rho_g', 'phi', 'h', "
+                        "'omega', 'delta_pred'"), msg
+
+
+def test_columns_given_with_units_say_so():
+    cols = {("d [m]" if k == "d" else k): v for k, v in columns().items()}
+    with pytest.raises(DataError) as e:
+        Dataset.from_columns(cols)
+    msg = str(e.value)
+    assert msg.startswith("<columns>: missing required column(s) 'd'") and "The columns given are named 'group', " \
+        in msg and "names carry units ('d [m]' is 'd')" in msg and "delimited" not in msg, msg
+
+
 def test_duplicate_column(tmp_path):
     msg = error(good(tmp_path, header=HEADER + ", h", rows=[ROW + ",0.1"]))
     assert "line 1, column 'h'" in msg and "duplicate" in msg
@@ -175,8 +223,8 @@ def test_unknown_spin_law(tmp_path):
                  "plausible in cm: give d in m"),
      ("h", "100", "100 (2 of 3 rows above 10 m; plausible: h from 0 to 10 m); the whole column is plausible in "
                   "cm or mm: give h in m"),
-     ("delta", "50", "50 (2 of 3 rows above 1 m or with delta / d above 100; plausible: delta from 10 um to 1 m, "
-                     "delta / d from 0.01 to 100); the whole column is plausible in cm: give delta in m"),
+     ("delta", "5", "5 (2 of 3 rows above 1 m or with delta / d above 20; plausible: delta from 10 um to 1 m, "
+                    "delta / d from 0.01 to 20); the whole column is plausible in cm: give delta in m"),
      ("rho", "7.8", "7.8 (2 of 3 rows below 50 kg/m^3; plausible: rho from 50 to 25000 kg/m^3); no one unit makes "
                     "the whole column plausible, but these rows alone are plausible in g/cm^3"),
      ("rho_g", "2.5", "these rows alone are plausible in g/cm^3: check the units of rho_g (expected in kg/m^3)")],

@@ -152,7 +152,7 @@ def fit_result(groups, shared, spin_law="linear"):
     P, N = layout.size, ds.n
     return jaxpen.FitResult(
         method="joint", objective="depths", layout=layout, data=ds,
-        values=values, stderr=np.full(P, 0.01), covariance=np.eye(P), correlation=np.eye(P),
+        values=values, stderr=np.full(P, 0.01), covariance=1e-4 * np.eye(P), correlation=np.eye(P),
         loss=0.0, n_points=N, n_params=P, reduced_chi2=np.nan, aic=np.nan, bic=np.nan,
         converged=True, identified=False, iterations={"lm": 0}, grad_norm=0.0, residuals=np.zeros(N),
         predicted=np.full(N, 0.05), predicted_stderr=np.zeros(N))

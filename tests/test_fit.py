@@ -121,8 +121,9 @@ def test_standard_errors_match_finite_difference_hessian(noisy):
                 t[j] += sj * eps
                 return ev.loss(t)
             H[i, j] = (f(1, 1) - f(1, -1) - f(-1, 1) + f(-1, -1)) / (4 * eps * eps)
-    # loss = sum r^2 has Hessian ~ 2 J^T J, so cov = s^2 (J^T J)^-1 = 2 s^2 H^-1.
-    s2 = res.loss / (res.n_points - res.n_params)
+    # loss = sum r^2 has Hessian ~ 2 J^T J, so cov = s^2 (J^T J)^-1 = 2 s^2 H^-1,
+    # s^2 = max(1, reduced chi^2) with a sigma column (the Birge ratio squared)
+    s2 = max(1.0, res.loss / (res.n_points - res.n_params))
     cov_theta = 2 * s2 * np.linalg.inv(H)
     v = res.values
     dnat = np.concatenate([v[:4], [v[4] * (1 - v[4] / float(problem.data.hi[0]))]])
@@ -357,9 +358,10 @@ def test_resampling_schemes(noisy):
     assert np.all(b > 0) and np.allclose(b.sum(axis=1), n)
     p = resample(problem, res, 2000, scheme="parametric")
     # New measurements scatter around the model with the stated relative errors
-    # times sqrt(reduced chi^2), the scale of the Gauss-Newton errors, and each
-    # spun row's reference is the new omega = 0 measurement.
-    z = (p.log_meas - np.log(res.predicted)) / (problem.rel * np.sqrt(res.reduced_chi2))
+    # times the Birge ratio max(1, sqrt(reduced chi^2)), the scale of the
+    # Gauss-Newton errors, and each spun row's reference is the new omega = 0
+    # measurement.
+    z = (p.log_meas - np.log(res.predicted)) / (problem.rel * max(1.0, np.sqrt(res.reduced_chi2)))
     assert abs(z.std() - 1) < 0.05 and abs(z.mean()) < 0.05
     ref_rows = np.asarray(problem.data.ref)[problem.has_ref]  # each spun row's first reference
     np.testing.assert_allclose(p.log_ref[:, problem.has_ref], p.log_meas[:, ref_rows])
@@ -432,9 +434,9 @@ def test_cli_interrupted_mid_write_keeps_complete_files(noisy, tmp_path, capsys,
     assert main(["fit", str(path), "--out", str(out), "--no-figures", "--objective", "ratios"]) == 130
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err
-    assert sorted(p.name for p in out.iterdir()) == sorted(old)  # no partial file left
-    assert (out / "predictions.csv").read_bytes() == old["predictions.csv"]
-    assert jaxpen.FitResult.from_json(out / "fit.json").objective == "ratios"  # written before: complete
+    # nothing of the interrupted run is published: the folder is the first run's, whole
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == old
+    assert jaxpen.FitResult.from_json(out / "fit.json").objective == "depths"
     (out / "cut.json").write_text(old["fit.json"].decode()[:500])
     assert main(["predict", str(path), "--params", str(out / "cut.json")]) == 2
     assert "not a complete jaxpen fit.json" in capsys.readouterr().err

@@ -28,7 +28,8 @@ def _set_row(d, column, i, v):
 
 
 EDITS = [
-    ("a covariance of the wrong shape", lambda d: d.update(covariance=[[1.0]]), r"key 'covariance': has shape \(1, 1\)"),
+    ("a covariance of the wrong shape", lambda d: d.update(covariance=[[1.0]]),
+     r"key 'covariance': has shape \(1, 1\)"),
     ("values one entry short", lambda d: d["values"].pop(), r"key 'values': has shape \(4,\), expected \(5,\)"),
     ("a NaN Kv", lambda d: d["values"].__setitem__(0, None), r"key 'values\[0\]': Kv\[A\] = nan must be finite"),
     ("a negative C", lambda d: d["values"].__setitem__(4, -0.05), r"key 'values\[4\]': C = -0.05 must be finite"),

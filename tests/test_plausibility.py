@@ -15,6 +15,7 @@ import pytest
 
 import jaxpen
 from jaxpen._data import PLAUSIBLE, Dataset, UnitWarning, load_csv
+from jaxpen._plausible import _rpm_like, round_in_rpm
 
 RPM = 60 / (2 * math.pi)  # rad/s -> rpm
 
@@ -46,7 +47,7 @@ def caught(fn, *args, **kw):
 # (rescaling, the column named, rows outside, what is outside, the unit(s) that fix the column)
 SLIPS = {
     "d in mm": (dict(d=1e3), "d", 92, "above 0.5 m", "plausible in mm: give d in m"),
-    "delta in mm": (dict(delta=1e3), "delta", 92, "above 1 m or with delta / d above 100",
+    "delta in mm": (dict(delta=1e3), "delta", 92, "above 1 m or with delta / d above 20",
                     "plausible in mm: give delta in m"),
     "h in cm": (dict(h=1e2), "h", 34, "above 10 m", "plausible in cm or mm: give h in m"),
     "omega in rpm": (dict(omega=RPM), "omega", 8, "with nu = |omega| d / sqrt(2 g h) above 30",
@@ -64,7 +65,10 @@ def test_the_example_and_its_ranges_raise_nothing():
     c = ds.columns
     for p in PLAUSIBLE.values():  # with room to spare: each quantity well inside its range
         q = p.of(c)
-        assert np.all(q >= 2 * p.lo) and np.all(q <= p.hi / 1.5), p.name
+        if p.name == "phi":  # a fraction between packings: between random loose and close packing
+            assert np.all(q >= 0.55) and np.all(q <= 0.64), q
+        else:
+            assert np.all(q >= 2 * p.lo) and np.all(q <= p.hi / 1.5), p.name
 
 
 @pytest.mark.parametrize("slip", list(SLIPS))
@@ -132,6 +136,80 @@ def test_values_too_small_and_too_large_are_both_counted():
     cols["delta"][[3, 5]] = [2.0, 5e-6]
     _, (msg,) = caught(Dataset.from_columns, cols)
     assert "index 3, column 'delta': 2.0 (2 of 92 rows outside 10 um to 1 m" in msg, msg
+
+
+def test_swapped_columns_warn_once_naming_both():
+    cols = example_columns()
+    cols["phi"], cols["delta"] = cols["delta"], cols["phi"]
+    _, (msg,) = caught(Dataset.from_columns, cols, name="swap")
+    assert msg.startswith("swap, index 0, column 'phi': ") and "(92 of 92 rows below 0.3; plausible: phi from 0.3 " \
+        "to 0.74)" in msg, msg
+    assert "columns 'phi' and 'delta' look swapped: exchanged, every value of both is plausible" in msg, msg
+    # one column alone far off, with no column to exchange it with: no swap is claimed
+    _, (msg,) = caught(Dataset.from_columns, example_columns(phi=1 / 6), name="low")  # 0.1 and 0.092
+    assert "column 'phi'" in msg and msg.endswith("plausible: phi from 0.3 to 0.74); check these values"), msg
+
+
+def test_a_depth_of_many_diameters_warns():
+    # twice the published top of ~10 d; the example's deepest drop is 5 d
+    cols = example_columns()
+    cols["delta"] = np.where(np.arange(92) == 7, 25 * cols["d"], cols["delta"])
+    _, (msg,) = caught(Dataset.from_columns, cols)
+    assert "index 7, column 'delta'" in msg and "(1 of 92 rows with delta / d above 20" in msg, msg
+
+
+def rpm_columns(rad_s, written=repr):
+    """The example's experiments with nu < 3 (rpm leaves their nu below 30 and the
+    rim speed below 30 m/s: the ranges of PLAUSIBLE do not see it), the spins rad_s
+    [rad/s] there written in rpm as `written` writes a float."""
+    cols = example_columns()
+    nu = np.abs(cols["omega"]) * cols["d"] / np.sqrt(2 * cols["g"] * cols["h"])
+    keep = (nu < 3) & (cols["group"] == "experiment")
+    cols = {k: np.asarray(v)[keep] for k, v in cols.items()}
+    cols["omega"] = np.array([float(written(float(w) * RPM)) for w in np.asarray(rad_s)[keep]])
+    return cols
+
+
+@pytest.mark.parametrize("written, chance", [(repr, "5e-62"), (lambda x: f"{x:.4f}", "1e-15")])
+def test_round_rad_s_spins_written_in_rpm_warn(written, chance):
+    cols = rpm_columns(example_columns()["omega"], written)
+    ds, (msg,) = caught(Dataset.from_columns, cols, name="rpm")
+    spins = cols["omega"] != 0
+    assert msg.startswith(f"rpm, index {np.argmax(spins)}, column 'omega': {float(cols['omega'][spins][0])!r} "
+                          f"({spins.sum()} of {ds.n} rows spin; every spin is a round number of rad/s written in rpm: "
+                          "2, 4, 6, 8, 10 rad/s x 60 / (2 pi), a pattern spins measured in rad/s show with "
+                          f"probability {chance}); "), msg
+    assert msg.endswith("the column reads as rpm: give omega in rad/s (rad/s = rpm x 2 pi / 60)"), msg
+    assert ds.warnings == (msg,)
+
+
+def test_spins_that_are_round_as_written_are_judged_as_rad_s():
+    omega = example_columns()["omega"]
+    assert caught(Dataset.from_columns, rpm_columns(omega / RPM))[1] == []  # the spins in rad/s: 2, 4, ... 10
+    # to 3 digits (19.1) or 2 decimals (19.10 reads as 19.1) every spin is round as written: read as rad/s
+    for written in (lambda x: f"{x:.3g}", lambda x: f"{x:.2f}"):
+        assert caught(Dataset.from_columns, rpm_columns(omega, written))[1] == []
+
+
+def test_spins_measured_in_rad_s_do_not_look_like_rpm():
+    # 400 data sets of five spins measured to 4 significant digits (1.000 to 99.99
+    # rad/s): the chance of a false alarm is below FALSE_ALARM = 1e-3 each
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        spins = np.array([float(f"{w:.3e}") for w in 10 ** rng.uniform(0, 2, 5)])
+        assert _rpm_like(np.concatenate([[0.0], spins])) is None, spins
+
+
+@pytest.mark.parametrize("digits", [4, 5, 6])
+def test_the_chance_of_a_round_spin_in_rpm_is_its_rate(digits):
+    # spins with `digits` significant digits, log-uniform over 1 to 1000 rad/s: the
+    # fraction matching round_in_rpm is its chance, to 4 binomial sigmas
+    rng = np.random.default_rng(digits)
+    xs = [float(f"{x:.{digits - 1}e}") for x in 10 ** rng.uniform(0, 3, 30000)]
+    xs = [x for x in xs if len(np.format_float_scientific(x, unique=True, trim="-").split("e")[0]) - 1 == digits]
+    match, chance = np.array([round_in_rpm(x) for x in xs]).T
+    p = chance.mean()
+    assert abs(match.mean() - p) < 4 * np.sqrt(p * (1 - p) / len(xs)) + 3e-4, (match.mean(), p)
 
 
 def test_a_sphere_laid_on_the_bed_has_no_spin_ratio_to_judge():

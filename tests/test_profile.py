@@ -54,7 +54,7 @@ def _put(mask, x):
 def test_interval_ends_are_where_the_refitted_loss_crosses_the_threshold(noisy_fit):
     res = noisy_fit
     dof = res.n_points - res.n_params
-    s2 = res.loss / dof
+    s2 = max(1.0, res.loss / dof)  # with a sigma column: the Birge ratio squared, never below 1
     ci = res.conf_interval(level=0.95)
     assert set(ci) == {n for n, f in zip(res.names, res.vary) if f}
     for name in ("C", "Kv[A]"):
@@ -67,7 +67,7 @@ def test_interval_ends_are_where_the_refitted_loss_crosses_the_threshold(noisy_f
         z = stats.norm.ppf(0.975)
         assert p.interval.low == pytest.approx(res.value(name) - z * se, rel=0.02)
         assert p.interval.high == pytest.approx(res.value(name) + z * se, rel=0.02)
-        assert not (p.interval.open_low or p.interval.open_high) and p.converged.all()
+        assert not (p.interval.open_low or p.interval.open_high) and p.converged.all() and p.warnings == ()
     assert "Profile-likelihood intervals" in res.report()
     assert {d["parameter"] for d in res.to_dict()["intervals"]} >= {"C", "Kv[A]"}
 
@@ -127,8 +127,9 @@ def test_fit_json_keeps_the_intervals(noisy_fit, tmp_path):
 
 def test_a_misfit_with_stated_errors_is_flagged_and_none_without_them(noisy_csv):
     """The linear law fitted to saturating depths with their errors stated: chi^2
-    far above its degrees of freedom (p < 1e-3) gets a warning naming compare; the
-    same drops without a sigma column get none (chi^2 has no scale then)."""
+    far above its degrees of freedom (p < 1e-3) gets a warning naming compare and
+    the Birge ratio its errors are scaled up by; the same drops without a sigma
+    column get none (chi^2 has no scale then)."""
     ds = jaxpen.load_csv(noisy_csv)
     cols = {k: ds.columns[k] for k in ("d", "rho", "rho_g", "phi", "h", "omega")} | {"group": ds.group}
     depth = jaxpen.penetration_depth(cols["d"], cols["rho"], cols["rho_g"], cols["phi"], cols["h"], cols["omega"],
@@ -139,6 +140,7 @@ def test_a_misfit_with_stated_errors_is_flagged_and_none_without_them(noisy_csv)
     assert p < 1e-3
     (note,) = [w for w in res.warnings if "within their stated errors" in w]
     assert "jaxpen.compare" in note and f"p = {p:.2g}" in note
+    assert f"Birge ratio sqrt(reduced chi^2) = {np.sqrt(res.reduced_chi2):.3g}" in note
     bare = jaxpen.fit({**cols, "delta": depth})
     assert not [w for w in bare.warnings if "stated errors" in w]
     good = jaxpen.fit(noisy_csv)  # the linear law on linear data: no warning

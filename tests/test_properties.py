@@ -60,7 +60,7 @@ CODE = {m: i + 1 for i, m in enumerate(jaxpen.model.MESSAGES)}  # message -> sta
 def test_shipped_laws_are_registered():
     assert set(SHIPPED) <= set(jaxpen.SPIN_LAWS)
     assert PARAMS == {"linear": ("C",), "saturating": ("C", "chi_max"), "rational": ("C", "chi_max")}
-    assert set(MSG) == {"d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau"}
+    assert set(MSG) == {"d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau", "C", "chi_max"}
 
 
 # ---------------------------------------------------------------------------------
@@ -378,13 +378,13 @@ def bad_drop(draw, x):
             return {"omega": draw(NONFINITE)}, MSG["omega"]
         w = draw(st.floats(allow_nan=False, allow_infinity=False).filter(lambda w: w != 0))
         return {"h": 0.0, "omega": w}, MSG["omega"]
-    if arg == "C":  # linear law: C not finite, or C |nu| >= 1
+    if arg == "C":  # linear law: C not finite or negative (never read as |C|), or C |nu| >= 1
         if draw(st.booleans()):
-            return {"C": draw(NONFINITE)}, NO_STOP
+            return {"C": draw(NONFINITE)}, MSG["C"]
         h, C = draw(real(1e-3, 1.0)), draw(real(1e-3, 1.0)) * draw(st.sampled_from([1.0, -1.0]))
         s = draw(real(1.0 + 1e-6, 1e3))  # C |nu| = s
         w = draw(st.sampled_from([1.0, -1.0])) * s / abs(C) * math.sqrt(2 * G * h) / x["d"]
-        return {"h": h, "C": C, "omega": w}, NO_STOP
+        return {"h": h, "C": C, "omega": w}, NO_STOP if C > 0 else MSG["C"]
     return {arg: draw(NOT_POSITIVE)}, MSG[arg]
 
 
@@ -500,9 +500,10 @@ PLAUSIBLE = [
     ("d", ("d",), lambda c: c["d"], 2e-4, 0.5),
     ("rho", ("rho",), lambda c: c["rho"], 50, 25e3),
     ("rho_g", ("rho_g",), lambda c: c["rho_g"], 50, 25e3),
+    ("phi", ("phi",), lambda c: c["phi"], 0.3, 0.74),
     ("h", ("h",), lambda c: c["h"], 0, 10),
     ("delta", ("delta",), lambda c: c["delta"], 1e-5, 1),
-    ("delta", ("delta", "d"), lambda c: c["delta"] / c["d"], 0.01, 100),
+    ("delta", ("delta", "d"), lambda c: c["delta"] / c["d"], 0.01, 20),
     ("sigma", ("sigma", "delta"), lambda c: c["sigma"] / c["delta"], 1e-4, 1),
     ("omega", ("omega", "d"), lambda c: np.abs(c["omega"]) * c["d"] / 2, 0, 30),
     ("omega", ("omega", "d", "h", "g"), _nu, 0, 30),
@@ -513,7 +514,7 @@ def implausible_columns(cols):
     """The columns a unit warning must name: those with a quantity outside its range,
     judged in this order; a quantity that reads an earlier such column is not judged."""
     warned = set()
-    for col in ("d", "rho", "rho_g", "h", "delta", "sigma", "omega"):
+    for col in ("d", "rho", "rho_g", "phi", "h", "delta", "sigma", "omega"):
         for c, uses, f, lo, hi in PLAUSIBLE:
             if c != col or any(cols.get(u) is None for u in uses) or (set(uses) - {col}) & warned:
                 continue

@@ -133,7 +133,7 @@ def _evaluate_impl(x, law, method, tol, check=False):
         # survive, and the solver needs these (a guard on the depth alone is
         # dropped there, and a bad drop's gradient would silently be 0). Here, not
         # in penetration: eager jax.grad would run its checks op by op, each a compile.
-        g = guard(_input_status(x, law)[0], MESSAGES)
+        g = guard(_input_status(x, law)[0], MESSAGES, values=x, where="penetration: ")
         x = {k: g(v) for k, v in x.items()}
     return across_devices(partial(_local, law=law, method=method, tol=tol), x)
 

@@ -273,7 +273,9 @@ def design_main(a):
         common = dict(Kv=Kv, Kz0=Kz0, g=a.g, spin_law=law, tau=tau, root=a.root, **params)
         design = jaxpen.design_spin if spin else jaxpen.design_height
         args = (a.target_depth, a.d, a.rho, a.rho_g, a.phi, a.h if spin else omega)
-        r = design(*args, check=False, **common)
+        with warnings.catch_warnings():  # its warnings are printed below, with the result
+            warnings.simplefilter("ignore")
+            r = design(*args, check=False, **common)
         if int(r.status):
             design(*args, **common)  # raises the ValueError that names the reachable range
         value = float(r.value)
@@ -307,6 +309,8 @@ def design_main(a):
         what = "h" if not spin else "omega"
         print(f"note: the depth is not monotone in {what} here: {int(r.n_roots)} values of {what} give this depth; "
               f"this is the {a.root} (--root {other} for the other)")
+    for w in r.warnings:
+        print(f"warning: {w}")
     return 0
 
 

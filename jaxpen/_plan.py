@@ -44,6 +44,7 @@ from ._predict import extrapolated
 from ._result import FitResult
 from ._scaling import spin_ratio
 from ._spin import get_spin_law
+from ._stats import noise_scale
 
 CRITERIA = ("D", "A", "discriminate")  # or the name of one parameter
 
@@ -230,7 +231,7 @@ def _knowledge(knowledge, *, spin_law, noise, group):
     if isinstance(knowledge, FitResult):
         res = knowledge
         group = res.layout.pick_group(group, "plan")
-        rc2 = res.reduced_chi2
+        rc2 = noise_scale(res.loss, res.n_points, res.n_params, res.weighted)  # as the fit's stderr scale
         if not (np.isfinite(rc2) and rc2 > 0):
             raise ValueError("plan: the fit has no residual degree of freedom, so no noise scale; pass noise=")
         problem = res.problem

@@ -47,7 +47,9 @@ def _correlation(res):
 
 def _stats(res):
     its = ", ".join(f"{k} {v}" for k, v in res.iterations.items())
-    how = ("standard errors scaled by the reduced chi^2" if res.method == "joint"
+    how = ("standard errors scaled up by the Birge ratio max(1, sqrt(reduced chi^2)), never down"
+           if res.method == "joint" and res.weighted else "standard errors from the residual variance"
+           if res.method == "joint"
            else "standard errors of each step: Kv, Kz0 from step 1, C from the chi = C nu regression")
     if res.weighted:
         scale = [f"  chi^2 = {num(res.loss)}   reduced chi^2 = {num(res.reduced_chi2)}   ({how})"]
@@ -73,7 +75,7 @@ def _bootstrap_table(boot, result):
             p = result.params[name]
             lines.append(f"  {name:<18}{num(p.value):>11}{num(p.stderr):>12}{num(boot.low[i]):>12}"
                          f"{num(boot.high[i]):>12}{num(boot.sd[i]):>11}")
-    return lines + [f"  note: {w}" for w in boot.warnings]
+    return lines
 
 
 def _intervals(res):
@@ -81,7 +83,8 @@ def _intervals(res):
     if not res.profiles:
         return []
     method = {p.method for p in res.profiles.values()}
-    how = ("loss rise <= s^2 chi2_1(level)" if method == {"chi2"} else "loss rise <= s^2 F(level; 1, n - k)")
+    how = ("loss rise <= S^2 chi2_1(level), S the Birge ratio" if method == {"chi2"}
+           else "loss rise <= s^2 F(level; 1, n - k), s^2 = loss / (n - k)")
     lines = ["", f"Profile-likelihood intervals ({how}; * an end open up to the parameter's bound)",
              f"  {'parameter':<18}{'level':>7}{'low':>12}{'high':>12}{'value +- z stderr':>26}"]
     z = lambda lv: NormalDist().inv_cdf(0.5 * (1 + lv))
@@ -118,9 +121,11 @@ def report(res, *, baseline=None, bootstrap=None, timing=None):
                 + ("" if not math.isfinite(baseline.loss) else f": ratio {res.loss / baseline.loss:.3f}")]
     if bootstrap is not None:
         out += ["", *_bootstrap_table(bootstrap, res)]
-    # the baseline's own warnings (those of the data are the fit's too)
+    # the baseline's own warnings (those of the data are the fit's too), the profiles' and the bootstrap's
     notes = list(res.warnings) + ([f"{baseline.method}: {w}" for w in baseline.warnings if w not in res.warnings]
                                   if baseline else [])
+    notes += [f"profile of {name}: {w}" for (name, _), p in res.profiles.items() for w in p.warnings]
+    notes += [f"bootstrap: {w}" for w in (bootstrap.warnings if bootstrap is not None else ())]
     out += ["", "Warnings:"] + ([f"  - {w}" for w in notes] or ["  none"])
     excluded = list(res.excluded) + (list(baseline.excluded) if baseline else [])
     out += ["", "Excluded rows:"] + ([f"  - {row}: {why}" for row, why in excluded]

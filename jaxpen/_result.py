@@ -72,7 +72,9 @@ class FitResult:
         names, values, stderr: the same as a tuple and arrays (P,) (stderr NaN
             where fixed or undetermined).
         covariance, correlation: (P, P) Gauss-Newton covariance of the natural
-            parameters, s^2 (J^T J)^-1 with s^2 = loss / (n - k), and correlations
+            parameters, s^2 (J^T J)^-1, and correlations; s^2 is the Birge ratio
+            squared, max(1, loss / (n - k)), with a sigma column (stated errors
+            are scaled up, never down) and loss / (n - k) without one
             (zero rows and columns for fixed parameters, NaN for undetermined ones).
     Fit statistics:
         loss: sum of squared weighted residuals. n_points, n_params: residuals and
@@ -260,8 +262,9 @@ class FitResult:
 
         Each other free parameter is refitted along the profile. The interval is
         where the loss rises less than s^2 chi2_1(level) above its minimum with a
-        sigma column, and s^2 F(level; 1, n - k) without one (sigma estimated from
-        the residuals), s^2 = loss / (n - k) being the fit's noise scale. An end the
+        sigma column, s^2 = max(1, loss / (n - k)) (the Birge ratio squared), and
+        s^2 F(level; 1, n - k) without one (sigma estimated from the residuals,
+        s^2 = loss / (n - k)). An end the
         data leave open up to the parameter's bound is that bound, flagged open.
         Unlike value +- 1.96 stderr, the interval follows a likelihood that is not
         quadratic and never leaves the parameter's range."""

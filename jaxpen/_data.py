@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._checks import QUANTITIES
-from ._io import header_help, write_csv
+from ._io import header_help, read_bounded, write_csv
 from ._plausible import PLAUSIBLE, SI_UNITS, UNITS, Plausible, plausibility  # noqa: F401 (the table, here too)
 
 if TYPE_CHECKING:  # the annotation only: a loaded file imports no solver code
@@ -250,10 +250,10 @@ def _label(source, row, v):
 def _read_rows(path):
     """Header and (line number, fields) of each non-blank data row."""
     try:
-        with open(path, "rb") as f:
-            raw = f.read()
-    except OSError as e:
-        raise DataError(f"{_where(path)}: cannot read file ({e.strerror or e})") from None
+        raw = read_bounded(path)
+    except (OSError, ValueError) as e:  # ValueError: not a regular file, or over the input limit
+        why = f"cannot read file ({e.strerror or e})" if isinstance(e, OSError) else str(e)
+        raise DataError(f"{_where(path)}: {why}") from None
     try:
         text = raw.decode("utf-8-sig")  # -sig: spreadsheet exports often start with a byte-order mark
     except UnicodeDecodeError as e:

@@ -6,6 +6,7 @@ import json
 import math
 import os
 import re
+import stat
 import tempfile
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -32,10 +33,52 @@ def atomic_open(path, mode="w", **kwargs):
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(e, OSError) and e.filename is None:  # a failed write (a full disk): name the file
+            raise OSError(e.errno, e.strerror or str(e), str(path)) from e
         raise
+
+
+MAX_INPUT_BYTES = 1 << 30  # 1 GiB, some 12 million drops of CSV; JAXPEN_MAX_INPUT_BYTES sets another
+_SPECIAL = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISCHR, "a character device"),
+            (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def input_limit(limit=None):
+    """The most bytes an input file may have: `limit`, else $JAXPEN_MAX_INPUT_BYTES,
+    else MAX_INPUT_BYTES."""
+    text = os.environ.get("JAXPEN_MAX_INPUT_BYTES") if limit is None else limit
+    try:
+        value = MAX_INPUT_BYTES if text is None else int(text)
+    except ValueError:
+        raise ValueError(f"JAXPEN_MAX_INPUT_BYTES = {text!r} must be a whole number of bytes") from None
+    if value <= 0:
+        raise ValueError(f"the input limit {value!r} must be a positive number of bytes")
+    return value
+
+
+def read_bounded(path, limit=None):
+    """The bytes of the regular file at `path`, of at most `input_limit(limit)`
+    bytes. OSError where it cannot be opened; ValueError (a sentence about the
+    file, without its path) for a folder, a pipe, a device or a socket, refused
+    before reading (a pipe would block, a device never end), and for a file over
+    the limit, refused before reading it whole."""
+    limit = input_limit(limit)
+    st = os.stat(path)
+    for test, kind in _SPECIAL:
+        if test(st.st_mode):
+            raise ValueError(f"is {kind}, not a regular file: jaxpen reads its inputs from files")
+    too_big = (f"is larger than the input limit of {limit:,} bytes; set JAXPEN_MAX_INPUT_BYTES (a number of "
+               "bytes) to raise it")
+    if st.st_size > limit:
+        raise ValueError(too_big)
+    with open(path, "rb") as f:
+        raw = f.read(limit + 1)  # bounded even where the size was not known (it grew, or a /proc file)
+    if len(raw) > limit:
+        raise ValueError(too_big)
+    return raw
 
 
 def write_text(path, text):
@@ -82,10 +125,13 @@ def read_json(path, what):
     """The JSON value in the file at `path`; ValueError naming the path and `what`
     (e.g. "fit.json") when it cannot be read or parsed."""
     try:
-        with open(path) as f:
-            return json.load(f)
+        raw = read_bounded(path)
     except OSError as e:
         raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+    try:
+        return json.loads(raw)
     except ValueError as e:
         raise ValueError(f"{path}: not a complete jaxpen {what} ({type(e).__name__}: {e})") from None
 

@@ -486,3 +486,45 @@ def test_write_predictions_without_residual(tmp_path):
         rows = list(csv.reader(f))
     assert rows[0] == ds.header + ["delta_pred", "delta_stderr"]  # no residual column
     assert [float(r[-2]) for r in rows[1:]] == [0.05, 0.06]
+
+
+# ---- bounded input: nothing is read that could block, never end or fill the memory
+
+@pytest.mark.parametrize("kind", ["character device", "named pipe", "folder"])
+def test_special_files_are_refused_before_reading(tmp_path, kind):
+    import jaxpen
+
+    path = {"character device": "/dev/zero", "folder": str(tmp_path)}.get(kind)
+    if kind == "named pipe":
+        path = str(tmp_path / "pipe")
+        os.mkfifo(path)  # opening it for reading would block until a writer came
+    with pytest.raises(DataError, match=rf"{path}: is (a|an) {kind}.*not a regular file"):
+        load_csv(path)
+    with pytest.raises(ValueError, match=rf"{path}: is (a|an) {kind}"):
+        jaxpen.FitResult.from_json(path)
+
+
+def test_a_file_over_the_input_limit_is_refused_naming_the_setting(tmp_path, monkeypatch):
+    path = tmp_path / "big.csv"
+    path.write_text("d,rho,rho_g,phi,h,omega,delta\n" + "0.02,7800,2500,0.6,0.1,0,0.04\n" * 10)
+    assert load_csv(path).n == 10
+    monkeypatch.setenv("JAXPEN_MAX_INPUT_BYTES", str(path.stat().st_size - 1))
+    with pytest.raises(DataError, match=r"big.csv: is larger than the input limit of \d+ bytes; set "
+                                         r"JAXPEN_MAX_INPUT_BYTES"):
+        load_csv(path)
+    monkeypatch.setenv("JAXPEN_MAX_INPUT_BYTES", "1e9")
+    with pytest.raises(DataError, match="must be a whole number of bytes"):
+        load_csv(path)
+
+
+def test_a_failed_write_names_its_file(tmp_path):
+    import errno
+
+    from jaxpen._io import atomic_open
+
+    target = tmp_path / "fit.json"
+    with pytest.raises(OSError) as e, atomic_open(target) as f:
+        f.write("{")
+        raise OSError(errno.ENOSPC, "No space left on device")  # as a full disk's write does
+    assert e.value.filename == str(target) and e.value.errno == errno.ENOSPC
+    assert list(tmp_path.iterdir()) == []  # no partial file, no .part left

@@ -388,13 +388,15 @@ def design_height(
 
     Args:
         target: the wanted depth delta [m], > 0.
-        d, rho, rho_g, phi: sphere diameter [m], sphere and grain densities
-            [kg/m^3], packing fraction [1].
+        d: sphere diameter [m].
+        rho: sphere density [kg/m^3].
+        rho_g: grain density [kg/m^3].
+        phi: packing fraction [1].
         omega: spin [rad/s] (0 allowed).
-        Kv, Kz0, g, spin_law, tau, spin-law parameters (``C``, ``chi_max``), rtol,
-            atol, max_steps: as in `penetration`; the defaults match
-            `penetration_depth`'s, so predicting the designed drop with them returns
-            the target (to 1e-9 relative or better).
+        Kv: as in `penetration`, and so are Kz0, g, spin_law, tau, the spin-law
+            parameters (``C``, ``chi_max``), rtol, atol and max_steps; the defaults
+            match `penetration_depth`'s, so predicting the designed drop with them
+            returns the target (to 1e-9 relative or better).
         root: "largest" (default: the ordinary drop, on the branch that continues
             the omega = 0 one) or "smallest": which height to return where several
             give the target.
@@ -435,11 +437,11 @@ def design_height(
     depth any bed is known to give. Under jit/vmap/grad nothing is judged.
 
     Raises:
-        ValueError (concrete inputs) naming the reachable range in mm when the target
-        is shallower than the depth at h = 0 (omega = 0) or than the minimum over h
-        (omega != 0), deeper than the depth at 100 m and at the low end, or when the
-        inputs are invalid. Under jit/vmap/grad a runtime error instead, whose last line
-        states the check and the drop's inputs.
+        ValueError: (concrete inputs) naming the reachable range in mm when the
+            target is shallower than the depth at h = 0 (omega = 0) or than the
+            minimum over h (omega != 0), deeper than the depth at 100 m and at the
+            low end, or when the inputs are invalid. Under jit/vmap/grad a runtime
+            error instead, whose last line states the check and the drop's inputs.
     Returns:
         h [m] (array of the broadcast shape), or a `Design` with check=False.
     """
@@ -475,12 +477,13 @@ def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLik
     (the linear law's reachable range runs to C nu = 1 - 1e-3, metres deep).
 
     Raises:
-        ValueError (concrete inputs) naming the reachable range in mm: "spin only
-        deepens" for a target shallower than the depth at omega = 0; deeper than the
-        law allows (saturating laws: the depth at nu -> infinity, where Kz = Kz0 (1 -
-        chi_max); linear law: the depth at C nu = 1 - 1e-3, the law being invalid
-        beyond nu = 1/C); or invalid inputs (C must be > 0: without it spin does
-        nothing). Under jit/vmap/grad a runtime error instead (as design_height).
+        ValueError: (concrete inputs) naming the reachable range in mm: "spin only
+            deepens" for a target shallower than the depth at omega = 0; deeper than
+            the law allows (saturating laws: the depth at nu -> infinity, where Kz =
+            Kz0 (1 - chi_max); linear law: the depth at C nu = 1 - 1e-3, the law
+            being invalid beyond nu = 1/C); or invalid inputs (C must be > 0: without
+            it spin does nothing). Under jit/vmap/grad a runtime error instead (as
+            design_height).
     Returns:
         omega [rad/s] (array of the broadcast shape), or a `Design` with check=False.
     """

@@ -3,7 +3,6 @@ import csv
 import os
 import shutil
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -25,56 +24,24 @@ import jaxpen  # noqa: E402
 os.environ["JAXPEN_CACHE"] = os.path.join(tempfile.gettempdir(), f"jaxpen-tests-{os.getpid()}")
 os.environ["JAXPEN_EXPORT_CACHE"] = "0"
 
-# The tests that start other interpreters (which compile everything again: 10-15 s
-# each) hand their commands to a `Background` job, which runs in a background worker
-# (one job at a time) from the end of collection, beside the in-process tests; the
-# tests, moved to the end of the session, then check what the commands returned.
-_worker = ThreadPoolExecutor(max_workers=1)
-
-
-class Background:
-    """fn(*args, **kwargs), run in the background worker: started at the end of
-    collection when a selected test is marked with `uses`, else when first asked."""
+# The tests that start other interpreters (each compiles everything again: 10-15 s)
+# are in the slow tier; a `Job` runs such a command once for the tests that check it.
+class Job:
+    """fn(*args, **kwargs), run at the first `result()` and kept, for the tests
+    that check one subprocess's outcome."""
 
     def __init__(self, fn, *args, **kwargs):
-        self._call, self._future = (fn, args, kwargs), None
-
-    def start(self):
-        if self._future is None:
-            fn, args, kwargs = self._call
-            self._future = _worker.submit(fn, *args, **kwargs)
+        self._call, self._done = (fn, args, kwargs), None
 
     def result(self):
-        self.start()
-        return self._future.result()
+        if self._done is None:
+            fn, args, kwargs = self._call
+            self._done = (fn(*args, **kwargs),)
+        return self._done[0]
 
 
-def uses(job):
-    """Decorator: the test needs the `Background` job (started after collection)."""
-    def mark(test):
-        test.background_job = job
-        return test
-    return mark
-
-
-def _job(item):
-    return getattr(getattr(item, "function", None), "background_job", None)
-
-
-def pytest_collection_modifyitems(items):
-    # the tests that wait for a background job run last, when it has long finished
-    items.sort(key=lambda item: _job(item) is not None)
-
-
-def pytest_collection_finish(session):
-    if not session.config.option.collectonly:
-        for item in session.items:
-            if _job(item) is not None:
-                _job(item).start()
-
-
-def background_dir(name):
-    """A new folder for a background command, removed at exit."""
+def job_dir(name):
+    """A new folder for a `Job`'s command, removed at exit."""
     path = tempfile.mkdtemp(prefix=f"jaxpen-{name}-")
     atexit.register(shutil.rmtree, path, ignore_errors=True)
     return path

@@ -7,7 +7,7 @@ import sys
 import jax
 import numpy as np
 import pytest
-from conftest import Background, uses
+from conftest import Job
 
 import jaxpen
 from jaxpen import _runtime
@@ -120,7 +120,7 @@ print(repr(np.asarray(ode).tolist()), float(g))
 """
 
 
-_FOUR_DEVICES = Background(
+_FOUR_DEVICES = Job(
     subprocess.run, [sys.executable, "-c", _SHARDED], capture_output=True, text=True, timeout=300,
     # without the suite's process-wide emitters flag (conftest), so that the blocks'
     # own compiler option (_xla.elemental) is what this process runs
@@ -128,7 +128,7 @@ _FOUR_DEVICES = Background(
              + " --xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu"))
 
 
-@uses(_FOUR_DEVICES)
+@pytest.mark.slow
 def test_batches_split_across_four_host_devices():
     res = _FOUR_DEVICES.result()
     assert res.returncode == 0, res.stderr[-3000:]

@@ -247,6 +247,7 @@ def test_the_formats_are_those_figures_save_in():
 
 # ---- jaxpen sample -------------------------------------------------------------------
 
+@pytest.mark.slow  # a full posterior
 def test_sample_writes_the_posterior_of_the_fit(capsys, noisy_csv, noisy_posterior, tmp_path):
     out = tmp_path / "post"
     counts = [x for k, v in SAMPLE.items() for x in (f"--{k}", v)]  # noisy_posterior's: its compiled sampler

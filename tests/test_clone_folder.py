@@ -11,7 +11,7 @@ from pathlib import Path
 from shutil import copytree, ignore_patterns
 
 import pytest
-from conftest import Background, background_dir, uses
+from conftest import Job, job_dir
 
 REPO = Path(__file__).resolve().parent.parent
 OFFLINE = ["--no-index", "--no-deps", "--no-build-isolation", "--disable-pip-version-check", "-q"]
@@ -45,10 +45,10 @@ def _situation(tmp):
     return clone, fixed, trap
 
 
-_SITUATION = Background(lambda: _situation(background_dir("clone-folder")))
+_SITUATION = Job(lambda: _situation(job_dir("clone-folder")))
 
 
-@uses(_SITUATION)
+@pytest.mark.slow
 def test_a_script_beside_the_clone_imports_the_package():
     clone, fixed, trap = _SITUATION.result()
     assert fixed.returncode == 0, fixed.stderr

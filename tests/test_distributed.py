@@ -1,6 +1,6 @@
 """Studies scale out on multi-controller JAX: `jaxpen.model.map_replicas` over two
 local processes (`jax.distributed`, CPU collectives) returns exactly what one
-process returns. The two processes run in the background beside the other tests."""
+process returns (slow tier)."""
 
 import os
 import socket
@@ -9,7 +9,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from conftest import Background, background_dir, uses
+import pytest
+from conftest import Job, job_dir
 
 import jaxpen
 
@@ -46,7 +47,7 @@ def free_port():
 
 
 def two_processes():
-    folder = background_dir("distributed")
+    folder = job_dir("distributed")
     port = str(free_port())
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     procs = [subprocess.Popen([sys.executable, "-c", WORKER, port, str(p), os.path.join(folder, f"{p}.npy")],
@@ -56,10 +57,10 @@ def two_processes():
     return [p.returncode for p in procs], logs, [os.path.join(folder, f"{p}.npy") for p in range(2)]
 
 
-JOB = Background(two_processes)
+JOB = Job(two_processes)
 
 
-@uses(JOB)
+@pytest.mark.slow
 def test_two_processes_give_what_one_gives():
     codes, logs, paths = JOB.result()
     assert codes == [0, 0], logs

@@ -4,8 +4,7 @@ a fresh venv, imported from a directory outside the clone.
 No network: pip runs with --no-index, --no-deps and --no-build-isolation, so the
 build uses this environment's setuptools (>= 70.1, from the `test` extra) and the
 installed package uses this environment's dependencies. One wheel build, one venv
-and two fits, which the module's tests share; they run in the background from the
-end of collection (conftest.Background).
+and two fits, which the module's tests share (a `conftest.Job`); slow tier.
 """
 
 import csv
@@ -22,7 +21,7 @@ from pathlib import Path
 from shutil import copytree, ignore_patterns
 
 import pytest
-from conftest import Background, background_dir, uses
+from conftest import Job, job_dir
 
 REPO = Path(__file__).resolve().parent.parent
 CSV = REPO / "data" / "spinning_sphere_reconstructed.csv"
@@ -93,7 +92,7 @@ def _install_and_fit(tmp):
     return dict(wheel=whl, venv=venv, example=example, work=work, stdout=first, corrupted=corrupted)
 
 
-_INSTALLED = Background(lambda: _install_and_fit(background_dir("install")))
+_INSTALLED = Job(lambda: _install_and_fit(job_dir("install")))
 
 
 def data_rows(path):
@@ -102,13 +101,13 @@ def data_rows(path):
         return sum(1 for fields in csv.reader(f) if any(s.strip() for s in fields)) - 1
 
 
-@uses(_INSTALLED)
+@pytest.mark.slow
 def test_wheel_contains_the_data():
     with zipfile.ZipFile(_INSTALLED.result()["wheel"]) as z:
         assert z.read("jaxpen/spinning_sphere_reconstructed.csv") == CSV.read_bytes()
 
 
-@uses(_INSTALLED)
+@pytest.mark.slow
 def test_installed_package_loads_the_example():
     r = _INSTALLED.result()
     module, data, n = r["example"]
@@ -118,7 +117,7 @@ def test_installed_package_loads_the_example():
     assert int(n) == data_rows(CSV)
 
 
-@uses(_INSTALLED)
+@pytest.mark.slow
 def test_installed_command_fits_the_shipped_data_from_any_directory():
     r = _INSTALLED.result()
     work = r["work"]

@@ -13,6 +13,8 @@ from scipy.special import lambertw
 import jaxpen
 from jaxpen._plots import FILES
 
+pytestmark = pytest.mark.slow  # figure rendering
+
 # (group, d, rho, rho_g, phi, Kv, Kz0), drops (h [m], omega [rad/s])
 _GROUPS = {
     "lab": ((0.02, 8000.0, 2500.0, 0.6, 0.39, 7.2), [(0.01, 0), (0.05, 0), (0.2, 0), (0.8, 0), (0.05, 5), (0.05, 10),

@@ -24,6 +24,8 @@ from jaxpen import priors
 from jaxpen._diagnostics import hpd_interval
 from jaxpen._priors import as_arrays, log_density
 
+pytestmark = pytest.mark.slow  # full posteriors (NUTS compiles for some 40 s)
+
 # ---- diagnostics -------------------------------------------------------------------
 
 

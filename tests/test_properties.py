@@ -256,6 +256,7 @@ def depth_and_grads(law, decay, batch):
 
 # 8 examples per (law, decay) (lowered from 25 to fit the time budget): each runs
 # four batches of N drops.
+@pytest.mark.slow  # 8 examples of 6 law/decay cases, each compiling its batch's solves
 @pytest.mark.parametrize("decay", [False, True], ids=["constant-spin", "decay"])
 @pytest.mark.parametrize("law", SHIPPED)
 @settings(max_examples=8)
@@ -403,7 +404,8 @@ def bad_batch(draw):
     return good, bad, expect
 
 
-# 15 examples (lowered from 40): each raises through equinox twice.
+# 15 examples: each raises under jit twice (about 30 s in all): slow tier.
+@pytest.mark.slow
 @settings(max_examples=15)
 @given(case=bad_batch())
 def test_bad_input(case):

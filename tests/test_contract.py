@@ -70,6 +70,7 @@ def test_every_penetration_field_matches_central_differences(penetration_fd):
     assert np.all(np.abs(fwd[j, [NAMES.index(n) for n in ("h", "Kv", "Kz0", "rho")]]) > 0)
 
 
+@pytest.mark.slow  # compiles its own derivative programs; the fast tier keeps one of each kind
 def test_t_stop_under_vmap_and_grad_of_an_array_input(penetration_fd):
     fd, _ = penetration_fd
     hs = jnp.array([0.05, 0.2, 0.6])
@@ -81,6 +82,7 @@ def test_t_stop_under_vmap_and_grad_of_an_array_input(penetration_fd):
     np.testing.assert_allclose(by_vmap[1], fd[FIELDS.index("t_stop")], rtol=TOL, atol=TOL * 1e-3)
 
 
+@pytest.mark.slow  # compiles its own derivative programs; the fast tier keeps one of each kind
 def test_spin_decay_stop_time_and_depth_derivatives():
     x = np.append(POINT, 0.3)  # tau
 
@@ -126,6 +128,7 @@ def _predict(res, q):
     return res.predict(cols)
 
 
+@pytest.mark.slow  # compiles its own derivative programs; the fast tier keeps one of each kind
 def test_every_prediction_field_matches_central_differences(noisy_fit):
     x = np.array(list(DROP.values()))
 
@@ -176,6 +179,7 @@ def _design(q, **kw):
     return jaxpen.design_height(t, d, rho, rho_g, phi, omega, Kv=Kv, Kz0=Kz0, C=C, **kw)
 
 
+@pytest.mark.slow  # compiles its own derivative programs; the fast tier keeps one of each kind
 def test_designed_height_and_nu_match_central_differences():
     def f(q):
         out = _design(q, check=False)

@@ -268,6 +268,7 @@ def test_json_round_trip(noisy, tmp_path):
         jaxpen.FitResult.from_json(tmp_path / "bad.json")
 
 
+@pytest.mark.slow  # compiles the prediction under each transformation
 def test_predict_matches_the_fit_and_composes_with_jit_and_vmap(noisy):
     _, res = noisy
     pred = res.predict()
@@ -324,6 +325,7 @@ def test_cli_fit_and_predict_keep_every_row(noisy, tmp_path, capsys):
 
 # ---- bootstrap and compare ----------------------------------------------------------
 
+@pytest.mark.slow  # a simulation study
 def test_bootstrap_intervals_cover_the_truth(noisy):
     _, res = noisy
     boot = res.bootstrap(100, seed=0)

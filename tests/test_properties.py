@@ -300,6 +300,7 @@ def test_valid_drops(law, decay, data):
 
 # 3 examples: the decay program is compiled for test_valid_drops already. (A
 # regression test: this was NaN before jaxpen a7a10d2.)
+@pytest.mark.slow  # the spin-decay ODE's sensitivities compile for 20 s
 @settings(max_examples=3)
 @given(batch=drops("linear", True), tiny=st.lists(real(5e-324, 2e-308), min_size=N // 2, max_size=N // 2))
 def test_h_gradient_at_rest_with_decay(batch, tiny):

@@ -315,6 +315,7 @@ def test_the_linear_law_on_saturating_data_is_told_to_try_the_saturating_law(shi
 R = 200  # replicas of the calibration below: ~0.1 s each
 
 
+@pytest.mark.slow  # a simulation study
 def test_the_curvature_test_is_calibrated_under_the_linear_law():
     """Linear-law data (the two-bed test design, 2 % noise, fresh noise each
     replica): the unscaled score statistic's p-values (stated sigmas) and the

@@ -6,12 +6,11 @@ manifest lists) are removed, the new ones moved in, and `manifest.json` lists th
 with their SHA-256, the run's id and its command. A run that fails or is
 interrupted before publishing leaves the folder as the last complete run left it;
 one killed while publishing leaves `"complete": false`, which readers report. Runs
-into one folder are serialised by a lock: a second one is refused at once, before
-any work. Staging folders and `.part` files of killed runs are removed by the next
-run.
+into one folder are serialised by a lock (POSIX flock; none on Windows): a second
+one is refused at once, before any work. Staging folders and `.part` files of
+killed runs are removed by the next run.
 """
 
-import fcntl
 import hashlib
 import json
 import os
@@ -80,6 +79,16 @@ def _publish(out, staging, run, command):
     _write_manifest(out, run, command, files, complete=True)
 
 
+def _lock(f):
+    """An exclusive lock on the open file f, or BlockingIOError where another
+    process (or file object) holds one; none where the OS has no fcntl (Windows)."""
+    try:
+        import fcntl
+    except ImportError:
+        return
+    fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
 @contextmanager
 def output_folder(path, command):
     """The staging folder (a Path) of a run into the output folder `path`,
@@ -96,7 +105,7 @@ def output_folder(path, command):
         raise ValueError(f"--out {out}: cannot write into this folder ({e.strerror or e})") from None
     with lock:
         try:
-            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            _lock(lock)
         except BlockingIOError:
             raise ValueError(f"--out {out}: another jaxpen run is writing into this folder; wait for it to finish, "
                              "or choose another --out") from None

@@ -7,7 +7,7 @@ import sys
 import jax
 import numpy as np
 import pytest
-from conftest import Job
+from conftest import Job, scipy_depth_tilde
 
 import jaxpen
 from jaxpen import _runtime
@@ -55,8 +55,11 @@ def test_bad_member_of_a_broadcast_batch_names_its_own_values():
 
 
 def test_laid_sphere_is_valid():
+    """A sphere laid on the bed (h = 0): the depth of scipy's DOP853 with a terminal
+    event (both solves at rtol ~1e-12, so agreement to 1e-9)."""
     depth = jaxpen.penetration_depth(0.02, 14920.0, 2500.0, 0.6, 0.0, 0.0, **KW)
-    assert float(depth) > 0
+    L = np.pi * 14920.0 * 0.02 / (6 * 2500.0 * 0.6)
+    np.testing.assert_allclose(float(depth), L * scipy_depth_tilde(0.0, KW["Kv"], KW["Kz0"])[0], rtol=1e-9)
 
 
 @pytest.mark.parametrize("method", ["ode", "exact"])

@@ -16,7 +16,6 @@ from jaxpen._data import (
     Dataset,
     UnitWarning,
     configuration_keys,
-    example_path,
     load_csv,
     load_example,
     write_predictions,
@@ -314,9 +313,15 @@ def test_shipped_data_loads():
 
 
 def test_example_is_the_shipped_file():
-    assert example_path().read_bytes() == open(SHIPPED, "rb").read()
+    """load_example's values are those Python's own csv module reads from the file in
+    data/, row by row (an independent reader)."""
+    with open(SHIPPED, newline="", encoding="utf-8-sig") as f:
+        rows = [r for r in csv.DictReader(f) if any(v.strip() for v in r.values())]
     ds = load_example()
-    assert ds.n == load_csv(SHIPPED).n and ds.row_label(0) == "line 2"
+    assert ds.n == len(rows) and ds.row_label(0) == "line 2"
+    for k in ("d", "rho", "rho_g", "phi", "h", "omega", "delta", "sigma"):
+        np.testing.assert_array_equal(ds.columns[k], [float(r[k]) for r in rows], err_msg=k)
+    assert ds.group.tolist() == [r["group"] for r in rows]
 
 
 # Dataset.from_columns: the same data as a file, given as columns.

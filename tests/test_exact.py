@@ -56,9 +56,22 @@ def test_exact_depth_small_kv_limit(Kv, u0):
     assert abs(float(jaxpen.model.exact_depth_tilde(u0, Kv, Kz)) / limit - 1) < 10 * Kv * (1 + u0) + 1e-14
 
 
-def test_exact_depth_gradient_is_finite_at_rest():
-    g = jax.grad(jaxpen.model.exact_depth_tilde, argnums=(0, 1, 2))(0.0, 0.39, 7.2)
-    assert all(np.isfinite(float(x)) for x in g)
+def test_exact_depth_gradient_at_rest_is_its_limit():
+    """At u0 = 0 (a sphere laid on the bed): u = v~^2 obeys du/dz~ = 2 (1 - Kv u - Kz z~),
+    so d u(z~)/d u0 = exp(-2 Kv z~) and, at the stop, d delta~/d u0 = exp(-2 Kv delta~)
+    / (2 (Kz delta~ - 1)); in Kv and Kz, central differences (1e-5 relative steps:
+    truncation and rounding near 1e-10)."""
+    f = jaxpen.model.exact_depth_tilde
+    Kv, Kz = 0.39, 7.2
+    g = jax.grad(f, argnums=(0, 1, 2))(0.0, Kv, Kz)
+    delta = float(f(0.0, Kv, Kz))
+    np.testing.assert_allclose(float(g[0]), np.exp(-2 * Kv * delta) / (2 * (Kz * delta - 1)), rtol=1e-12)
+    for i, x in ((1, Kv), (2, Kz)):
+        e = 1e-5 * x
+        args = [0.0, Kv, Kz]
+        hi, lo = list(args), list(args)
+        hi[i], lo[i] = x + e, x - e
+        np.testing.assert_allclose(float(g[i]), (float(f(*hi)) - float(f(*lo))) / (2 * e), rtol=1e-8)
 
 
 @pytest.mark.parametrize("method", ["exact", "ode"])

@@ -144,7 +144,18 @@ def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
     polished, steps, ok = _levenberg_marquardt(ev, theta)
     assert ok and steps <= 10
     assert np.linalg.norm(ev.grad(polished)) < 1e-3 * g_lbfgs
-    np.testing.assert_allclose(jaxpen.fit(problem.ds, start=far_start(["A", "B"])).values, res.values, rtol=1e-9)
+    # an independent optimiser from the L-BFGS point on the same residuals: scipy's
+    # Levenberg-Marquardt (MINPACK) reaches the same optimum
+    from scipy.optimize import least_squares
+
+    def at(tf):
+        t = theta.copy()
+        t[free] = tf
+        return ev(t)
+
+    sol = least_squares(lambda tf: at(tf).r, theta[free], jac=lambda tf: at(tf).J, method="lm",
+                        xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    np.testing.assert_allclose(polished[free], sol.x, rtol=0, atol=1e-7)  # theta: log K, so 1e-7 relative
 
 
 def test_laws_sharing_one_kernel_give_the_static_laws_numbers(noisy):

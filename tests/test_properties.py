@@ -26,6 +26,7 @@ import math
 import re
 import warnings
 from concurrent.futures import ThreadPoolExecutor
+from statistics import NormalDist
 
 import jax
 import jax.numpy as jnp
@@ -1065,8 +1066,12 @@ def test_base_fit_converges():
     res = _base_fit()
     assert res.converged, res
     truth = {"Kv[lab]": 0.39, "Kz0[lab]": 7.2, "Kv[dem run]": 0.68, "Kz0[dem run]": 26.84, "C": 0.05}
+    # each within z standard errors of the truth, z such that all five miss with chance 1e-3
+    # (the errors are calibrated: benchmarks/calibration.py)
+    z = NormalDist().inv_cdf(1 - 1e-3 / (2 * len(truth)))
     for name, value in truth.items():
-        assert abs(res.value(name) / value - 1) < 0.1, (name, res.value(name))
+        p = res.params[name]
+        assert p.stderr is not None and abs(p.value - value) <= z * p.stderr, (name, p)
 
 
 # ---------------------------------------------------------------------------------

@@ -86,8 +86,8 @@ def test_katsuragi_durian_depths(method):
 
 @pytest.mark.parametrize("r", [0.999, 1.0, 1.001, 50.0, 800.0, 1e5])
 def test_exact_depth_large_drag_ratio_is_finite_and_continuous(r):
-    # r = 2 Kv / Kz beyond ~700 used to underflow exp(-r) into NaN; the limit
-    # r -> inf is 1/Kz + 1/(2 Kv) (q -> 1, 1 + W0(0) = 1).
+    # r = 2 Kv / Kz beyond ~700 underflows exp(-r): the depth stays finite and
+    # reaches the limit r -> inf, 1/Kz + 1/(2 Kv) (q -> 1, 1 + W0(0) = 1).
     Kv, u0 = 0.39, 2.0
     Kz = 2 * Kv / r
     got = float(jaxpen.model.exact_depth_tilde(u0, Kv, Kz))

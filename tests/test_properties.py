@@ -11,8 +11,8 @@
    `fit` on valid mutations.
 4. `Dataset.from_columns` and `fit` on mutated columns.
 
-Bugs that these properties found have a regression test of their own, whose
-comment names the bug.
+Some tests carry explicit cases of their own (`@example`, a test of one input),
+whose comment says what they guard.
 
 Reproducible: the "jaxpen-properties" profile below fixes the seed
 (derandomize), has no deadline (the first example of a test includes JAX
@@ -255,8 +255,7 @@ def depth_and_grads(law, decay, batch):
 # 1. Valid drops
 # ---------------------------------------------------------------------------------
 
-# 8 examples per (law, decay) (lowered from 25 to fit the time budget): each runs
-# four batches of N drops.
+# 8 examples per (law, decay): each runs four batches of N drops.
 @pytest.mark.slow  # 8 examples of 6 law/decay cases, each compiling its batch's solves
 @pytest.mark.parametrize("decay", [False, True], ids=["constant-spin", "decay"])
 @pytest.mark.parametrize("law", SHIPPED)
@@ -299,8 +298,8 @@ def test_valid_drops(law, decay, data):
         assert np.all(np.diff(depth_w) >= -1e-9 * depth_w[1:]), depth_w
 
 
-# 3 examples: the decay program is compiled for test_valid_drops already. (A
-# regression test: this was NaN before jaxpen a7a10d2.)
+# 3 examples (the decay program is compiled for test_valid_drops already): the
+# h-gradient at rest with spin decay is finite, not NaN.
 @pytest.mark.slow  # the spin-decay ODE's sensitivities compile for 20 s
 @settings(max_examples=3)
 @given(batch=drops("linear", True), tiny=st.lists(real(5e-324, 2e-308), min_size=N // 2, max_size=N // 2))
@@ -325,8 +324,8 @@ def test_h_gradient_is_continuous_at_rest(batch, tiny):
     np.testing.assert_allclose(grad["h"][1::2], grad["h"][::2], rtol=1e-6)
 
 
-# Was a bug: with spin decay (then the spin was a third ODE state) and a spin, for
-# 0 < tau < ~1e-154 every derivative of the depth was NaN while the depth was finite.
+# With spin decay and a spin, every derivative of the depth is finite for
+# 0 < tau < ~1e-154 too, as the depth is (a tiny rate that underflows its square).
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @given(series=spin_series("linear", True), tiny=st.lists(real(1e-300, 1e-160), min_size=N, max_size=N))
 def test_gradients_with_tiny_tau(series, tiny):
@@ -342,9 +341,9 @@ def _near_smallest_normal():
     return {k: np.full(N, v) for k, v in x.items()}
 
 
-# Was a bug: with spin decay, d depth/dh was NaN for nu = omega d / v_i just above
-# the smallest normal double (about 2.2e-308 to 1e-307), e.g. d = 0.0625,
-# rho = rho_g = 1000, phi = 0.5, h = 1, Kv = Kz0 = 1, C = 0.5, tau = 1, nu = 4e-308.
+# With spin decay, d depth/dh is finite for nu = omega d / v_i just above the
+# smallest normal double (about 2.2e-308 to 1e-307), e.g. d = 0.0625, rho = rho_g =
+# 1000, phi = 0.5, h = 1, Kv = Kz0 = 1, C = 0.5, tau = 1, nu = 4e-308.
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @example(x=_near_smallest_normal())
 @given(x=st.builds(lambda b: {k: np.full(N, v) for k, v in b.items()}, bed("linear", True)))
@@ -455,8 +454,8 @@ def test_bad_tau_raises_under_jit(batch, i, tau):
     assert MSG["tau"] in str(e.value), str(e.value)[-2000:]
 
 
-# 3 examples. (A regression test: before jaxpen 634eae1 the gradient of a bad drop
-# was silently 0 under jax.jit(jax.grad).)
+# 3 examples: under jax.jit(jax.grad) a bad drop raises, its gradient never a
+# silent 0.
 @settings(max_examples=3)
 @given(case=bad_batch())
 def test_bad_input_under_jit_of_grad(case):
@@ -467,8 +466,8 @@ def test_bad_input_under_jit_of_grad(case):
     assert expect[min(expect)] in str(e.value), str(e.value)[-2000:]
 
 
-# 2 examples: an eager jax.grad compiles jaxpen's programs for it. (A regression
-# test: before jaxpen 634eae1 this raised TracerArrayConversionError.)
+# 2 examples: an eager jax.grad compiles jaxpen's programs for it; a bad drop raises
+# its check's message (not a TracerArrayConversionError).
 @settings(max_examples=2)
 @given(case=bad_batch())
 def test_bad_input_under_eager_grad(case):
@@ -926,8 +925,9 @@ def _plain(quote_at_line, field):
     return File(("\n".join(lines) + "\n").encode(), numbered, {quote_at_line})
 
 
-# 40 examples: no JAX. (A regression test: before jaxpen d79b400 the explicit
-# examples read 1 row of 12, and 'header but no data rows' naming no line.)
+# 40 examples: no JAX. A stray quote is refused naming its line, or, where the CSV
+# rules allow it, every row is read (the explicit examples: a quote in line 2's note
+# field, and in the header's last name).
 @settings(max_examples=40)
 @example(f=_plain(2, len(HEADER) - 1))  # line 2's note field opens a quote
 @example(f=_plain(1, len(HEADER) - 1))  # so does the header's last name
@@ -977,8 +977,8 @@ def check_non_utf8(csv_dir, f):
     assert str(got).startswith(where), (str(got), where)
 
 
-# 20 examples: no JAX. (A regression test: before jaxpen d79b400 the message named
-# no line, and a byte position counted from the decoder's 8 kB chunk.)
+# 20 examples: no JAX. The message names the line and the byte's position within
+# it (not within the decoder's 8 kB chunk).
 @settings(max_examples=20)
 @example(f=_latin1_note())
 @given(f=non_utf8_file(st.sampled_from(["\n", "\r\n"]), st.just(False)))
@@ -1044,7 +1044,7 @@ def _base_fit():
     return jaxpen.fit(jaxpen.Dataset.from_columns(base()))
 
 
-# 4 examples (lowered: the fit compiles once, ~10 s, then ~0.5 s a fit).
+# 4 examples (the fit compiles once, ~10 s, then ~0.5 s a fit).
 @settings(max_examples=4)
 @given(tc=benign_table(), data=st.data())
 def test_fit_valid_mutated_csv(csv_dir, tc, data):

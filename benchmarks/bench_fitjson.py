@@ -6,12 +6,15 @@ The fit of the shipped data set is given a data set of n drops (the shipped drop
 repeated, with their residuals and predictions): a result of the size a 10^6-drop
 fit writes, without its eight-minute fit. Prints the file's size against the CSV's,
 FitResult.from_json and a one-drop FitResult.predict from the loaded file (warm:
-compiled on the fit first), and the same for the file in list form (as fit.json
-below the packing size), with the target (under a second) as PASS/MISS.
+compiled on the fit first), and the same for the file in list form (its packed
+arrays written out as JSON lists, as fit.json holds them below the packing size),
+with the target (under a second) as PASS/MISS.
 """
 
 import argparse
+import base64
 import dataclasses
+import json
 import os
 import tempfile
 import time
@@ -19,7 +22,6 @@ import time
 import numpy as np
 
 import jaxpen
-from jaxpen import _fit_file
 
 DROP = {"d": 0.02, "rho": 7800.0, "rho_g": 2500.0, "phi": 0.6, "h": 0.1, "omega": 5.0, "group": "experiment"}
 
@@ -31,6 +33,20 @@ def large(res, n):
     data = jaxpen.Dataset.from_columns({**cols, "group": res.data.group[idx]}, name=f"{n} drops")
     per_drop = {k: np.asarray(getattr(res, k))[idx] for k in ("residuals", "predicted", "predicted_stderr")}
     return dataclasses.replace(res, data=data, **per_drop)
+
+
+def as_lists(x):
+    """fit.json's mapping x with its packed arrays ({"float64": base64}, {"int64": ...},
+    the group's {"labels", "int64"}) written out as JSON lists (NaN as null)."""
+    if isinstance(x, dict):
+        kinds = {"float64": "<f8", "int64": "<i8"}
+        if (kind := next(iter(x), None)) in kinds and len(x) == 1:
+            a = np.frombuffer(base64.b64decode(x[kind]), dtype=kinds[kind])
+            return [None if v != v else v for v in a.tolist()]
+        if set(x) == {"labels", "int64"}:
+            return np.asarray(x["labels"])[as_lists({"int64": x["int64"]})].tolist()
+        return {k: as_lists(v) for k, v in x.items()}
+    return [as_lists(v) for v in x] if isinstance(x, list) else x
 
 
 def timed(fn, repeats=3):
@@ -51,10 +67,14 @@ def main():
     big = large(res, a.n)
     folder = tempfile.mkdtemp()
     rows = []
-    for form, pack_min in (("packed", _fit_file.PACK_MIN), ("lists", a.n + 1)):
-        _fit_file.PACK_MIN = pack_min
+    def write_lists(path):
+        with open(path, "w") as f:
+            json.dump(as_lists(big.to_dict()), f)
+
+    writers = {"packed": big.to_json, "lists": write_lists}
+    for form, write in writers.items():
         path = os.path.join(folder, f"fit_{form}.json")
-        t_write, _ = timed(lambda path=path: big.to_json(path), repeats=1)
+        t_write, _ = timed(lambda path=path, write=write: write(path), repeats=1)
         t_load, back = timed(lambda path=path: jaxpen.FitResult.from_json(path))
         t_pred, pred = timed(lambda back=back: back.predict(DROP))
         assert float(pred.depth) == expected, "the loaded fit predicts another depth"

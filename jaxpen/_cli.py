@@ -118,23 +118,33 @@ def _fit(a):
 
 
 def _fit_into(a, out):
-    """The fit's outputs, written into the folder `out`; returns the figures' paths."""
+    """The fit's outputs, written into the folder `out`, the report printed before
+    the figures are drawn; returns the figures' paths."""
     import jaxpen
 
     from ._data import write_predictions
 
-    t0 = time.monotonic()
+    clock = [time.monotonic()]
+    timing = {}
+
+    def lap(stage):  # the seconds since the last lap, as the report's timing line shows them
+        clock.append(time.monotonic())
+        timing[stage] = clock[-1] - clock[-2]
+
     ds, fixed = _dataset(a)
     print(f"fitting {ds.n} drops from {ds.path} ...", flush=True)
     joint = _joint_fit(a, ds, fixed)
-    t_joint = time.monotonic()
-    stepwise = (jaxpen.fit_stepwise(ds, fix=fixed, objective=a.objective, search="ode")
-                if a.spin_law == "linear" and not a.decay and joint.problem.has_ref.any() else None)
+    lap("joint fit")
+    stepwise = None
+    if a.spin_law == "linear" and not a.decay and joint.problem.has_ref.any():
+        stepwise = jaxpen.fit_stepwise(ds, fix=fixed, objective=a.objective, search="ode")
+        lap("stepwise fit")
     boot = joint.bootstrap(a.bootstrap, scheme=a.bootstrap_scheme) if a.bootstrap else None
-    t_fits = time.monotonic()
+    if boot is not None:
+        lap("bootstrap")
     if not a.no_intervals:
         joint.conf_interval()  # kept on the fit: fit.json and the report show them
-    t_intervals = time.monotonic()
+        lap("profile intervals")
     sections = {}
     if stepwise is not None:
         sections["stepwise"] = {k: v for k, v in stepwise.to_dict().items() if k != "data"}
@@ -143,13 +153,15 @@ def _fit_into(a, out):
     joint.to_json(out / "fit.json", **sections)
     write_predictions(out / "predictions.csv", ds, joint.predicted, ds.columns["delta"] - joint.predicted,
                       {"delta_stderr": joint.predicted_stderr, "weighted_residual": joint.residuals})
-    figures = [] if a.no_figures else joint.save_figures(out, baseline=stepwise, formats=a.format)
-    timing = {"joint fit": t_joint - t0, "stepwise fit and bootstrap": t_fits - t_joint,
-              **({} if a.no_intervals else {"profile intervals": t_intervals - t_fits}),
-              "outputs": time.monotonic() - t_intervals}
+    lap("fit.json and predictions")
     text = joint.report(baseline=stepwise, bootstrap=boot, timing=timing)
     write_text(out / "report.txt", text + "\n")
-    print(text)
+    print(text, flush=True)
+    if a.no_figures:
+        return []
+    figures = joint.save_figures(out, baseline=stepwise, formats=a.format)
+    lap("figures")
+    print(f"figures: {timing['figures']:.2f} s")
     return figures
 
 

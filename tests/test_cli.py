@@ -210,6 +210,10 @@ def test_fit_without_intervals_and_in_two_formats(capsys, noisy_csv, tmp_path, m
     assert rc == 0 and seen == [("png", "pdf")]
     assert json.loads((out / "fit.json").read_text())["intervals"] == []
     assert "Profile-likelihood" not in text and "profile intervals" not in text
+    # the report (its timing line naming only the stages that ran) prints before the figures are drawn
+    time_line = text.split("Time: ")[1].splitlines()[0]
+    assert "joint fit" in time_line and "bootstrap" not in time_line and "figures" not in time_line
+    assert text.index("Time: ") < text.index("figures: ")
 
 
 class _Comparison:

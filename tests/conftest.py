@@ -21,7 +21,8 @@ import jaxpen  # noqa: E402
 # session, not the user's; its export cache is off except where a test turns it on
 # (tests/test_cache.py, tests/test_install.py): exporting kernels that the library
 # tests compile anyway would compile each of them twice.
-os.environ["JAXPEN_CACHE"] = os.path.join(tempfile.gettempdir(), f"jaxpen-tests-{os.getpid()}")
+os.environ["JAXPEN_CACHE"] = tempfile.mkdtemp(prefix="jaxpen-tests-")
+atexit.register(shutil.rmtree, os.environ["JAXPEN_CACHE"], ignore_errors=True)
 os.environ["JAXPEN_EXPORT_CACHE"] = "0"
 
 # The tests that start other interpreters (each compiles everything again: 10-15 s)

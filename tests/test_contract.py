@@ -146,7 +146,7 @@ def test_every_prediction_field_matches_central_differences(noisy_fit):
         assert_elasticities(J, fd, x, y)
 
 
-@pytest.mark.parametrize("shape", [(), (3,)])
+@pytest.mark.parametrize("shape", [(), pytest.param((3,), marks=pytest.mark.slow)])  # a scalar h: the case that broke
 def test_grad_of_predict_for_scalar_and_array_h(noisy_fit, shape):
     hs = jnp.full(shape, 0.1) * (1 + jnp.arange(int(np.prod(shape))).reshape(shape))
 
@@ -193,9 +193,11 @@ def test_designed_height_and_nu_match_central_differences():
 def test_design_search_fields_have_no_derivative_and_say_so():
     """The reachable range and where it is found come from the search's grid: not
     differentiable, so NaN under differentiation rather than a silent 0."""
-    for field in ("reach_lo", "reach_hi", "lo_at", "hi_at"):
-        g = jax.grad(lambda q, f=field: getattr(_design(q, check=False), f))(jnp.asarray(DESIGN_ARGS))
-        assert np.all(np.isnan(g)), field
+    fields = ("reach_lo", "reach_hi", "lo_at", "hi_at")
+    g = jax.jit(jax.jacrev(lambda q: {f: getattr(_design(q, check=False), f) for f in fields}))(
+        jnp.asarray(DESIGN_ARGS))
+    for field in fields:
+        assert np.all(np.isnan(g[field])), field
 
 
 # ---- float64 as a precondition ------------------------------------------------------

@@ -228,7 +228,12 @@ def test_dataset_from_an_older_fit_json_has_no_warnings():
 
 # ---- the fit carries them -------------------------------------------------------
 
-@pytest.mark.parametrize("slip", list(SLIPS))
+# the slips whose poor fits take longest (5 to 20 s) are in the slow tier; the others
+# carry the same message through the same code
+SLOW_FITS = {"d in mm", "delta in mm", "rho in g/cm^3"}
+
+
+@pytest.mark.parametrize("slip", [pytest.param(s, marks=pytest.mark.slow) if s in SLOW_FITS else s for s in SLIPS])
 def test_the_fit_keeps_the_datas_warnings(slip, tmp_path):
     ds, (msg,) = caught(Dataset.from_columns, example_columns(**SLIPS[slip][0]))
     with warnings.catch_warnings():

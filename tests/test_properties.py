@@ -25,7 +25,6 @@ import functools
 import math
 import re
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from statistics import NormalDist
 
 import jax
@@ -206,6 +205,7 @@ def _per_drop(x):
                                     Kv=x["Kv"], Kz0=x["Kz0"], g=x["g"], C=x["C"], method="exact")
 
 
+@functools.cache
 def _programs():
     """name -> (jitted function, the keys of each of its dict arguments)."""
     out = {("grad", law, decay): _gradients(law, decay) for decay in (False, True) for law in SHIPPED}
@@ -228,20 +228,15 @@ def _spec(names):
 
 
 @functools.cache
-def _compiled():
-    programs = _programs()
-    with ThreadPoolExecutor(2) as pool:
-        futures = {name: pool.submit(fn.lower(*map(_spec, args)).compile) for name, (fn, args) in programs.items()}
-        # meanwhile, jaxpen's programs for concrete input: penetration (ODE, linear)
-        # and the fit of the data set of section 3
-        penetration({k: np.full(N, 0.5) for k in keys("linear")})
-        _base_fit()
-        return {name: (f.result(), programs[name][1]) for name, f in futures.items()}
+def _compiled(name):
+    """A program of `_programs`, compiled at its first use (the fast tier uses few)."""
+    fn, args = _programs()[name]
+    return fn.lower(*map(_spec, args)).compile(), args
 
 
 def run(name, *batches):
     """Run a compiled program on batches (dicts of (N,) values; g 9.81 if absent)."""
-    fn, args = _compiled()[name]
+    fn, args = _compiled(name)
     return fn(*({k: jnp.asarray(b.get(k, np.full(N, G)), float) for k in ks} for b, ks in zip(batches, args)))
 
 
@@ -310,8 +305,9 @@ def test_h_gradient_at_rest_with_decay(batch, tiny):
     assert np.all(np.isfinite(grad["h"])), grad["h"]
 
 
-# Was a bug: for 0 < h << 1 um the ODE's d depth/dh was off by ~3e-12 / sqrt(h / m)
-# (3 % at h = 1e-20 m); below u0 = 2 h~ = 1e-8 the derivative is now its limit at rest.
+# For 0 < h << 1 um, d depth/dh is its limit at rest (below u0 = 2 h~ = 1e-8), not off
+# by ~3e-12 / sqrt(h / m) (3 % at h = 1e-20 m) as the ODE's own derivative would be.
+@pytest.mark.slow  # its gradient program compiles for 18 s; tests/test_exact.py checks the limit at rest
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @given(batch=drops("linear", False), tiny=st.lists(real(1e-300, 1e-15), min_size=N // 2, max_size=N // 2))
 def test_h_gradient_is_continuous_at_rest(batch, tiny):
@@ -326,6 +322,7 @@ def test_h_gradient_is_continuous_at_rest(batch, tiny):
 
 # With spin decay and a spin, every derivative of the depth is finite for
 # 0 < tau < ~1e-154 too, as the depth is (a tiny rate that underflows its square).
+@pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @given(series=spin_series("linear", True), tiny=st.lists(real(1e-300, 1e-160), min_size=N, max_size=N))
 def test_gradients_with_tiny_tau(series, tiny):
@@ -344,6 +341,7 @@ def _near_smallest_normal():
 # With spin decay, d depth/dh is finite for nu = omega d / v_i just above the
 # smallest normal double (about 2.2e-308 to 1e-307), e.g. d = 0.0625, rho = rho_g =
 # 1000, phi = 0.5, h = 1, Kv = Kz0 = 1, C = 0.5, tau = 1, nu = 4e-308.
+@pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
 @settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
 @example(x=_near_smallest_normal())
 @given(x=st.builds(lambda b: {k: np.full(N, v) for k, v in b.items()}, bed("linear", True)))
@@ -456,6 +454,7 @@ def test_bad_tau_raises_under_jit(batch, i, tau):
 
 # 3 examples: under jax.jit(jax.grad) a bad drop raises, its gradient never a
 # silent 0.
+@pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
 @settings(max_examples=3)
 @given(case=bad_batch())
 def test_bad_input_under_jit_of_grad(case):
@@ -468,6 +467,7 @@ def test_bad_input_under_jit_of_grad(case):
 
 # 2 examples: an eager jax.grad compiles jaxpen's programs for it; a bad drop raises
 # its check's message (not a TracerArrayConversionError).
+@pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
 @settings(max_examples=2)
 @given(case=bad_batch())
 def test_bad_input_under_eager_grad(case):

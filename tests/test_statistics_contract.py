@@ -227,6 +227,7 @@ def weak_spin():
     return jaxpen.fit(columns(["A"], noise=0.05, seed=1))
 
 
+@pytest.mark.slow  # 60 refits twice and 3 independent fits; tests/test_fit.py keeps a bootstrap fast
 def test_bootstrap_refits_that_need_more_steps_get_them(weak_spin):
     """One round of 10 steps leaves more than 5 % of the refits not converged (a
     warning, with the count); the default rounds converge them, to the values of
@@ -283,6 +284,10 @@ def test_the_new_warnings_are_silent_on_the_shipped_data(shipped, noisy_fit):
     assert len(lin) == 2 and lin[0] == fixed and lin[1].startswith("the model does not describe the data")
     assert CURVATURE in lin[1]
     assert noisy_fit.warnings == ()
+
+
+@pytest.mark.slow  # 50 refits of the shipped data
+def test_the_shipped_saturating_fits_bootstrap_is_silent(shipped):
     assert shipped["saturating"].bootstrap(50).warnings == ()
 
 

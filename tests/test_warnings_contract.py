@@ -117,6 +117,7 @@ def test_ties_name_the_laws_within_2_aic_and_not_a_nested_variant():
     assert len(tied(rows(saturating=100.0, rational=102.0))) == 1  # 2 is not a tie
 
 
+@pytest.mark.slow  # a compare of its own; tests/test_fit.py keeps one in the fast tier
 def test_compare_says_tied_when_two_laws_fit_alike():
     # Spins at two spin ratios only (nu = 1 and 4, one height): the saturating and
     # the rational law, two parameters each, both match both depth ratios.

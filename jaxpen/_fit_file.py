@@ -57,9 +57,16 @@ def unpack(v):
     return v
 
 
-def data_digest(data):
+def group_table(data):
+    """(sorted group labels, each drop's index into them) of a Dataset."""
+    labels, index = np.unique(data.group, return_inverse=True)
+    return labels.tolist(), index
+
+
+def data_digest(data, groups=None):
     """The SHA-256 of a Dataset's contents: its values' bytes and the rest as JSON,
-    whatever form fit.json stores them in."""
+    whatever form fit.json stores them in. groups: its `group_table`, if known."""
+    labels, index = group_table(data) if groups is None else groups
     h = hashlib.sha256()
     rest = {"path": data.path, "header": list(data.header), "row_kind": data.row_kind,
             "warnings": list(data.warnings), "extra": data.extra, "text": data.text, "columns": sorted(data.columns)}
@@ -68,7 +75,8 @@ def data_digest(data):
         if data.columns[k] is not None:
             h.update(np.ascontiguousarray(data.columns[k], dtype="<f8").tobytes())
     h.update(np.ascontiguousarray(data.lines, dtype="<i8").tobytes())
-    h.update("\0".join(data.group.tolist()).encode())
+    h.update(json.dumps(labels).encode())
+    h.update(np.ascontiguousarray(index, dtype="<i8").tobytes())
     return h.hexdigest()
 
 
@@ -77,15 +85,15 @@ def packed(out, data, per_drop):
     the per-drop arrays {key: (N,) array}, packed above PACK_MIN drops, and the
     data section's `data_sha256`."""
     section = data.to_dict()
+    groups = group_table(data)
     if data.n > PACK_MIN:
         section["columns"] = {k: None if v is None else pack(v) for k, v in data.columns.items()}
         section["lines"] = pack(data.lines, "int64")
-        labels, index = np.unique(data.group, return_inverse=True)
-        section["group"] = {"labels": labels.tolist(), **pack(index, "int64")}
+        section["group"] = {"labels": groups[0], **pack(groups[1], "int64")}
         section["text"] = None
         out.update({k: pack(v) for k, v in per_drop.items()})
     out["data"] = section
-    out["data_sha256"] = data_digest(data)
+    out["data_sha256"] = data_digest(data, groups)
     return out
 
 
@@ -158,13 +166,16 @@ def checked_data(d, digest=None):
     """The embedded data set d of a fit.json; unless it matches the SHA-256
     `digest` it was written with, passed through the checks of a CSV
     (`Dataset.from_columns`): a hand edit cannot bring a drop a CSV would refuse."""
-    group = d["group"]
+    group, groups = d["group"], None
     if isinstance(group, dict):  # packed: labels and each drop's index into them
-        group = np.asarray(group["labels"], dtype=str)[unpack({"int64": group["int64"]})]
+        labels, index = group["labels"], unpack({"int64": group["int64"]})
+        group = np.asarray(labels, dtype=str)[index]
+        if sorted(set(labels)) == labels:  # as `group_table` gives them (a damaged index fails the digest)
+            groups = labels, index
     unpacked = {**d, "columns": {k: unpack(v) for k, v in d["columns"].items()}, "lines": unpack(d["lines"]),
                 "group": group}
     data = Dataset.from_dict(unpacked)
-    if digest is not None and digest == data_digest(data):
+    if digest is not None and digest == data_digest(data, groups):
         return data
     cols = {k: v for k, v in data.columns.items() if v is not None}
     if "group" in data.header:
@@ -207,7 +218,7 @@ def read_fit(cls, d, where):
         )
         res.__dict__["_profiles"] = _read_intervals(d.get("intervals", []), res)
         return res
-    except (ValueError, KeyError, TypeError, AttributeError, DataError) as e:
+    except (ValueError, LookupError, TypeError, AttributeError, DataError) as e:
         raise ValueError(f"{where}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None
 
 

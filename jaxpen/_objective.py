@@ -127,14 +127,12 @@ class Problem:
 
 
 def _drops(ds):
-    """(sorted group labels, group index (N,), spinning (N,), |nu| (N,)) of a Dataset."""
+    """(sorted group labels, spinning (N,), |nu| (N,)) of a Dataset."""
     c = ds.columns
-    groups = sorted(set(ds.group.tolist()))
-    spins = c["omega"] != 0
-    return groups, np.searchsorted(groups, ds.group), spins, np.abs(spin_ratio(c["omega"], c["d"], c["h"], c["g"]))
+    return sorted(set(ds.group.tolist())), c["omega"] != 0, np.abs(spin_ratio(c["omega"], c["d"], c["h"], c["g"]))
 
 
-def _layout(law, decay, groups, gidx, spins, nu):
+def _layout(law, decay, groups, spins, nu):
     return Layout.for_law(groups, law, decay, float(nu.max()) if spins.any() else 1.0, spin_free=spins.any())
 
 
@@ -152,7 +150,8 @@ def prepare(ds, spin_law="linear", decay=False, objective="depths"):
     law = get_spin_law(spin_law)
     c = ds.columns
     drops = _drops(ds)
-    _, gidx, spins, nu = drops
+    groups, spins, nu = drops
+    gidx = np.searchsorted(groups, ds.group)
     layout = _layout(law, decay, *drops)
 
     weighted = c["sigma"] is not None

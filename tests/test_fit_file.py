@@ -76,7 +76,16 @@ def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, m
         if v is not None:
             np.testing.assert_array_equal(back.data.columns[k], v)
     np.testing.assert_array_equal(back.data.lines, noisy_fit.data.lines)
+    np.testing.assert_array_equal(back.data.group, noisy_fit.data.group)
     np.testing.assert_array_equal(back.predict().depth, noisy_fit.predict().depth)
+
+    # a group index that points past the labels table is refused, as a damaged file
+    index = np.frombuffer(base64.b64decode(d["data"]["group"]["int64"]), "<i8").copy()
+    index[0] = len(d["data"]["group"]["labels"])
+    damaged = copy.deepcopy(d)
+    damaged["data"]["group"]["int64"] = base64.b64encode(index.tobytes()).decode()
+    with pytest.raises(ValueError, match=r"not a complete jaxpen fit.json \(IndexError"):
+        jaxpen.FitResult.from_dict(damaged)
 
     col = np.frombuffer(base64.b64decode(d["data"]["columns"]["d"]["float64"]), "<f8").copy()
     col[3] = -1.0

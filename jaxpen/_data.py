@@ -147,7 +147,7 @@ class Dataset:
                                 f"{len(a)} values, column {header[0]!r} has {n}")
         if n == 0:
             raise DataError(f"{_where(name)}: no rows (the columns are empty)")
-        return _dataset(name, header, list(zip(*cols, strict=True)), range(n), "index", text=None,
+        return _dataset(name, header, dict(zip(header, cols, strict=True)), range(n), "index", text=None,
                         numbers=_numeric_arrays(mapping, keys, header))
 
     @property
@@ -247,8 +247,8 @@ def _label(source, row, v):
     return v.strip()
 
 
-def _read_rows(path):
-    """Header and (line number, fields) of each non-blank data row."""
+def _read_text(path):
+    """The text of the file at path (UTF-8, a byte-order mark dropped)."""
     try:
         raw = read_bounded(path)
     except (OSError, ValueError) as e:  # ValueError: not a regular file, or over the input limit
@@ -263,6 +263,45 @@ def _read_rows(path):
         line_start = max(head.rfind(b"\n"), head.rfind(b"\r")) + 1
         raise DataError(f"{_where(path, f'line {line}')}: byte {raw[pos]:#04x} (byte "
                         f"{pos - line_start + 1} of the line) is not UTF-8; save the file as UTF-8") from None
+    return text
+
+
+def _plain_columns(text):
+    """(header fields, [each column's fields' text]) of a CSV text where the csv
+    module reads the same fields as plain splitting, row i of the columns on line
+    i + 2: no quote or NUL character, lines ended by LF or CRLF, each (no blank one)
+    with the header's number of commas and an ASCII character other than a comma or
+    a space in it (so that no row is one the csv path skips as blank), and a data
+    row. None otherwise. Counted on the bytes with numpy: linear, and fast at 10^6
+    rows."""
+    if '"' in text or "\0" in text:
+        return None
+    if "\r" in text:
+        text = text.replace("\r\n", "\n")
+        if "\r" in text:
+            return None
+    text = text[:-1] if text.endswith("\n") else text
+    b = np.frombuffer(text.encode("utf-8"), np.uint8)  # ',' and LF never occur inside a multi-byte character
+    starts = np.insert(np.flatnonzero(b == 10) + 1, 0, 0)  # line i: bytes starts[i] to starts[i + 1] (its LF)
+    if starts.size < 2 or starts[-1] >= b.size:  # no data row, or a blank last line
+        return None
+    k = text[:starts[1]].count(",")  # the header's
+    comma = b == 44
+    # per line, modulo 256 (uint8 sums are the fast ones): with k < 256 and the total
+    # k per line, every line has k exactly
+    commas = np.add.reduceat(comma.view(np.uint8), starts)
+    # a character other than a comma or whitespace: \x1c-\x1f and non-ASCII may be whitespace to str.strip
+    ink = np.maximum.reduceat(((b > 32) & (b < 127) & ~comma).view(np.uint8), starts)
+    if not 0 < k < 256 or np.any(commas != k) or np.count_nonzero(comma) != k * starts.size or not np.all(ink):
+        return None
+    k += 1
+    head, _, body = text.partition("\n")
+    flat = body.replace("\n", ",").split(",")
+    return head.split(","), [flat[j::k] for j in range(k)]
+
+
+def _csv_rows(path, text):
+    """Header and (line number, fields) of each non-blank data row of a CSV text."""
     # strict: a quote that opens a field and is never closed is an error, not a
     # field that silently swallows every later row
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)
@@ -322,34 +361,68 @@ def _numeric_arrays(mapping, keys, header):
     return None if np.any((out["h"] == 0) & (out["omega"] != 0)) else out
 
 
-def _dataset(source, header, rows, labels, row_kind, text, numbers=None):
-    """Validate rows into a Dataset: the checks of each value shared by `load_csv`
-    and `Dataset.from_columns`. rows: one sequence of raw values (CSV text or
-    numbers) per row, in header order, at least one. labels: the number naming each
-    row in messages, after row_kind ("line" or "index"). text: for `Dataset.text`.
-    numbers: the numeric columns, checked (`_numeric_arrays`), or None."""
-    col = {c: j for j, c in enumerate(header)}
-    numeric = [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
-    checked = numbers is not None
-    values = numbers if checked else {c: [] for c in numeric}
-    extra = {c: [] for c in header if c not in _KNOWN}
-    groups = []
-    for line, fields in zip(labels, rows, strict=True):
+def _parsed(cols, numeric):
+    """{column: float64 array} of the numeric columns when every value is CSV text
+    that passes every check of `_number` and the h = 0 spin check (the same numbers
+    as `_checked_rows` reads, at C speed); else None."""
+    out = {}
+    for c in numeric:
+        if set(map(type, cols[c])) != {str}:
+            return None
+        try:
+            a = np.fromiter(map(float, cols[c]), np.float64, len(cols[c]))  # float() strips, as `_number` does
+        except ValueError:
+            return None
+        if not np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)):
+            return None
+        out[c] = a
+    return None if np.any((out["h"] == 0) & (out["omega"] != 0)) else out
+
+
+def _stripped_labels(values):
+    """The group labels stripped, when each is text and not empty; else None."""
+    distinct = set(values)  # few: strip each once
+    if any(type(v) is not str for v in distinct):
+        return None
+    if all(v == v.strip() != "" for v in distinct):
+        return list(values)
+    stripped = {v: v.strip() for v in distinct}
+    return None if "" in stripped.values() else [stripped[v] for v in values]
+
+
+def _checked_rows(source, cols, labels, row_kind, numeric):
+    """The numeric columns and group labels read row by row, each value checked:
+    the first bad one raises, naming its row and column."""
+    values, groups = {c: [] for c in numeric}, []
+    for i, line in enumerate(labels):
         at = f"{row_kind} {line}"
-        if not checked:
-            row = {c: _number(source, at, c, fields[col[c]]) for c in numeric}
-            if row["h"] == 0 and row["omega"] != 0:
-                raise DataError(
-                    f"{_where(source, at, 'omega')}: omega = {row['omega']:g} rad/s with h = 0: "
-                    "nu = omega d / sqrt(2 g h) is undefined (a spinning drop needs h > 0)"
-                )
-            for c in numeric:
-                values[c].append(row[c])
-        if "group" in col:
-            groups.append(_label(source, at, fields[col["group"]]))
-        for c in extra:
-            v = fields[col[c]]
-            extra[c].append(v if isinstance(v, str) else str(v))
+        row = {c: _number(source, at, c, cols[c][i]) for c in numeric}
+        if row["h"] == 0 and row["omega"] != 0:
+            raise DataError(
+                f"{_where(source, at, 'omega')}: omega = {row['omega']:g} rad/s with h = 0: "
+                "nu = omega d / sqrt(2 g h) is undefined (a spinning drop needs h > 0)"
+            )
+        for c in numeric:
+            values[c].append(row[c])
+        if "group" in cols:
+            groups.append(_label(source, at, cols["group"][i]))
+    return values, groups
+
+
+def _dataset(source, header, cols, labels, row_kind, text, numbers=None):
+    """Validate columns into a Dataset: the checks of each value shared by
+    `load_csv` and `Dataset.from_columns`. cols: {column: sequence of raw values
+    (CSV text or numbers), one per row}, at least one row. labels: the number
+    naming each row in messages, after row_kind ("line" or "index"). text: for
+    `Dataset.text`. numbers: the numeric columns, checked (`_numeric_arrays`), or
+    None. Whole columns are checked at once; where one fails, the rows are read
+    one by one, so that the message names the first bad value."""
+    numeric = [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
+    values = numbers if numbers is not None else _parsed(cols, numeric)
+    groups = _stripped_labels(cols["group"]) if "group" in cols else []
+    if values is None or groups is None:
+        values, groups = _checked_rows(source, cols, labels, row_kind, numeric)
+    extra = {c: [v if isinstance(v, str) else str(v) for v in cols[c]] for c in header if c not in _KNOWN}
 
     lines = np.asarray(labels, dtype=int)
     n = len(lines)
@@ -359,7 +432,7 @@ def _dataset(source, header, rows, labels, row_kind, text, numbers=None):
     columns.setdefault("delta", None)
     notes = []
     for c, i, what in plausibility(columns, n):
-        notes.append(f"{_where(source, f'{row_kind} {lines[i]}', c)}: {_show(rows[i][col[c]])} {what}")
+        notes.append(f"{_where(source, f'{row_kind} {lines[i]}', c)}: {_show(cols[c][i])} {what}")
         warnings.warn(notes[-1], UnitWarning, stacklevel=3)  # stacklevel: the caller of load_csv or from_columns
 
     return Dataset(
@@ -414,18 +487,27 @@ def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear
         if spin_law not in SPIN_LAWS:
             raise ValueError(f"unknown spin_law {spin_law!r}; choose one of {sorted(SPIN_LAWS)}")
 
-    header, rows = _read_rows(path)
+    text = _read_text(path)
+    plain = _plain_columns(text)
+    if plain is not None:  # one row per line from line 2 on
+        header, columns = plain
+        lines = range(2, len(columns[0]) + 2)
+    else:
+        header, rows = _csv_rows(path, text)
     if not any(s.strip() for s in header):
         raise DataError(f"{_where(path, 'line 1')}: empty header row")
     header = _check_header(path, "line 1", header, _required(measured), delimiter=",")
-    if not rows:
-        raise DataError(f"{_where(path)}: header but no data rows")
-    for line, fields in rows:
-        if len(fields) != len(header):
-            raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has {len(header)}")
-    fields = [f for _, f in rows]
-    text = {c: list(col) for c, col in zip(header, zip(*fields, strict=True), strict=True)}
-    return _dataset(path, header, fields, [line for line, _ in rows], "line", text)
+    if plain is None:
+        if not rows:
+            raise DataError(f"{_where(path)}: header but no data rows")
+        for line, fields in rows:
+            if len(fields) != len(header):
+                raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has "
+                                f"{len(header)}")
+        columns = [list(col) for col in zip(*(f for _, f in rows), strict=True)]
+        lines = [line for line, _ in rows]
+    text = dict(zip(header, columns, strict=True))
+    return _dataset(path, header, text, lines, "line", text)
 
 
 EXAMPLE_CSV = "spinning_sphere_reconstructed.csv"

@@ -873,6 +873,53 @@ def outcome_of(f, path):
     return load(str(path))
 
 
+def _csv_module_columns(text):
+    """The oracle: Python's csv module on text (as load_csv's general path reads
+    it), as (header, columns), or None where it skips a blank row or finds no row."""
+    import csv
+    import io
+
+    rows = list(csv.reader(io.StringIO(text, newline="")))
+    if len(rows) < 2 or any(not any(f.strip() for f in r) for r in rows[1:]):
+        return None
+    if any(len(r) != len(rows[0]) for r in rows):
+        return None
+    return rows[0], [list(c) for c in zip(*rows[1:])]
+
+
+_SPECIAL = list('1.e-, \t\n\r"a\xa0\x1c\x00')  # what CSV rules and str.strip treat apart
+
+
+@st.composite
+def csv_like_text(draw):
+    """Rows of fields from `_SPECIAL` joined by commas and LF or CRLF (a trailing
+    line end or not), or free text from the same alphabet."""
+    width = draw(st.integers(1, 4))
+    field = st.one_of(st.text(st.sampled_from(list("1.e-a")), min_size=1, max_size=3),
+                      st.text(st.sampled_from(_SPECIAL), max_size=3))
+    rows = draw(st.lists(st.lists(field, min_size=width, max_size=width), min_size=1, max_size=4))
+    end = draw(st.sampled_from(["\n", "\r\n"]))
+    text = end.join(",".join(r) for r in rows) + draw(st.sampled_from(["", end]))
+    return text if draw(st.booleans()) or draw(st.booleans()) else draw(st.text(st.sampled_from(_SPECIAL), max_size=40))
+
+
+# 400 examples: no JAX here; the explicit ones: rows the csv module skips as blank
+# (whitespace to str.strip: ASCII, \x1c, NBSP), a quoted field, a lone CR.
+@settings(max_examples=400)
+@example(text="d,h\n1,2\n ,\t\n")
+@example(text="d,h\n1,2\n\xa0,\x1c\n3,4")
+@example(text='d,h\n"1",2\n')
+@example(text="d,h\r1,2\r")
+@given(text=csv_like_text())
+def test_plain_splitting_reads_what_the_csv_module_reads(text):
+    from jaxpen._data import _plain_columns
+
+    got = _plain_columns(text)
+    event("split plainly" if got is not None else "left to the csv module")
+    if got is not None:  # where it reads a text, it reads the csv module's fields
+        assert got == _csv_module_columns(text), repr(text)
+
+
 # 300 examples: no JAX here, 1 to 2 ms each.
 @settings(max_examples=300)
 @given(f=csv_file())

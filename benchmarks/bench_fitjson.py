@@ -1,4 +1,5 @@
-"""Benchmark: fit.json at 10^6 drops: its size, and the time to load it and predict.
+"""Benchmark: fit.json and the CSV at 10^6 drops: fit.json's size, the time to load
+it and predict, and jaxpen.load_csv against numpy's own CSV reader.
 
 Run:  python benchmarks/bench_fitjson.py [--n 1000000]
 
@@ -8,7 +9,9 @@ fit writes, without its eight-minute fit. Prints the file's size against the CSV
 FitResult.from_json and a one-drop FitResult.predict from the loaded file (warm:
 compiled on the fit first), and the same for the file in list form (its packed
 arrays written out as JSON lists, as fit.json holds them below the packing size),
-with the target (under a second) as PASS/MISS.
+with the target (under a second) as PASS/MISS. Then the data as a CSV (the numeric
+columns and the group), read by jaxpen.load_csv and by numpy.loadtxt (the numeric
+columns only, as floats: no checks, no text kept), target within 2x.
 """
 
 import argparse
@@ -79,11 +82,14 @@ def main():
         t_pred, pred = timed(lambda back=back: back.predict(DROP))
         assert float(pred.depth) == expected, "the loaded fit predicts another depth"
         rows.append((form, os.path.getsize(path), t_write, t_load, t_pred))
+    numeric = ("d", "rho", "rho_g", "phi", "h", "omega", "delta")
     csv = os.path.join(folder, "data.csv")
-    np.savetxt(csv, np.column_stack([big.data.columns[k] for k in ("d", "rho", "rho_g", "phi", "h", "omega",
-                                                                   "delta")]), delimiter=",")
+    with open(csv, "w") as f:
+        f.write(",".join(numeric + ("group",)) + "\n")
+        cols = [big.data.columns[k].tolist() for k in numeric] + [big.data.group.tolist()]
+        f.writelines(",".join(map(str, row)) + "\n" for row in zip(*cols))
     csv_mb = os.path.getsize(csv) / 1e6
-    print(f"fit.json of {a.n} drops (the CSV of its 7 numeric columns: {csv_mb:.0f} MB)")
+    print(f"fit.json of {a.n} drops (their CSV: {csv_mb:.0f} MB)")
     print(f"{'form':8} {'size MB':>8} {'x CSV':>6} {'write s':>8} {'load s':>7} {'predict s':>9}")
     for form, size, tw, tl, tp in rows:
         print(f"{form:8} {size / 1e6:8.1f} {size / 1e6 / csv_mb:6.2f} {tw:8.2f} {tl:7.3f} {tp:9.3f}")
@@ -91,7 +97,11 @@ def main():
     load_predict = packed[3] + packed[4]
     print(f"\nload + predict one drop, packed: {load_predict:.3f} s (target < 1 s: "
           f"{'PASS' if load_predict < 1.0 else 'MISS'}); {rows[1][3] / packed[3]:.1f}x faster to load than lists")
-
+    t_np, ref = timed(lambda: np.loadtxt(csv, delimiter=",", skiprows=1, usecols=range(len(numeric))))
+    t_jp, ds = timed(lambda: jaxpen.load_csv(csv))
+    assert np.array_equal(np.column_stack([ds.columns[k] for k in numeric]), ref), "load_csv read other numbers"
+    print(f"CSV of {a.n} rows: jaxpen.load_csv {t_jp:.2f} s, numpy.loadtxt {t_np:.2f} s: {t_jp / t_np:.2f}x "
+          f"(target <= 2x: {'PASS' if t_jp <= 2 * t_np else 'MISS'})")
 
 if __name__ == "__main__":
     main()

@@ -267,13 +267,13 @@ def _read_text(path):
 
 
 def _plain_columns(text):
-    """(header fields, [each column's fields' text]) of a CSV text where the csv
-    module reads the same fields as plain splitting, row i of the columns on line
-    i + 2: no quote or NUL character, lines ended by LF or CRLF, each (no blank one)
-    with the header's number of commas and an ASCII character other than a comma or
-    a space in it (so that no row is one the csv path skips as blank), and a data
-    row. None otherwise. Counted on the bytes with numpy: linear, and fast at 10^6
-    rows."""
+    """(header fields, [each column's fields' text]) of a CSV text whose fields the
+    csv module would read as plain splitting does, row i of the columns on line
+    i + 2 (blank rows included, which the csv path skips): no quote or NUL
+    character, lines ended by LF or CRLF, each with the header's number of commas,
+    and a data row. None otherwise. Checked on the bytes with numpy (linear, and
+    fast at 10^6 rows): the commas and line ends in order, every line's end
+    follows k commas."""
     if '"' in text or "\0" in text:
         return None
     if "\r" in text:
@@ -282,22 +282,14 @@ def _plain_columns(text):
             return None
     text = text[:-1] if text.endswith("\n") else text
     b = np.frombuffer(text.encode("utf-8"), np.uint8)  # ',' and LF never occur inside a multi-byte character
-    starts = np.insert(np.flatnonzero(b == 10) + 1, 0, 0)  # line i: bytes starts[i] to starts[i + 1] (its LF)
-    if starts.size < 2 or starts[-1] >= b.size:  # no data row, or a blank last line
+    seps = b[np.flatnonzero((b == 44) | (b == 10))]
+    ends = np.flatnonzero(seps == 10)  # line j ends at the (j + 1)(k + 1)-th separator
+    n, k = ends.size + 1, int(ends[0]) if ends.size else 0
+    if k == 0 or seps.size != n * (k + 1) - 1 or np.any(ends != np.arange(1, n) * (k + 1) - 1):
         return None
-    k = text[:starts[1]].count(",")  # the header's
-    comma = b == 44
-    # per line, modulo 256 (uint8 sums are the fast ones): with k < 256 and the total
-    # k per line, every line has k exactly
-    commas = np.add.reduceat(comma.view(np.uint8), starts)
-    # a character other than a comma or whitespace: \x1c-\x1f and non-ASCII may be whitespace to str.strip
-    ink = np.maximum.reduceat(((b > 32) & (b < 127) & ~comma).view(np.uint8), starts)
-    if not 0 < k < 256 or np.any(commas != k) or np.count_nonzero(comma) != k * starts.size or not np.all(ink):
-        return None
-    k += 1
     head, _, body = text.partition("\n")
     flat = body.replace("\n", ",").split(",")
-    return head.split(","), [flat[j::k] for j in range(k)]
+    return head.split(","), [flat[j::k + 1] for j in range(k + 1)]
 
 
 def _csv_rows(path, text):
@@ -367,7 +359,7 @@ def _parsed(cols, numeric):
     as `_checked_rows` reads, at C speed); else None."""
     out = {}
     for c in numeric:
-        if set(map(type, cols[c])) != {str}:
+        if not isinstance(cols[c], list) and set(map(type, cols[c])) != {str}:  # a file's columns: lists of text
             return None
         try:
             a = np.fromiter(map(float, cols[c]), np.float64, len(cols[c]))  # float() strips, as `_number` does
@@ -490,24 +482,28 @@ def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear
     text = _read_text(path)
     plain = _plain_columns(text)
     if plain is not None:  # one row per line from line 2 on
-        header, columns = plain
-        lines = range(2, len(columns[0]) + 2)
-    else:
-        header, rows = _csv_rows(path, text)
+        try:
+            header = _file_header(path, plain[0], measured)
+            columns = dict(zip(header, plain[1], strict=True))
+            return _dataset(path, header, columns, range(2, len(plain[1][0]) + 2), "line", columns)
+        except DataError:
+            pass  # read again by the csv module: it skips blank rows, and the message is its reading's
+    header, rows = _csv_rows(path, text)
+    header = _file_header(path, header, measured)
+    if not rows:
+        raise DataError(f"{_where(path)}: header but no data rows")
+    for line, fields in rows:
+        if len(fields) != len(header):
+            raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has {len(header)}")
+    columns = {c: list(col) for c, col in zip(header, zip(*(f for _, f in rows)), strict=True)}
+    return _dataset(path, header, columns, [line for line, _ in rows], "line", columns)
+
+
+def _file_header(path, header, measured):
+    """A file's header row, checked (`_check_header`)."""
     if not any(s.strip() for s in header):
         raise DataError(f"{_where(path, 'line 1')}: empty header row")
-    header = _check_header(path, "line 1", header, _required(measured), delimiter=",")
-    if plain is None:
-        if not rows:
-            raise DataError(f"{_where(path)}: header but no data rows")
-        for line, fields in rows:
-            if len(fields) != len(header):
-                raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has "
-                                f"{len(header)}")
-        columns = [list(col) for col in zip(*(f for _, f in rows), strict=True)]
-        lines = [line for line, _ in rows]
-    text = dict(zip(header, columns, strict=True))
-    return _dataset(path, header, text, lines, "line", text)
+    return _check_header(path, "line 1", header, _required(measured), delimiter=",")
 
 
 EXAMPLE_CSV = "spinning_sphere_reconstructed.csv"

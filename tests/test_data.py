@@ -69,6 +69,17 @@ def test_header_whitespace_optional_and_extra_columns(tmp_path):
     assert sub.columns["omega"][0] == 5.0 and sub.columns["sigma"][0] == 0.002
 
 
+@pytest.mark.parametrize("blank", [" , ,  ,,,,,,,, ", "\t,\xa0,,,,,,,,,\x1c"], ids=["spaces", "tab-nbsp-x1c"])
+def test_a_row_of_blank_fields_is_skipped_as_a_blank_line_is(tmp_path, blank):
+    # every line has the header's commas, so the file is split plainly first; its
+    # blank row fails the numbers, and the csv path reads it as it reads blank lines
+    rows = ["note,d,rho,rho_g,phi,h,omega,delta,sigma,g,group",
+            "a,0.02,14920,2500,0.6,0.1,0,0.05,0.001,9.8,x", blank, "b,0.03,7710,2500,0.6,0.2,5,0.06,0.002,9.8,y"]
+    ds = load_csv(write(tmp_path, "\n".join(rows) + "\n"))
+    assert ds.n == 2 and list(ds.lines) == [2, 4] and ds.extra == {"note": ["a", "b"]}
+    np.testing.assert_array_equal(ds.columns["omega"], [0.0, 5.0])
+
+
 def test_missing_file(tmp_path):
     msg = error(tmp_path / "nope.csv")
     assert "cannot read" in msg

@@ -875,15 +875,11 @@ def outcome_of(f, path):
 
 def _csv_module_columns(text):
     """The oracle: Python's csv module on text (as load_csv's general path reads
-    it), as (header, columns), or None where it skips a blank row or finds no row."""
+    it, before it skips blank rows), as (header, columns)."""
     import csv
     import io
 
     rows = list(csv.reader(io.StringIO(text, newline="")))
-    if len(rows) < 2 or any(not any(f.strip() for f in r) for r in rows[1:]):
-        return None
-    if any(len(r) != len(rows[0]) for r in rows):
-        return None
     return rows[0], [list(c) for c in zip(*rows[1:])]
 
 
@@ -903,8 +899,9 @@ def csv_like_text(draw):
     return text if draw(st.booleans()) or draw(st.booleans()) else draw(st.text(st.sampled_from(_SPECIAL), max_size=40))
 
 
-# 400 examples: no JAX here; the explicit ones: rows the csv module skips as blank
-# (whitespace to str.strip: ASCII, \x1c, NBSP), a quoted field, a lone CR.
+# 400 examples: no JAX here; the explicit ones: blank rows (whitespace to str.strip:
+# ASCII, \x1c, NBSP; load_csv reads such a file again by the csv path, which skips
+# them), a quoted field, a lone CR.
 @settings(max_examples=400)
 @example(text="d,h\n1,2\n ,\t\n")
 @example(text="d,h\n1,2\n\xa0,\x1c\n3,4")

@@ -8,7 +8,8 @@ import csv
 
 import numpy as np
 import pytest
-from scipy.special import lambertw
+from scipy import stats
+from scipy.special import lambertw, polygamma
 
 import jaxpen
 from jaxpen._cli import main
@@ -164,8 +165,11 @@ def test_plan_csv_is_filled_in_and_fitted(disc_plan, tmp_path):
         w.writeheader()
         w.writerows(rows)
     res = jaxpen.fit(jaxpen.load_csv(tmp_path / "measured.csv"))
+    # each error ~ N(0, stderr_after^2) to first order: all three within z = 3.59 of it but with
+    # chance 1e-3 (two-sided, Bonferroni over the three)
+    z = stats.norm.isf(1e-3 / 6)
     for nm, true in zip(res.names, (0.39, 7.2, 0.08)):
-        assert abs(res.value(nm) - true) < 4 * p.stderr_after[p.names.index(nm)]
+        assert abs(res.value(nm) - true) < z * p.stderr_after[p.names.index(nm)]
     # the predicted depths are the ODE's
     depth = jaxpen.penetration_depth(p.drops["d"], p.drops["rho"], BED[0], BED[1], p.drops["h"], p.drops["omega"],
                                      Kv=0.39, Kz0=7.2, C=0.08)
@@ -215,6 +219,10 @@ def test_cli_plan_writes_csv_report_and_figure(tmp_path, capsys):
     assert "--sphere expects d,rho" in capsys.readouterr().err
 
 
+REPLICAS = 64
+
+
+@pytest.mark.slow  # a simulation study: 2 x 64 refits
 def test_predicted_errors_hold_in_a_small_simulation(d_plan):
     """The benchmark (benchmarks/plan_validation.py) at small size: replicas of the
     D-optimal plan and of a paper-like design (omega 0..10 at fixed heights), refitted."""
@@ -222,16 +230,31 @@ def test_predicted_errors_hold_in_a_small_simulation(d_plan):
     paper = grid_columns()
     pick = np.isin(paper["h"], np.geomspace(0.002, 0.412, 8)[[0, 3, 7]])
     paper = {k: v[pick] for k, v in paper.items()}  # 30 drops: 2 spheres x 3 heights x 5 spins
-    rms = {}
+    R, truth = REPLICAS, np.array([0.39, 7.2, 0.08])
+    err = {}
     for name, cols in (("plan", d_plan.columns), ("paper", paper)):
         depth = np.asarray(jaxpen.penetration_depth(cols["d"], cols["rho"], cols["rho_g"], cols["phi"], cols["h"],
                                                     cols["omega"], Kv=0.39, Kz0=7.2, C=0.08))
-        err = []
-        for _ in range(24):
-            res = jaxpen.fit({**cols, "delta": depth * np.exp(NOISE * rng.standard_normal(depth.size))},
-                             start={"Kv[plan]": 0.39, "Kz0[plan]": 7.2, "C": 0.08})
-            err.append(res.values - np.array([0.39, 7.2, 0.08]))
-        rms[name] = np.sqrt(np.mean(np.square(err), axis=0))
-    # 24 replicas: the RMS is within ~15 % (1 sd) of the truth; 40 % is ~2.7 sd
-    np.testing.assert_allclose(rms["plan"], d_plan.stderr_after, rtol=0.4)
-    assert np.all(rms["plan"] < rms["paper"])
+        err[name] = np.array([jaxpen.fit({**cols, "delta": depth * np.exp(NOISE * rng.standard_normal(depth.size))},
+                                         start={"Kv[plan]": 0.39, "Kz0[plan]": 7.2, "C": 0.08}).values - truth
+                              for _ in range(R)])
+    # 7 checks below share a 1e-3 chance of failing when the predictions hold (Bonferroni)
+    a = 1e-3 / 7
+    # an error ~ N(0, s^2) (first order in the noise; its bias, < 0.15 s in 400 replicas, adds < 1.2 % to the RMS)
+    # gives R RMS^2 / s^2 ~ chi2_R: RMS / s within 0.68 .. 1.35 for R = 64, each parameter and design
+    lo, hi = np.sqrt(stats.chi2.ppf([a / 2, 1 - a / 2], R) / R)
+    for name, se in (("plan", d_plan.stderr_after), ("paper", oracle_stderr(paper))):
+        ratio = np.sqrt(np.mean(err[name] ** 2, axis=0)) / se
+        assert np.all((lo < ratio) & (ratio < hi)), (name, ratio, lo, hi)
+    # the plan beats the paper design on the D criterion, predicted and simulated: with S = E'E of
+    # the R x 3 errors ~ Wishart_3(R, Sigma), det S / det Sigma is a product of independent chi2_R,
+    # chi2_(R-1), chi2_(R-2) (Bartlett), so log(det S_paper / det S_plan) is the predicted
+    # log(det Sigma_paper / det Sigma_plan) plus a difference of two such sums of log chi^2, of
+    # variance 2 sum trigamma(nu / 2) (sd 0.44 for R = 64), about normal; predicted 2.16
+    logdet = lambda cols: np.linalg.slogdet(oracle_rows(cols).T @ oracle_rows(cols))[1]
+    gain = logdet(d_plan.columns) - logdet(paper)  # Sigma = noise^2 diag(p) (U'U)^-1 diag(p): p, noise cancel
+    sd = np.sqrt(2 * np.sum(polygamma(1, (R - np.arange(3)) / 2)))
+    z = stats.norm.isf(a / 2)
+    assert gain > z * sd, (gain, sd)  # so a simulation of the predicted errors shows the plan ahead
+    got = np.linalg.slogdet(err["paper"].T @ err["paper"])[1] - np.linalg.slogdet(err["plan"].T @ err["plan"])[1]
+    assert 0 < got and abs(got - gain) < z * sd, (got, gain, sd)

@@ -1,7 +1,9 @@
-"""A fit's figures: matplotlib Figures, saved as the five PNGs at >= 150 dpi, for a
-small synthetic fit."""
+"""A fit's figures, for a small synthetic fit: matplotlib Figures whose artists
+hold the data and the fitted model (recomputed here from the data set's columns
+and the fits' values), saved as the five PNGs at the dpi asked."""
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +26,11 @@ _GROUPS = {
 C_TRUE = 0.05
 
 
-def _exact_depth(d, rho, rho_g, phi, h, omega, Kv, Kz0, g=9.81):
+def _exact_depth(d, rho, rho_g, phi, h, omega, Kv, Kz0, C=C_TRUE, g=9.81):
     """Closed-form depth [m] (Lambert W, docs/physics.md) with Kz = Kz0 (1 - C nu)."""
     L = np.pi * rho * d / (6 * rho_g * phi)
     nu = omega * d / np.sqrt(2 * g * h)
-    Kz = Kz0 * (1 - C_TRUE * nu)
+    Kz = Kz0 * (1 - C * nu)
     r = 2 * Kv / Kz
     xi = -(1 + r - r * Kv * 2 * h / L) * np.exp(-(1 + r))
     return L * (1 / Kz + (1 + lambertw(xi, 0).real) / (2 * Kv))
@@ -51,23 +53,252 @@ def fitted(tmp_path_factory):
     return tiny_fit(tmp_path_factory.mktemp("data") / "tiny.csv")
 
 
-def test_figures_are_figures_and_save_as_five_pngs(fitted, tmp_path):
+def test_figures_save_as_five_pngs_at_the_dpi_asked(fitted, tmp_path):
     joint, stepwise = fitted
-    figs = joint.figures(baseline=stepwise)
-    assert list(figs) == list(FILES) and all(isinstance(f, Figure) for f in figs.values())
-    paths = joint.save_figures(tmp_path / "figs", baseline=stepwise)
-    assert sorted(p.split("/")[-1] for p in paths) == sorted(FILES)
+    paths = joint.save_figures(tmp_path / "figs", baseline=stepwise, dpi=150)
+    assert sorted(Path(p).name for p in paths) == sorted(FILES)
     for p in paths:
         with Image.open(p) as im:
-            assert im.format == "PNG"
-            assert min(im.info["dpi"]) >= 150, (p, im.info.get("dpi"))
-            assert im.size[0] >= 600 and im.size[1] >= 400, (p, im.size)
-            # not a blank canvas: a real figure has many distinct colours
-            assert len(im.convert("RGB").getcolors(maxcolors=1 << 20) or ()) > 50, p
-        assert (tmp_path / "figs" / p.split("/")[-1]).stat().st_size > 20_000, p
-    # without a stepwise fit, Fig. 5 shows the joint law only and nothing breaks
-    again = joint.save_figures(tmp_path / "figs2")
-    assert len(again) == 5
+            im.load()  # decodes every row: a truncated or corrupt file raises
+            # PNG stores whole pixels per metre: 150 dpi is 5906 px/m, read back as 150.01
+            assert im.format == "PNG" and im.info["dpi"] == pytest.approx((150, 150), abs=0.02), (p, im.info)
+
+
+def _hex(c):
+    from matplotlib.colors import to_hex
+
+    return to_hex(c, keep_alpha=False)
+
+
+def _xy(artist):
+    """(x, y) columns an artist draws: a line's data, a scatter's offsets."""
+    P = np.asarray(artist.get_xydata() if hasattr(artist, "get_xydata") else artist.get_offsets(), float)
+    return P[:, 0], P[:, 1]
+
+
+def _by_label(artists, start):
+    found = [a for a in artists if a.get_label().startswith(start)]
+    assert len(found) == 1, (start, [a.get_label() for a in artists])
+    return found[0]
+
+
+class _Drops:
+    """What the figures should show, from the data set's columns and the fits'
+    values alone: L, nu, the omega = 0 references (a geometric mean of a
+    configuration's still drops), ratios and their errors, H~0, and model depths
+    from scipy's Lambert W (`_exact_depth`), not from the figure code's batch."""
+
+    def __init__(self, joint):
+        self.c = c = {k: np.asarray(v, float) for k, v in joint.data.columns.items() if v is not None}
+        self.group = np.asarray(joint.data.group, str)
+        self.L = np.pi * c["rho"] * c["d"] / (6 * c["rho_g"] * c["phi"])
+        self.nu = c["omega"] * c["d"] / np.sqrt(2 * c["g"] * c["h"])
+        self.still = c["omega"] == 0
+        self.rel = c["sigma"] / c["delta"]
+        key = [(g, *(c[k][i] for k in ("d", "rho", "rho_g", "phi", "h"))) for i, g in enumerate(self.group)]
+        self.configs = {}  # configuration -> (its spinning rows, its still rows), where it has both
+        for k in dict.fromkeys(key):
+            rows = np.array([kk == k for kk in key])
+            if (rows & self.still).any() and (rows & ~self.still).any():
+                self.configs[k] = (np.flatnonzero(rows & ~self.still), np.flatnonzero(rows & self.still))
+        self.ref = np.full(len(key), np.nan)  # the reference depth of a spinning drop
+        self.ratio_sigma = np.full(len(key), np.nan)  # sd of ln(delta / ref): the drop's and its mean's, in quadrature
+        for spin, still in self.configs.values():
+            self.ref[spin] = np.exp(np.mean(np.log(c["delta"][still])))
+            self.ratio_sigma[spin] = np.sqrt(self.rel[spin] ** 2 + np.sum(self.rel[still] ** 2) / still.size ** 2)
+        self.has_ref = np.isfinite(self.ref)
+        self.ratio = c["delta"] / self.ref
+        self.H0 = c["h"] / self.L + np.where(self.has_ref, self.ref, c["delta"]) / self.L
+
+    def rows(self, *masks):
+        return np.flatnonzero(np.logical_and.reduce(masks))
+
+    def depth(self, fit, i, h=None, omega=None, Kz_factor=1.0, spin=True):
+        """The model depth [m] of row(s) i at fit's Kv, Kz0 (times Kz_factor) and C
+        (0 where not spin), at heights h and spins omega (the rows' own by default)."""
+        c, g = self.c, self.group[i]
+        Kv = np.array([fit.value(f"Kv[{x}]") for x in np.atleast_1d(g)]).reshape(np.shape(g))
+        Kz0 = np.array([fit.value(f"Kz0[{x}]") for x in np.atleast_1d(g)]).reshape(np.shape(g))
+        return _exact_depth(c["d"][i], c["rho"][i], c["rho_g"][i], c["phi"][i], c["h"][i] if h is None else h,
+                            c["omega"][i] if omega is None else omega, Kv, Kz0 * Kz_factor,
+                            C=fit.value("C") if spin else 0.0, g=c["g"][i])
+
+
+# The model depths here are scipy's Lambert W of docs/physics.md, the figures' those of
+# jaxpen's closed form (or its ODE, ~1e-11 apart): 1e-9 checks that each curve is the
+# fitted model at the drops it names; no noise enters.
+RTOL = 1e-9
+
+
+def _check_fig3(fig, joint, D):
+    (ax,) = _panels(fig)
+    for g in joint.groups:
+        rows = D.rows(D.group == g, D.still)
+        x, y = _xy(_by_label(ax.collections, f"data: {g}"))
+        np.testing.assert_allclose(x, D.H0[rows], rtol=1e-12)
+        np.testing.assert_allclose(y, D.c["delta"][rows] / D.L[rows], rtol=1e-12)
+        line = _by_label(ax.lines, f"ODE, {g}:")
+        assert f"{joint.value(f'Kv[{g}]'):.3g}" in line.get_label() and f"{joint.value(f'Kz0[{g}]'):.3g}" in (
+            line.get_label())
+        x, y = _xy(line)  # (h~ + delta~0, delta~0): the drop height is x - y
+        i0 = rows[0]
+        np.testing.assert_allclose(y, D.depth(joint, i0, h=(x - y) * D.L[i0]) / D.L[i0], rtol=RTOL)
+        assert x.min() <= D.H0[rows].min() and x.max() >= D.H0[rows].max()  # the curve spans the data
+    # least squares of log delta~0 on log H~0 over every omega = 0 drop
+    A_mat = np.stack([np.ones(D.still.sum()), np.log(D.H0[D.still])], axis=1)
+    logA, alpha = np.linalg.lstsq(A_mat, np.log(D.c["delta"][D.still] / D.L[D.still]), rcond=None)[0]
+    line = _by_label(ax.lines, "fit:")
+    assert f"{np.exp(logA):.3f}" in line.get_label() and f"{alpha:.3f}" in line.get_label()
+    x, y = _xy(line)
+    np.testing.assert_allclose(y, np.exp(logA) * x**alpha, rtol=1e-9)
+    x, y = _xy(_by_label(ax.lines, "paper:"))
+    np.testing.assert_allclose(y, 0.49 * x**0.4, rtol=1e-12)
+
+
+def _check_fig4(fig, joint, D):
+    labels = {}  # colour -> legend text
+    for leg in list(fig.legends) + [a.get_legend() for a in fig.axes if a.get_legend() is not None]:
+        for h, t in zip(leg.legend_handles, leg.get_texts()):
+            if hasattr(h, "get_marker") and h.get_marker() not in ("None", "", None):
+                labels[_hex(h.get_color())] = t.get_text()
+    for ax in _panels(fig):  # the full range and its zoom draw the same artists
+        left = dict(D.configs)
+        for cont in ax.containers:
+            data, _, (bars,) = cont.lines
+            x, y = _xy(data)
+            match = [k for k, (spin, _) in left.items() if spin.size == x.size and np.allclose(D.nu[spin], x)]
+            assert len(match) == 1, (x, match)
+            g, d, _, _, _, h = match[0]
+            spin, _ = left.pop(match[0])
+            np.testing.assert_allclose(y, D.ratio[spin], rtol=1e-12)
+            half = np.array([abs(s[1][1] - s[0][1]) / 2 for s in bars.get_segments()])
+            np.testing.assert_allclose(half, D.ratio[spin] * D.ratio_sigma[spin], rtol=1e-12)
+            col = _hex(data.get_markeredgecolor())
+            (curve,) = [ln for ln in ax.lines if ln.get_linestyle() != "None" and _hex(ln.get_color()) == col]
+            nu, r = _xy(curve)
+            i0 = spin[0]
+            omega = nu * np.sqrt(2 * D.c["g"][i0] * D.c["h"][i0]) / D.c["d"][i0]
+            np.testing.assert_allclose(r, D.depth(joint, i0, omega=omega) / D.depth(joint, i0, omega=0.0), rtol=RTOL)
+            assert nu.min() == 0 and nu.max() >= x.max()
+            assert labels[col] == f"{g}: $d$ = {1e3 * d:.3g} mm, $h$ = {1e3 * h:.3g} mm", (labels, col)
+        assert not left, left  # every configuration with a reference is drawn
+        # the paper's line through (0, 1): least squares of ratio - 1 on nu over every such drop
+        B = np.linalg.lstsq(D.nu[D.has_ref, None], D.ratio[D.has_ref] - 1, rcond=None)[0][0]
+        (line,) = [ln for ln in ax.lines if ln.get_linestyle() == "-." and len(ln.get_xdata()) > 2]
+        x, y = _xy(line)
+        np.testing.assert_allclose(y, 1 + B * x, rtol=1e-12)
+    assert any(s.endswith(f"$B$ = {B:.4f}") for s in _legend_labels(fig)), _legend_labels(fig)
+
+
+def _check_chi(coll, fit, D, g):
+    """A Fig. 5 point (nu, chi) of a drop: the Kz0 (1 - chi) that makes fit's model
+    reproduce the measured ratio times the model's reference depth (the paper's step 2)."""
+    rows = D.rows(D.group == g, D.has_ref)
+    x, chi = _xy(coll)
+    np.testing.assert_allclose(x, D.nu[rows], rtol=1e-12)
+    target = D.depth(fit, rows, omega=0.0) * D.ratio[rows]
+    np.testing.assert_allclose(D.depth(fit, rows, omega=0.0, Kz_factor=1 - chi, spin=False), target, rtol=RTOL)
+    return x, chi
+
+
+def _check_fig5(fig, joint, stepwise, D):
+    (ax,) = _panels(fig)
+    step_points = []
+    for g in joint.groups:
+        _check_chi(_by_label(ax.collections, f"{g}, per drop (joint fit's"), joint, D, g)
+        if stepwise is not None:
+            step_points.append(_check_chi(_by_label(ax.collections, f"{g}, per drop (stepwise)"), stepwise, D, g))
+    fits = [("joint fit: linear law", joint.value("C"))]
+    if stepwise is not None:
+        nu, chi = (np.concatenate(v) for v in zip(*step_points))
+        C_step = np.sum(nu * chi) / np.sum(nu**2)  # the paper's step 3: chi = C nu through the origin
+        assert stepwise.value("C") == pytest.approx(C_step, rel=1e-12)
+        fits.append(("stepwise fit: linear law", C_step))
+    else:
+        assert not [a for a in ax.collections + ax.lines if "stepwise" in a.get_label()]
+    for start, C in fits:
+        line = _by_label(ax.lines, start)
+        assert f"$C$ = {C:.3g}" in line.get_label(), line.get_label()
+        x, y = _xy(line)
+        np.testing.assert_allclose(y, C * x, rtol=1e-12)
+        assert x.max() >= D.nu.max()
+
+
+def _solve_h_tilde(fit, D, i, H):
+    """h~ with h~ + delta~0(h~) = H for row i (omega = 0): increasing in h~, so a bracketed root."""
+    from scipy.optimize import brentq
+
+    f = lambda ht: ht + D.depth(fit, i, h=ht * D.L[i], omega=0.0) / D.L[i] - H
+    return brentq(f, 1e-12, H, xtol=1e-15, rtol=1e-14)
+
+
+def _check_fig6(fig, joint, D):
+    ax_model, ax_law, ax_rel = _panels(fig)
+    g = max(joint.groups, key=lambda x: np.sum(D.group == x))  # the group with the most drops
+    rows = D.rows(D.group == g)
+    (coll,) = ax_rel.collections[-1:]
+    x, y = _xy(coll)
+    np.testing.assert_allclose(x, D.H0[rows], rtol=1e-12)
+    np.testing.assert_allclose(y, D.nu[rows], rtol=1e-12)
+    assert _legend_labels(fig) == [f"drops of group {g}"]
+    note = " ".join(t.get_text() for t in ax_model.texts)
+    assert f"group {g}" in note and all(f"{v:.3g}" in note for v in (
+        joint.value(f"Kv[{g}]"), joint.value(f"Kz0[{g}]"), joint.value("C"))), note
+    # the colour scale spans the model's and the law's depths over the surface drawn: both
+    # increase with H~0 and nu, so their extremes lie at its corners (its data limits)
+    (H_lo, nu_lo), (H_hi, nu_hi) = ax_model.dataLim.get_points()
+    assert nu_lo == 0
+    i0 = rows[0]
+    corners = []
+    for H, nu in ((H_lo, 0.0), (H_hi, nu_hi)):
+        ht = _solve_h_tilde(joint, D, i0, H)
+        omega = nu * np.sqrt(2 * D.c["g"][i0] * ht * D.L[i0]) / D.c["d"][i0]
+        corners += [D.depth(joint, i0, h=ht * D.L[i0], omega=omega) / D.L[i0], 0.49 * H**0.4 * (1 + 0.08 * nu)]
+    for ax in (ax_model, ax_law):
+        levels = ax.collections[0].levels
+        np.testing.assert_allclose([levels[0], levels[-1]], [min(corners[:2]), max(corners[2:])], rtol=1e-8)
+
+
+def _check_residuals(fig, joint, D):
+    # r / s = (ln delta_model - ln delta) / (sigma / delta), the model at the fitted values: the
+    # fit's depths (the ODE's) and the closed form's differ by < 1e-10 relative, r / s by 1e-10 / s
+    r = (np.log(D.depth(joint, np.arange(D.group.size))) - np.log(D.c["delta"])) / D.rel
+    for ax, x in zip(_panels(fig), (D.nu, D.H0)):
+        for g in joint.groups:
+            for kind, m in (("$\\omega = 0$", D.still), ("spinning", ~D.still)):
+                rows = D.rows(D.group == g, m)
+                px, py = _xy(_by_label(ax.collections, f"{g}, {kind}"))
+                np.testing.assert_allclose(px, x[rows], rtol=1e-12)
+                np.testing.assert_allclose(py, r[rows], rtol=0, atol=1e-10 / D.rel.min())
+
+
+def test_figures_draw_the_data_and_the_fitted_model(fitted):
+    """Each figure's artists hold the data set's columns and the fitted model,
+    recomputed here from the columns and the fits' values (`_Drops`); legends name
+    what is drawn; every axis label states its unit."""
+    joint, stepwise = fitted
+    D = _Drops(joint)
+    assert D.configs and D.has_ref.sum() == 5  # the spinning drops of tiny_fit all have a reference
+    figs = joint.figures(baseline=stepwise)
+    assert list(figs) == list(FILES) and all(isinstance(f, Figure) for f in figs.values())
+    _check_fig3(figs[FILES[0]], joint, D)
+    _check_fig4(figs[FILES[1]], joint, D)
+    _check_fig5(figs[FILES[2]], joint, stepwise, D)
+    _check_fig6(figs[FILES[3]], joint, D)
+    _check_residuals(figs[FILES[4]], joint, D)
+    for name in (FILES[0], FILES[2], FILES[4]):  # every labelled scatter and line is in the legend
+        drawn = {a.get_label() for ax in _panels(figs[name]) for a in list(ax.collections) + list(ax.lines)}
+        assert {t for t in drawn if not t.startswith("_")} <= set(_legend_labels(figs[name])), name
+    # every axis (colour bars too) shows a dimensionless group (h/L, delta/L, nu, chi, r/s)
+    # or a percentage, and its label says so
+    for name, fig in figs.items():
+        panels = _panels(fig)
+        assert panels[0].get_ylabel() and all(ax.get_xlabel() for ax in panels), name
+        for ax in fig.axes:
+            for text in (ax.get_xlabel(), ax.get_ylabel()):
+                assert not text or re.search(r"\((dimensionless|%)\)", text), (name, text)
+    # without a stepwise fit, Fig. 5 shows the joint fit only, and the same points
+    _check_fig5(joint.figures()[FILES[2]], joint, None, D)
 
 
 def test_figures_save_in_this_process_in_each_format(fitted, tmp_path, monkeypatch):
@@ -224,8 +455,6 @@ def test_no_text_is_cut_at_the_edge_of_the_figure_or_its_clip_box(paper_figures,
 
 
 def test_parameter_names_are_set_in_math_type(paper_figures, monkeypatch):
-    import re
-
     raw = re.compile(r"chi_max|Kz0|\bKv\b|\btau\b|(^|[^$])\bC = ")
     for titles, figs in paper_figures.items():
         for name, fig in figs.items():

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from conftest import SAMPLE, columns
 from scipy import stats
-from scipy.special import gammaln
+from scipy.special import gammaln, lambertw
 
 import jaxpen
 from jaxpen import priors
@@ -149,6 +149,16 @@ def test_an_invalid_model_has_no_density(noisy_fit):
     assert np.isneginf(lp.fn(z))
 
 
+def closed_form_depth(cols, Kv, Kz0, C, g=9.81):
+    """Depth [m] of the linear law by the Lambert-W closed form of docs/physics.md (scipy)."""
+    d, rho, rho_g, phi, h, w = (np.asarray(cols[k], float) for k in ("d", "rho", "rho_g", "phi", "h", "omega"))
+    L = np.pi * rho * d / (6 * rho_g * phi)
+    Kz = Kz0 * (1 - C * w * d / np.sqrt(2 * g * h))
+    r = 2 * Kv / Kz
+    xi = -(1 + r - r * Kv * 2 * h / L) * np.exp(-(1 + r))
+    return L * (1 / Kz + (1 + lambertw(xi, 0).real) / (2 * Kv))
+
+
 # ---- a one-parameter posterior against quadrature ------------------------------------
 
 N_REPLICAS = 4
@@ -211,19 +221,47 @@ def test_a_one_parameter_posterior_is_the_quadratures(one_parameter):
 
 # ---- the posterior of a fit ----------------------------------------------------------
 
+def t_sd(stderr, fit):
+    """The posterior sd that linear theory gives for a Wald standard error: with
+    flat priors (the defaults are, to < 1 % of a standard error, over the
+    posterior's width) and the noise's flat in log, integrating the noise out
+    leaves a t_nu (nu = n - k) of scale s stderr / max(1, s) (the fit's errors are
+    scaled by the Birge ratio max(1, s), s the residual scatter), of sd that
+    times sqrt(nu / (nu - 2)). At the 1 % noise of these fits the model's
+    curvature moves it by < 1 % (the ratio over 4 sampler seeds x 5 parameters: 1.004 +- 0.006)."""
+    s, nu = fit.residual_scatter, fit.n_points - fit.n_params
+    return stderr / max(1.0, s) * s * math.sqrt(nu / (nu - 2))
+
+
+def mc_sd(x, nu):
+    """Relative Monte Carlo sd of np.std(x) of draws x (chains, draws): the mean
+    of (x - m)^2 has variance (2 + kappa) sd^4 / ESS, the ESS that of (x - m)^2
+    and kappa = 6 / (nu - 4) the excess kurtosis of the t_nu of `t_sd`; half that
+    relative error for the sd."""
+    return math.sqrt((2 + 6 / (nu - 4)) / (4 * jaxpen.model.ess((x - x.mean()) ** 2)))
+
+
 def test_the_posterior_converges_and_agrees_with_the_fit(noisy_posterior, noisy_fit):
     post = noisy_posterior
     assert post.names == tuple(n for n, f in zip(noisy_fit.names, noisy_fit.vary) if f) + ("noise",)
     assert post.samples["C"].shape == (SAMPLE["chains"], SAMPLE["draws"])
     for name in post.names:
         assert post.rhat[name] < 1.01 and post.ess[name] >= 400, name
+    nu, s = noisy_fit.n_points - noisy_fit.n_params, noisy_fit.residual_scatter
+    z = stats.norm.isf(1e-3 / (2 * len(post.names)))  # 6 checks (5 sds, the noise) at 1e-3 two-sided in all
     for name in post.names[:-1]:
         p = noisy_fit.params[name]
         assert abs(post.median(name) - p.value) < p.stderr, name
-        assert np.std(post.samples[name]) == pytest.approx(p.stderr, rel=0.25), name
+        x = post.samples[name]  # sd / t_sd within z = 3.76 Monte Carlo sds (2.4 %) of 1
+        assert abs(np.std(x) / t_sd(p.stderr, noisy_fit) - 1) < z * mc_sd(x, nu), (name, np.std(x), p.stderr)
         lo, hi = post.interval(name, 0.95)
         assert lo < p.value < hi
-    assert post.median("noise") == pytest.approx(noisy_fit.residual_scatter, rel=0.3)
+    # the noise's posterior, by the same theory: nu s^2 / noise^2 ~ chi2_nu, median s sqrt(nu / m), m that of
+    # chi2_nu; a sample median's Monte Carlo sd is 1 / (2 f sqrt(ESS)), f the density there: relative
+    # 1 / (4 m chi2_nu.pdf(m) sqrt(ESS)) (0.7 %)
+    m = stats.chi2.ppf(0.5, nu)
+    mc = 1 / (4 * m * stats.chi2.pdf(m, nu) * math.sqrt(post.ess["noise"]))
+    assert abs(post.median("noise") / (s * math.sqrt(nu / m)) - 1) < z * mc, (post.median("noise"), s, mc)
     assert post.warnings == () and int(np.sum(post.info["divergent"])) == 0
     text = str(post)
     assert "R-hat" in text and "Kz0[B]" in text and "uniform(0, " in text and "Warnings:\n  none" in text
@@ -256,8 +294,19 @@ def test_posterior_predictions(noisy_posterior, noisy_fit):
     assert np.allclose(pred.depth, fitted.depth, rtol=5e-3)
     assert np.all((pred.low < fitted.depth) & (fitted.depth < pred.high))
     assert np.all((pred.predictive_low < pred.low) & (pred.high < pred.predictive_high))
-    width = (pred.high - pred.low) / (2 * 1.96)  # the band's width is about the delta method's
-    assert np.allclose(width, fitted.stderr, rtol=0.3)
+    # the band: the 2.5, 50 and 97.5 % points of the model's depth over the draws (here every draw),
+    # the depths from scipy's Lambert W of docs/physics.md
+    full = noisy_posterior.predict(cols, max_draws=noisy_posterior.chains * noisy_posterior.draws)
+    S = noisy_posterior.samples
+    draws = closed_form_depth(cols, S["Kv[A]"][..., None], S["Kz0[A]"][..., None], S["C"][..., None])
+    np.testing.assert_allclose([full.low, full.depth, full.high],
+                               np.exp(np.quantile(np.log(draws), [0.025, 0.5, 0.975], axis=(0, 1))), rtol=1e-12)
+    # their spread: the t of `t_sd` for the delta method's standard error, within z = 3.48 Monte
+    # Carlo sds (2.5 %) (2 checks at 1e-3 two-sided in all)
+    nu, z = noisy_fit.n_points - noisy_fit.n_params, stats.norm.isf(1e-3 / 4)
+    for j in range(2):
+        x = draws[..., j]
+        assert abs(np.std(x) / t_sd(fitted.stderr[j], noisy_fit) - 1) < z * mc_sd(x, nu), (j, np.std(x), fitted.stderr)
     # a drop no posterior draw stops (C nu >= 1): NaN with its status, and said
     with pytest.warns(UserWarning, match="do not stop under some posterior draws"):
         far = noisy_posterior.predict({**cols, "h": 0.2, "omega": 2000.0})

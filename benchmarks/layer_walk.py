@@ -29,7 +29,7 @@ LAYERS = {
     "_objective": 4, "_optimize": 4, "_stats": 4, "_params": 4, "_special": 4, "_sample": 4, "_priors": 4,
     "_diagnostics": 4,
     "_api": 5, "_design": 5, "_design_search": 5,
-    "_data": 6, "_plausible": 6,
+    "_data": 6, "_values": 6, "_plausible": 6,
     "_checks": 7,
     "_runtime": 8, "_cache": 8, "_xla": 8,
     "_solve": 9, "_exact": 9, "_spin": 9, "_scaling": 9, "_precision": 9,

@@ -26,8 +26,6 @@ import csv
 import functools
 import importlib.resources
 import io
-import math
-import numbers
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -39,6 +37,7 @@ import numpy as np
 from ._checks import QUANTITIES
 from ._io import header_help, read_bounded, write_csv
 from ._plausible import PLAUSIBLE, SI_UNITS, UNITS, Plausible, plausibility  # noqa: F401 (the table, here too)
+from ._values import DataError, _checked_rows, _parsed, _show, _stripped_labels, _where
 
 if TYPE_CHECKING:  # the annotation only: a loaded file imports no solver code
     from ._spin import SpinLaw
@@ -49,28 +48,12 @@ DEFAULT_G = 9.81  # m/s^2
 DEFAULT_GROUP = "all"
 
 
-class DataError(ValueError):
-    """A data set that cannot be used; the message names the file (or the name given
-    to `Dataset.from_columns`) and, where it applies, the row (file line, header =
-    line 1, or column index) and the column."""
-
-
 class UnitWarning(UserWarning):
     """Values outside the plausible SI ranges of `PLAUSIBLE`: most likely given in
     another unit (mm, cm, g/cm^3, rpm), which the message names when one fixes the
     whole column, or in another column's place, which it names when exchanging the
     two makes both plausible. The messages are also kept on the `Dataset` (`warnings`) and in
     the `FitResult` of a fit of it."""
-
-
-def _where(source, row=None, column=None):
-    """Message prefix; row is a label such as "line 4" or "index 3"."""
-    parts = [str(source)]
-    if row is not None:
-        parts.append(row)
-    if column is not None:
-        parts.append(f"column {column!r}")
-    return ", ".join(parts)
 
 
 def _required(measured):
@@ -206,47 +189,6 @@ def _frozen(a):
     return a
 
 
-def _show(v):
-    """A value as messages quote it: text as written (stripped), a number by str()."""
-    return v.strip() if isinstance(v, str) else str(v)
-
-
-def _number(source, row, column, v):
-    """The float of value v of a numeric column, checked: v is CSV text or a number."""
-    if isinstance(v, str):
-        s = v.strip()
-        if s == "":
-            raise DataError(f"{_where(source, row, column)}: empty value")
-        try:
-            x = float(s)
-        except ValueError:
-            raise DataError(f"{_where(source, row, column)}: {s!r} is not a number") from None
-    elif isinstance(v, (bool, np.bool_)):  # bool is an int to Python, but True as 1.0 is never meant
-        raise DataError(f"{_where(source, row, column)}: {v!r} is a boolean, not a number")
-    elif isinstance(v, numbers.Real):  # int, float, numpy integer and floating scalars
-        try:
-            x = float(v)
-        except OverflowError:  # an int beyond the float range
-            x = math.inf
-    else:
-        raise DataError(f"{_where(source, row, column)}: {v!r} ({type(v).__name__}) is not a number")
-    if not math.isfinite(x):
-        raise DataError(f"{_where(source, row, column)}: {_show(v)} is not a finite number")
-    valid = QUANTITIES[column].valid
-    if not valid.holds(x):
-        raise DataError(f"{_where(source, row, column)}: {_show(v)} is not {valid.text()}")
-    return x
-
-
-def _label(source, row, v):
-    """The group label of value v, stripped: text, not empty."""
-    if not isinstance(v, str):
-        raise DataError(f"{_where(source, row, 'group')}: {v!r} ({type(v).__name__}) is not a text label")
-    if v.strip() == "":
-        raise DataError(f"{_where(source, row, 'group')}: empty group label")
-    return v.strip()
-
-
 def _read_text(path):
     """The text of the file at path (UTF-8, a byte-order mark dropped)."""
     try:
@@ -351,54 +293,6 @@ def _numeric_arrays(mapping, keys, header):
             if not np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)):
                 return None
     return None if np.any((out["h"] == 0) & (out["omega"] != 0)) else out
-
-
-def _parsed(cols, numeric):
-    """{column: float64 array} of the numeric columns when every value is CSV text
-    that passes every check of `_number` and the h = 0 spin check (the same numbers
-    as `_checked_rows` reads, at C speed); else None."""
-    out = {}
-    for c in numeric:
-        if not isinstance(cols[c], list) and set(map(type, cols[c])) != {str}:  # a file's columns: lists of text
-            return None
-        try:
-            a = np.fromiter(map(float, cols[c]), np.float64, len(cols[c]))  # float() strips, as `_number` does
-        except ValueError:
-            return None
-        if not np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)):
-            return None
-        out[c] = a
-    return None if np.any((out["h"] == 0) & (out["omega"] != 0)) else out
-
-
-def _stripped_labels(values):
-    """The group labels stripped, when each is text and not empty; else None."""
-    distinct = set(values)  # few: strip each once
-    if any(type(v) is not str for v in distinct):
-        return None
-    if all(v == v.strip() != "" for v in distinct):
-        return list(values)
-    stripped = {v: v.strip() for v in distinct}
-    return None if "" in stripped.values() else [stripped[v] for v in values]
-
-
-def _checked_rows(source, cols, labels, row_kind, numeric):
-    """The numeric columns and group labels read row by row, each value checked:
-    the first bad one raises, naming its row and column."""
-    values, groups = {c: [] for c in numeric}, []
-    for i, line in enumerate(labels):
-        at = f"{row_kind} {line}"
-        row = {c: _number(source, at, c, cols[c][i]) for c in numeric}
-        if row["h"] == 0 and row["omega"] != 0:
-            raise DataError(
-                f"{_where(source, at, 'omega')}: omega = {row['omega']:g} rad/s with h = 0: "
-                "nu = omega d / sqrt(2 g h) is undefined (a spinning drop needs h > 0)"
-            )
-        for c in numeric:
-            values[c].append(row[c])
-        if "group" in cols:
-            groups.append(_label(source, at, cols["group"][i]))
-    return values, groups
 
 
 def _dataset(source, header, cols, labels, row_kind, text, numbers=None):

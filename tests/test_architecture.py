@@ -22,7 +22,7 @@ LAYERS = (
     {"_objective", "_optimize", "_stats", "_params", "_special",
      "_sample", "_priors", "_diagnostics"},               # the fit's machinery, the sampler
     {"_api", "_design", "_design_search"},                # SI prediction and inverse design
-    {"_data", "_plausible"},                              # data sets
+    {"_data", "_values", "_plausible"},                   # data sets
     {"_checks"},                                          # the input-check table
     {"_runtime", "_cache", "_xla"},                       # the process runtime
     {"_solve", "_exact", "_spin", "_scaling", "_precision"},  # the model

@@ -132,6 +132,7 @@ def _fit_into(a, out):
         timing[stage] = clock[-1] - clock[-2]
 
     ds, fixed = _dataset(a)
+    lap("reading the data")
     print(f"fitting {ds.n} drops from {ds.path} ...", flush=True)
     joint = _joint_fit(a, ds, fixed)
     lap("joint fit")

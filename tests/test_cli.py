@@ -212,7 +212,8 @@ def test_fit_without_intervals_and_in_two_formats(capsys, noisy_csv, tmp_path, m
     assert "Profile-likelihood" not in text and "profile intervals" not in text
     # the report (its timing line naming only the stages that ran) prints before the figures are drawn
     time_line = text.split("Time: ")[1].splitlines()[0]
-    assert "joint fit" in time_line and "bootstrap" not in time_line and "figures" not in time_line
+    assert time_line.startswith("reading the data ") and "joint fit" in time_line
+    assert "bootstrap" not in time_line and "figures" not in time_line
     assert text.index("Time: ") < text.index("figures: ")
 
 

@@ -3,15 +3,17 @@ it and predict, and jaxpen.load_csv against numpy's own CSV reader.
 
 Run:  python benchmarks/bench_fitjson.py [--n 1000000]
 
-The fit of the shipped data set is given a data set of n drops (the shipped drops
-repeated, with their residuals and predictions): a result of the size a 10^6-drop
-fit writes, without its eight-minute fit. Prints the file's size against the CSV's,
-FitResult.from_json and a one-drop FitResult.predict from the loaded file (warm:
-compiled on the fit first), and the same for the file in list form (its packed
-arrays written out as JSON lists, as fit.json holds them below the packing size),
-with the target (under a second) as PASS/MISS. Then the data as a CSV (the numeric
-columns and the group), read by jaxpen.load_csv and by numpy.loadtxt (the numeric
-columns only, as floats: no checks, no text kept), target within 2x.
+The fit of the shipped data set is given a data set of n drops (the shipped drops'
+conditions repeated, with their predictions; each drop's depth, sigma and
+residual moved by its own 1 % noise, as measured ones would be): a result of the
+size a 10^6-drop fit of data in a few conditions writes, without its long fit.
+Prints the file's size against the CSV's, FitResult.from_json and a one-drop
+FitResult.predict from the loaded file (warm: compiled on the fit first), and the
+same for the file in list form (its packed arrays written out as JSON lists, as
+fit.json holds them below the packing size), with the target (under a second) as
+PASS/MISS. Then the data as a CSV (the numeric columns and the group), read by
+jaxpen.load_csv and by numpy.loadtxt (the numeric columns only, as floats: no
+checks, no text kept), target within 2x.
 """
 
 import argparse
@@ -29,20 +31,28 @@ import jaxpen
 DROP = {"d": 0.02, "rho": 7800.0, "rho_g": 2500.0, "phi": 0.6, "h": 0.1, "omega": 5.0, "group": "experiment"}
 
 
-def large(res, n):
-    """res with its data (and per-drop arrays) repeated to n drops."""
+def large(res, n, seed=0):
+    """res with its data's conditions (and per-drop predictions) repeated to n drops,
+    each drop's depth, sigma and residual moved by 1 % noise of its own."""
     idx = np.arange(n) % res.data.n
-    cols = {k: v[idx] for k, v in res.data.columns.items() if v is not None}
+    noise = np.exp(0.01 * np.random.default_rng(seed).standard_normal(n))
+    cols = {k: v[idx] * (noise if k in ("delta", "sigma") else 1) for k, v in res.data.columns.items()
+            if v is not None}
     data = jaxpen.Dataset.from_columns({**cols, "group": res.data.group[idx]}, name=f"{n} drops")
     per_drop = {k: np.asarray(getattr(res, k))[idx] for k in ("residuals", "predicted", "predicted_stderr")}
+    per_drop["residuals"] = per_drop["residuals"] * noise
     return dataclasses.replace(res, data=data, **per_drop)
 
 
 def as_lists(x):
     """fit.json's mapping x with its packed arrays ({"float64": base64}, {"int64": ...},
-    the group's {"labels", "int64"}) written out as JSON lists (NaN as null)."""
+    a table and its index {"float64", "uint8"}, the group's {"labels", "int64"})
+    written out as JSON lists (NaN as null)."""
     if isinstance(x, dict):
-        kinds = {"float64": "<f8", "int64": "<i8"}
+        kinds = {"float64": "<f8", "int64": "<i8", "uint8": "u1"}
+        if set(x) == {"float64", "uint8"}:
+            table, index = (np.frombuffer(base64.b64decode(x[k]), dtype=kinds[k]) for k in ("float64", "uint8"))
+            return [None if v != v else v for v in table[index].tolist()]
         if (kind := next(iter(x), None)) in kinds and len(x) == 1:
             a = np.frombuffer(base64.b64decode(x[kind]), dtype=kinds[kind])
             return [None if v != v else v for v in a.tolist()]

@@ -8,9 +8,12 @@ range is refused with a message that names the key.
 
 Above PACK_MIN drops the per-drop arrays (the data's columns and line numbers, the
 residuals and predictions) are stored as base64 of their little-endian float64 or
-int64 bytes, `{"float64": "..."}`, exact and about half the size of their text (the
-group labels as a table and an index into it), and the data's text as read is not
-kept (its values are). `data_sha256` is the SHA-256
+int64 bytes, `{"float64": "..."}`, exact and about half the size of their text; an
+array of at most 255 distinct values (a sphere's d, the drop heights of a sweep,
+the predictions of repeated conditions) as the table of those values and a uint8
+index into it, `{"float64": "<the table>", "uint8": "<the index>"}` (so too the
+group labels, with an int64 index), and the data's text as read is not kept (its
+values are). Layout version 1 (no tables) is still read. `data_sha256` is the SHA-256
 of the data section as written: data that still match it are those the fit read
 (and checked) from its CSV; any other data pass the CSV's checks again on load.
 """
@@ -28,7 +31,7 @@ from ._io import check_header
 from ._params import PER_GROUP, Layout
 
 FORMAT = "jaxpen-fit"  # fit.json "format"; "version" counts changes of its layout
-VERSION = 1
+VERSION = 2  # 2: the tabled arrays
 
 _SAME = 1e-12  # relative: the readable copy is written from the arrays, so equal to rounding of repr
 
@@ -41,20 +44,38 @@ PACK_MIN = 4096  # drops above which the per-drop arrays are packed
 _KINDS = {"float64": "<f8", "int64": "<i8"}
 
 
+_TABLE = 255  # distinct values up to which a float array is a table and a uint8 index
+
+
+def _b64(a, dtype):
+    return base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode("ascii")
+
+
 def pack(a, kind="float64"):
-    """A 1-D array as {kind: base64 of its little-endian bytes}."""
-    return {kind: base64.b64encode(np.ascontiguousarray(a, dtype=_KINDS[kind]).tobytes()).decode("ascii")}
+    """A 1-D array as {kind: base64 of its little-endian bytes}; a float array of
+    few distinct values as the table of them and a uint8 index into it."""
+    if kind == "float64":
+        table, index = np.unique(np.asarray(a, dtype=np.float64), return_inverse=True)  # NaN: one entry
+        if table.size <= _TABLE:
+            return {"float64": _b64(table, "<f8"), "uint8": _b64(index, "u1")}
+    return {kind: _b64(a, _KINDS[kind])}
 
 
 def unpack(v):
     """The array a `pack` entry holds (a numpy array), or v unchanged."""
-    if isinstance(v, dict) and len(v) == 1 and (kind := next(iter(v))) in _KINDS:
-        try:
-            # not validated here: a damaged array fails its shape check, or the data's digest
-            return np.frombuffer(base64.b64decode(v[kind]), dtype=_KINDS[kind])
-        except (ValueError, TypeError) as e:
-            raise ValueError(f"a packed {kind} array that does not decode ({e})") from None
-    return v
+    if not isinstance(v, dict) or not (set(v) in ({"float64", "uint8"},) or len(v) == 1 and next(iter(v)) in _KINDS):
+        return v
+    try:
+        # not validated here: a damaged array fails its shape check, or the data's digest
+        arrays = {k: np.frombuffer(base64.b64decode(s), dtype=_KINDS.get(k, "u1")) for k, s in v.items()}
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"a packed {'/'.join(v)} array that does not decode ({e})") from None
+    if "uint8" not in arrays:
+        return arrays[next(iter(arrays))]
+    table, index = arrays["float64"], arrays["uint8"]
+    if index.size and index.max() >= table.size:
+        raise ValueError(f"a tabled array whose index reaches {int(index.max())}, past its {table.size} values")
+    return table[index]
 
 
 def group_table(data):
@@ -192,7 +213,7 @@ def read_fit(cls, d, where):
     from ._objective import OBJECTIVES, layout_for
 
     try:
-        check_header(d, FORMAT, VERSION)
+        check_header(d, FORMAT, VERSION, older=(1,))
         data = checked_data(d["data"], d.get("data_sha256"))
         if d["objective"] not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {d['objective']!r}")

@@ -136,12 +136,14 @@ def read_json(path, what):
         raise ValueError(f"{path}: not a complete jaxpen {what} ({type(e).__name__}: {e})") from None
 
 
-def check_header(d, fmt, version):
-    """ValueError unless the document `d` is a dict of format `fmt` and layout `version`."""
+def check_header(d, fmt, version, older=()):
+    """ValueError unless the document `d` is a dict of format `fmt` and layout
+    `version` (or one of the `older` layouts it still reads)."""
     if not isinstance(d, dict) or d.get("format") != fmt:
         raise ValueError(f"no \"format\": \"{fmt}\" entry")
-    if d.get("version") != version:
-        raise ValueError(f"layout version {d.get('version')!r}, this jaxpen reads {version}")
+    if d.get("version") != version and d.get("version") not in older:
+        raise ValueError(f"layout version {d.get('version')!r}, this jaxpen reads "
+                         + " and ".join(map(str, (*older, version))))
 
 
 _DELIMITERS = {",": "comma", ";": "semicolon", "\t": "tab", "|": "vertical bar", " ": "space"}

@@ -58,17 +58,21 @@ def test_an_unedited_file_reads_back_the_fit(noisy_fit, fit_dict):
     np.testing.assert_array_equal(back.covariance, noisy_fit.covariance)
 
 
-def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, monkeypatch):
-    """Above PACK_MIN drops the per-drop arrays are base64 float64: the same numbers,
-    NaN included, and an edited drop still meets the CSV's checks (its digest no
-    longer matches)."""
+@pytest.mark.parametrize("table", [255, 0], ids=["tables", "no-tables"])
+def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, monkeypatch, table):
+    """Above PACK_MIN drops the per-drop arrays are base64 float64, or a table and a
+    uint8 index where they hold at most 255 distinct values: the same numbers, NaN
+    included, and an edited drop still meets the CSV's checks (its digest no longer
+    matches)."""
     import base64
 
     from jaxpen import _fit_file
 
     monkeypatch.setattr(_fit_file, "PACK_MIN", 8)
+    monkeypatch.setattr(_fit_file, "_TABLE", table)  # 0: every array dense
     d = noisy_fit.to_dict()
-    assert set(d["data"]["columns"]["d"]) == {"float64"} and set(d["residuals"]) == {"float64"}
+    kinds = {"float64", "uint8"} if table else {"float64"}
+    assert all(set(d[k]) == kinds for k in ("residuals", "predicted")) and set(d["data"]["columns"]["d"]) == kinds
     back = jaxpen.FitResult.from_dict(json.loads(json.dumps(d)))
     for k in ("residuals", "predicted", "predicted_stderr", "values", "covariance"):
         np.testing.assert_array_equal(getattr(back, k), getattr(noisy_fit, k))
@@ -87,8 +91,22 @@ def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, m
     with pytest.raises(ValueError, match=r"not a complete jaxpen fit.json \(IndexError"):
         jaxpen.FitResult.from_dict(damaged)
 
-    col = np.frombuffer(base64.b64decode(d["data"]["columns"]["d"]["float64"]), "<f8").copy()
+    col = _fit_file.unpack(d["data"]["columns"]["h"]).copy()
     col[3] = -1.0
-    d["data"]["columns"]["d"] = {"float64": base64.b64encode(col.tobytes()).decode()}
-    with pytest.raises(ValueError, match=r"its data, index 3, column 'd'"):
-        jaxpen.FitResult.from_dict(d)
+    edited = copy.deepcopy(d)
+    edited["data"]["columns"]["h"] = {"float64": base64.b64encode(col.tobytes()).decode()}
+    with pytest.raises(ValueError, match=r"its data, index 3, column 'h'"):
+        jaxpen.FitResult.from_dict(edited)
+    if not table:
+        return
+    # a table's index past its values is refused, naming what is wrong
+    values = np.frombuffer(base64.b64decode(d["data"]["columns"]["d"]["float64"]), "<f8")
+    index = np.frombuffer(base64.b64decode(d["data"]["columns"]["d"]["uint8"]), "u1").copy()
+    index[3] = values.size
+    edited = copy.deepcopy(d)
+    edited["data"]["columns"]["d"]["uint8"] = base64.b64encode(index.tobytes()).decode()
+    with pytest.raises(ValueError, match=r"a tabled array whose index reaches 2, past its 2 values"):
+        jaxpen.FitResult.from_dict(edited)
+    # a file of layout version 1 (no tables) is still read
+    d1 = {**noisy_fit.to_dict(), "version": 1}
+    np.testing.assert_array_equal(jaxpen.FitResult.from_dict(d1).values, noisy_fit.values)

@@ -55,15 +55,17 @@ def pack(a, kind="float64"):
     """A 1-D array as {kind: base64 of its little-endian bytes}; a float array of
     few distinct values as the table of them and a uint8 index into it."""
     if kind == "float64":
-        table, index = np.unique(np.asarray(a, dtype=np.float64), return_inverse=True)  # NaN: one entry
-        if table.size <= _TABLE:
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        table, index = np.unique(a, return_inverse=True)
+        # exact to the bit: np.unique takes -0.0 for 0.0 (and NaNs for one another)
+        if table.size <= _TABLE and np.array_equal(table[index].view(np.int64), a.view(np.int64)):
             return {"float64": _b64(table, "<f8"), "uint8": _b64(index, "u1")}
     return {kind: _b64(a, _KINDS[kind])}
 
 
 def unpack(v):
     """The array a `pack` entry holds (a numpy array), or v unchanged."""
-    if not isinstance(v, dict) or not (set(v) in ({"float64", "uint8"},) or len(v) == 1 and next(iter(v)) in _KINDS):
+    if not isinstance(v, dict) or not (set(v) == {"float64", "uint8"} or len(v) == 1 and next(iter(v)) in _KINDS):
         return v
     try:
         # not validated here: a damaged array fails its shape check, or the data's digest

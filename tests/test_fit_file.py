@@ -110,3 +110,13 @@ def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, m
     # a file of layout version 1 (no tables) is still read
     d1 = {**noisy_fit.to_dict(), "version": 1}
     np.testing.assert_array_equal(jaxpen.FitResult.from_dict(d1).values, noisy_fit.values)
+
+
+@pytest.mark.parametrize("a", [[0.0, -0.0, 1.0], [1.0, np.nan, 1.0, 2.0], np.arange(300.0), [2.0, 3.0, 2.0, 2.0]],
+                         ids=["signed-zeros", "nan", "300-distinct", "two-values"])
+def test_a_packed_array_is_its_bits(a):
+    from jaxpen._fit_file import pack, unpack
+
+    a = np.asarray(a, dtype=np.float64)
+    back = unpack(json.loads(json.dumps(pack(a))))
+    assert back.dtype == np.float64 and np.array_equal(back.view(np.int64), a.view(np.int64))

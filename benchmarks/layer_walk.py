@@ -20,7 +20,7 @@ import tempfile
 
 # module -> layer, top to bottom: the table of the Architecture page (and tests/test_architecture.py)
 LAYERS = {
-    "_cli": 0, "_cli_predict": 0, "_cli_sample": 0,
+    "__main__": 0, "_cli": 0, "_cli_predict": 0, "_cli_sample": 0,
     "__init__": 1, "model": 1, "priors": 1,
     "_compare": 2, "_plan": 2, "_fisher": 2,
     "_result": 3, "_fit_file": 3, "_predict": 3, "_report": 3, "_plots": 3, "_surface": 3, "_bootstrap": 3,

@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "jaxpen"
 # The layers, top to bottom (docs/architecture.md): a module may import its own
 # layer and those below it.
 LAYERS = (
-    {"_cli", "_cli_predict", "_cli_sample"},              # the command line
+    {"__main__", "_cli", "_cli_predict", "_cli_sample"},  # the command line
     {"__init__", "model", "priors"},                                # the public namespaces
     {"_compare", "_plan", "_fisher"},                     # studies on fits
     {"_result", "_fit_file", "_predict", "_report", "_plots", "_surface", "_bootstrap", "_profile", "_stepwise",

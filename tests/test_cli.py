@@ -308,3 +308,16 @@ def test_sample_refuses_an_unknown_prior_and_a_missing_blackjax(capsys, monkeypa
     rc, out, err = run(capsys, "sample")
     assert rc == 2 and out == ""
     assert err == "jaxpen sample: error: a posterior needs blackjax (the bayes extra): pip install 'jaxpen[bayes]'\n"
+
+
+@pytest.mark.slow  # a new interpreter
+def test_python_dash_m_jaxpen_is_the_command(tmp_path):
+    import subprocess
+    import sys
+
+    got = subprocess.run([sys.executable, "-m", "jaxpen", "predict", "--d", "0.02", "--rho", "7800", "--rho-g", "2500",
+                          "--phi", "0.6", "--h", "0.1", "--omega", "0", "--Kv", "0.39", "--Kz0", "7.2"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert got.returncode == 0, got.stderr[-2000:]
+    depth = float(jaxpen.penetration_depth(0.02, 7800.0, 2500.0, 0.6, 0.1, 0.0, Kv=0.39, Kz0=7.2, C=0.0))
+    assert f"delta  = {depth * 1e3:.4f} mm" in got.stdout, (got.stdout, depth)

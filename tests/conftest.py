@@ -10,9 +10,9 @@ from scipy.integrate import solve_ivp
 
 from jaxpen._xla import with_fast_compile
 
-# The suite compiles some 750 programs: with XLA's faster-compiling CPU emitters, as
-# the command line uses (jaxpen/_xla.py), their XLA time is 42 % less (measured; the
-# suite 263 -> 192 s). Set before JAX starts its backend; subprocesses inherit it.
+# The suite compiles some 650 programs: XLA's faster-compiling CPU emitters, as the
+# command line uses them (jaxpen/_xla.py), take about 40 % off their XLA time. Set
+# before JAX starts its backend; subprocesses inherit it.
 os.environ["XLA_FLAGS"] = with_fast_compile(os.environ.get("XLA_FLAGS", ""))
 
 import jaxpen  # noqa: E402

@@ -34,10 +34,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._checks import QUANTITIES
 from ._io import header_help, read_bounded, write_csv
 from ._plausible import PLAUSIBLE, SI_UNITS, UNITS, Plausible, plausibility  # noqa: F401 (the table, here too)
-from ._values import DataError, _checked_rows, _parsed, _show, _stripped_labels, _where
+from ._values import DataError, _checked_rows, _parsed, _show, _stripped_labels, _where, checked_columns
 
 if TYPE_CHECKING:  # the annotation only: a loaded file imports no solver code
     from ._spin import SpinLaw
@@ -289,10 +288,8 @@ def _numeric_arrays(mapping, keys, header):
             v = mapping[key]
             if getattr(getattr(v, "dtype", None), "kind", None) not in ("f", "i", "u"):
                 return None
-            out[c] = a = np.asarray(v).astype(np.float64)
-            if not np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)):
-                return None
-    return None if np.any((out["h"] == 0) & (out["omega"] != 0)) else out
+            out[c] = np.asarray(v).astype(np.float64)
+    return checked_columns(out)
 
 
 def _dataset(source, header, cols, labels, row_kind, text, numbers=None):

@@ -69,6 +69,14 @@ def _label(source, row, v):
     return v.strip()
 
 
+def checked_columns(arrays):
+    """arrays ({column: float64 array}, the numeric columns) where every value
+    passes the checks of `_number` and the h = 0 spin check of `_checked_rows`;
+    else None."""
+    ok = all(np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)) for c, a in arrays.items())
+    return arrays if ok and not np.any((arrays["h"] == 0) & (arrays["omega"] != 0)) else None
+
+
 def _parsed(cols, numeric):
     """{column: float64 array} of the numeric columns when every value is CSV text
     that passes every check of `_number` and the h = 0 spin check (the same numbers
@@ -78,13 +86,10 @@ def _parsed(cols, numeric):
         if not isinstance(cols[c], list) and set(map(type, cols[c])) != {str}:  # a file's columns: lists of text
             return None
         try:
-            a = np.fromiter(map(float, cols[c]), np.float64, len(cols[c]))  # float() strips, as `_number` does
+            out[c] = np.fromiter(map(float, cols[c]), np.float64, len(cols[c]))  # float() strips, as `_number` does
         except ValueError:
             return None
-        if not np.all(np.isfinite(a) & QUANTITIES[c].valid.holds(a)):
-            return None
-        out[c] = a
-    return None if np.any((out["h"] == 0) & (out["omega"] != 0)) else out
+    return checked_columns(out)
 
 
 def _stripped_labels(values):

@@ -4,7 +4,6 @@
 import argparse
 import contextlib
 import functools
-import math
 import os
 import sys
 import time
@@ -263,21 +262,13 @@ def _design_inputs(a, spinning):
     return float(Kv), float(Kz0), law.name, params, stand_in, tau
 
 
-def _fmt_len(m):
-    """A length [m] in mm, readably."""
-    return "nan" if not math.isfinite(m) else f"{1e3 * m:.6g} mm"
-
-
-def _fmt_h(m):
-    """A height [m]: in mm below 1 m."""
-    return f"{1e3 * m:.6g} mm" if abs(m) < 1 else f"{m:.6g} m"
-
-
 def design_main(a):
     """`jaxpen design`: print the designed height or spin and its check.
 
     Returns 0 on success, 2 (message on stderr) for an unreachable target or bad input."""
     import jaxpen
+
+    from ._plausible import fmt_h, fmt_len
 
     try:
         spin = a.h is not None
@@ -303,7 +294,7 @@ def design_main(a):
     if stand_in:
         law_txt += f", {', '.join(stand_in)} not needed at omega = 0"
     if spin:
-        print(f"designed spin     omega = {value:.9g} rad/s  (at h = {_fmt_h(a.h)})")
+        print(f"designed spin     omega = {value:.9g} rad/s  (at h = {fmt_h(a.h)})")
     else:
         print(f"designed height   h     = {1e3 * value:.9g} mm  (at omega = {omega:g} rad/s)")
     print(f"spin ratio        nu    = {float(check.nu):.6g}  (Kz(nu) = {float(check.Kz):.6g}; {law_txt})")
@@ -311,12 +302,12 @@ def design_main(a):
           f"relative error {(depth - a.target_depth) / a.target_depth:.2e})")
 
     def unit(v):
-        return f"omega = {v:.6g} rad/s" if spin else f"h = {_fmt_h(v)}"
+        return f"omega = {v:.6g} rad/s" if spin else f"h = {fmt_h(v)}"
 
     bounded = spin and law in ("saturating", "rational")  # deepest only as omega -> infinity
     hi_at = "the limit omega -> infinity" if bounded else f"at {unit(float(r.hi_at))}"
-    print(f"reachable depths        {_fmt_len(float(r.reach_lo))} (at {unit(float(r.lo_at))}) to "
-          f"{_fmt_len(float(r.reach_hi))} ({hi_at})")
+    print(f"reachable depths        {fmt_len(float(r.reach_lo))} (at {unit(float(r.lo_at))}) to "
+          f"{fmt_len(float(r.reach_hi))} ({hi_at})")
     if int(r.n_roots) > 1:
         other = "largest" if a.root == "smallest" else "smallest"
         what = "h" if not spin else "omega"

@@ -51,7 +51,7 @@ from ._design_search import (
     spin_map,
 )
 from ._exact import exact_depth_tilde
-from ._plausible import validity
+from ._plausible import fmt_h, fmt_len, validity
 from ._precision import check_x64
 from ._runtime import bucket, is_traced, map_chunked, no_derivative, pad, traced_batch
 from ._scaling import impact_speed, length_scale, spin_ratio
@@ -297,16 +297,6 @@ _evaluate, _traced = traced_batch(_evaluate_impl, ("kind", "law", "tol", "guard"
 # --------------------------------------------------------------------------- public API
 
 
-def _fmt_len(m):
-    """A length [m] in mm, readably."""
-    return "nan" if not np.isfinite(m) else f"{1e3 * m:.6g} mm"
-
-
-def _fmt_h(m):
-    """A height [m]: in mm below 1 m."""
-    return f"{1e3 * m:.6g} mm" if abs(m) < 1 else f"{m:.6g} m"
-
-
 def _describe(kind, code, i, s, r, named):
     """The ValueError text of the first bad drop of a concrete result r (flat index
     i of its status s), with the reachable range where the target is out of it."""
@@ -317,13 +307,13 @@ def _describe(kind, code, i, s, r, named):
 
     if code in _RANGE_CODES:
         def unit(v):
-            return f"h = {_fmt_h(v)}" if kind == "height" else f"omega = {v:.6g} rad/s"
+            return f"h = {fmt_h(v)}" if kind == "height" else f"omega = {v:.6g} rad/s"
 
         lo, hi = get(r.reach_lo), get(r.reach_hi)
         # Bounded laws approach their deepest depth as omega -> infinity without reaching it.
         hi_at = "the limit omega -> infinity" if code == _CODE[S_DEEP_BOUNDED] else f"at {unit(get(r.hi_at))}"
-        msg += (f": target {_fmt_len(get(named['target']))}; reachable range {_fmt_len(lo)} "
-                f"(at {unit(get(r.lo_at))}) to {_fmt_len(hi)} ({hi_at})")
+        msg += (f": target {fmt_len(get(named['target']))}; reachable range {fmt_len(lo)} "
+                f"(at {unit(get(r.lo_at))}) to {fmt_len(hi)} ({hi_at})")
         if kind == "height" and get(named["omega"]) != 0:
             msg += f" for omega = {get(named['omega']):.6g} rad/s"
     vals = ", ".join(f"{k}={get(v):.6g}" for k, v in named.items())

@@ -269,12 +269,12 @@ def plausibility(columns, n):
     return out
 
 
-def _mm(m):
-    """A length [m] in mm, readably."""
-    return f"{1e3 * m:.6g} mm"
+def fmt_len(m):
+    """A length [m] in mm, readably (as the messages of jaxpen's designs give it)."""
+    return "nan" if not np.isfinite(m) else f"{1e3 * m:.6g} mm"
 
 
-def _height(m):
+def fmt_h(m):
     """A height [m]: in mm below 1 m."""
     return f"{1e3 * m:.6g} mm" if abs(m) < 1 else f"{m:.6g} m"
 
@@ -317,10 +317,10 @@ def validity(kind, r, named, reach=True):
 
     limit = f"{DEPTH_LIMIT:g} d, twice the ~{DELTA_D_PUBLISHED:g} d where published impact experiments stop"
     note(ok & (arg("target") > DEPTH_LIMIT * d), lambda i: (
-        f"the designed depth {_mm(arg('target')[i])} is {arg('target')[i] / d[i]:.3g} sphere diameters "
-        f"(d = {_mm(d[i])}), beyond {limit}"))
+        f"the designed depth {fmt_len(arg('target')[i])} is {arg('target')[i] / d[i]:.3g} sphere diameters "
+        f"(d = {fmt_len(d[i])}), beyond {limit}"))
     note(ok & (speed > SPEED_LIMIT), lambda i: (
-        f"the designed drop hits at sqrt(2 g h) = {speed[i]:.3g} m/s (h = {_height(h[i])}), beyond "
+        f"the designed drop hits at sqrt(2 g h) = {speed[i]:.3g} m/s (h = {fmt_h(h[i])}), beyond "
         f"{SPEED_LIMIT:g} m/s, twice the top of the impact speeds the drag law was calibrated at "
         f"({V_CALIBRATED:g} m/s)"))
     note(ok & (np.abs(np.asarray(r.nu)) > NU_LIMIT), lambda i: (
@@ -329,6 +329,6 @@ def validity(kind, r, named, reach=True):
     if reach:
         top = np.asarray(r.reach_hi)
         note(np.isfinite(top) & (top > DEPTH_LIMIT * d), lambda i: (
-            f"the reachable range runs to {_mm(top[i])} ({top[i] / d[i]:.3g} d), far outside the model's "
-            f"validity: depths beyond {_mm(DEPTH_LIMIT * d[i])} ({limit}) are not predictions"), tail="")
+            f"the reachable range runs to {fmt_len(top[i])} ({top[i] / d[i]:.3g} d), far outside the model's "
+            f"validity: depths beyond {fmt_len(DEPTH_LIMIT * d[i])} ({limit}) are not predictions"), tail="")
     return tuple(out)

@@ -37,7 +37,7 @@ from ._objective import depth_and_jacobian
 from ._params import Layout
 from ._stats import delta_method
 from ._stepwise import chi_per_drop
-from ._style import STYLE, legend, math_name, math_values, panel_label, plain_log_ticks
+from ._style import STYLE, keep_layout, legend, math_name, math_values, panel_label, plain_log_ticks
 from ._style import color as _color
 from ._style import marker as _marker
 from ._style import new_figure as _figure
@@ -238,6 +238,7 @@ def make_figures(joint, stepwise=None, *, titles=False):
                  H0[(ds.group == g6) & (c["h"] > 0)], problem.nu[(ds.group == g6) & (c["h"] > 0)], titles=titles),
             _residuals(problem, joint, gidx, still, H0, titles),
         ]
+    keep_layout(figs)  # each figure's last statement places a legend or labels inside its axes
     return dict(zip(FILES, figs))
 
 

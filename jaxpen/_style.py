@@ -57,8 +57,10 @@ def marker(i):
 
 def new_figure(nrows=1, ncols=1, *, figsize, **kw):
     """(Figure, axes) with constrained layout and an Agg canvas (no pyplot);
-    figsize in inches."""
-    fig = Figure(figsize=figsize, layout="constrained")
+    figsize in inches. Its dpi is the files' (`DPI`): the text measured while the
+    layout is found is measured once, for the file too (matplotlib keys its text
+    and mathtext caches by dpi)."""
+    fig = Figure(figsize=figsize, layout="constrained", dpi=DPI)
     FigureCanvasAgg(fig)
     return fig, fig.subplots(nrows, ncols, **kw)
 
@@ -118,12 +120,13 @@ def _sample(P, step):
 class Drawn:
     """What `ax` draws in data coordinates, in display pixels after a draw: points
     (N, 2) with radii (N,) (markers, scatter points, lines and outlines sampled
-    every 2 px), filled paths (bands, filled contours) and text boxes. Lines in
+    every 1.5 pt), filled paths (bands, filled contours) and text boxes. Lines in
     axes coordinates (axhline, axvline, axvspan: guides across the axes) are not
     counted."""
 
     def __init__(self, ax, renderer):
-        self.ax, k = ax, ax.figure.dpi / 72.0
+        self.ax, self.k = ax, ax.figure.dpi / 72.0  # pixels per point
+        k, step = self.k, 1.5 * self.k
         pts, rad, self.fills = [], [], []
 
         def add(P, r):
@@ -136,7 +139,7 @@ class Drawn:
                 continue
             P = line.get_transform().transform(line.get_xydata())
             if line.get_linestyle() not in ("None", "none", "", " "):
-                add(_sample(P, 2.0), 0.5 * k * line.get_linewidth())
+                add(_sample(P, step), 0.5 * k * line.get_linewidth())
             if line.get_marker() not in (None, "None", "none", "", " "):
                 add(P[np.isfinite(P).all(axis=1)], 0.5 * k * line.get_markersize())
         for coll in ax.collections:
@@ -155,14 +158,14 @@ class Drawn:
                 if filled:
                     self.fills.append(path)
                 for poly in path.to_polygons(closed_only=False):
-                    add(_sample(poly, 2.0), 0.5 * k * lw)
+                    add(_sample(poly, step), 0.5 * k * lw)
         for patch in ax.patches:
             if _drawn(patch, patch.get_transform(), ax):
                 path = patch.get_transform().transform_path(patch.get_path())
                 if patch.get_fill():
                     self.fills.append(path)
                 for poly in path.to_polygons(closed_only=False):
-                    add(_sample(poly, 2.0), 0.5 * k * patch.get_linewidth())
+                    add(_sample(poly, step), 0.5 * k * patch.get_linewidth())
         self.texts = [t.get_window_extent(renderer) for t in ax.texts if t.get_visible() and t.get_text()]
         P = np.concatenate(pts) if pts else np.empty((0, 2))
         R = np.concatenate(rad) if rad else np.empty(0)
@@ -170,8 +173,9 @@ class Drawn:
         keep = (P[:, 0] >= box.x0 - 1) & (P[:, 0] <= box.x1 + 1) & (P[:, 1] >= box.y0 - 1) & (P[:, 1] <= box.y1 + 1)
         self.points, self.radii = P[keep], R[keep]
 
-    def covers(self, bbox, pad=2.0):
-        """Whether the display box `bbox` covers anything drawn (within `pad` px)."""
+    def covers(self, bbox, pad=1.5):
+        """Whether the display box `bbox` covers anything drawn (within `pad` pt)."""
+        pad *= self.k
         x0, y0, x1, y1 = bbox.x0 - pad, bbox.y0 - pad, bbox.x1 + pad, bbox.y1 + pad
         P, r = self.points, self.radii
         dx = np.maximum(np.maximum(x0 - P[:, 0], P[:, 0] - x1), 0.0)
@@ -183,10 +187,11 @@ class Drawn:
             return True
         return any(t.x0 < x1 and t.x1 > x0 and t.y0 < y1 and t.y1 > y0 for t in self.texts)
 
-    def shrink_to_clear(self, bbox, pad=3.0):
+    def shrink_to_clear(self, bbox, pad=2.0):
         """The factor k <= 1 by which the y range of what is drawn below and beside
         the display box `bbox` must shrink towards the axes' bottom (the top of the
-        y limits raised) to leave the box clear; 0 where nothing can."""
+        y limits raised) to leave the box clear (by `pad` pt); 0 where nothing can."""
+        pad *= self.k
         y0, H = self.ax.bbox.y0, self.ax.bbox.height
         P, r = self.points, self.radii
         near = (P[:, 0] + r >= bbox.x0 - pad) & (P[:, 0] - r <= bbox.x1 + pad)
@@ -196,6 +201,17 @@ class Drawn:
             return 0.0
         up = c > 1e-9
         return float(min(1.0, np.min((b - q[up]) / c[up]))) if up.any() else 1.0
+
+
+def keep_layout(figures):
+    """Keeps each figure's last layout: its files are drawn without another
+    constrained-layout pass. For figures whose last layout pass (`renderer`,
+    `legend`, `notes`) followed every change but artists placed inside axes; a
+    figure that grew for a legend below its axes (`outside_legend`) is laid out
+    again when saved."""
+    for fig in figures:
+        if not fig.legends:
+            fig.set_layout_engine("none")
 
 
 def renderer(fig):

@@ -1,75 +1,61 @@
-"""Convergence diagnostics of Markov chains (Vehtari, Gelman, Simpson, Carpenter
-and Burkner 2021, "Rank-normalization, folding, and localization"): the
-rank-normalised split R-hat and the bulk effective sample size, in numpy, for
-draws of shape (chains, draws); and the highest-density interval of draws."""
+"""Convergence diagnostics of Markov chains, from blackjax (Vehtari, Gelman,
+Simpson, Carpenter and Burkner 2021, "Rank-normalization, folding, and
+localization"), for draws of shape (chains, draws): the rank-normalised split
+R-hat, the bulk and the tail effective sample sizes; and the highest-density
+interval of draws."""
 
 import math
-from statistics import NormalDist
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-_NORMAL = NormalDist()
+from . import _cache
+from ._sample import blackjax
+
+NAMES = ("rhat", "ess_bulk", "ess_tail")  # blackjax.diagnostics' names, the order of `diagnose`'s columns
 
 
-def _split(x):
-    """(2C, D // 2): each chain's first and last halves as chains of their own."""
-    h = x.shape[1] // 2
-    return np.concatenate([x[:, :h], x[:, x.shape[1] - h:]])
+@jax.jit
+def _kernel(x):
+    d = blackjax().diagnostics
+    return jax.vmap(lambda a: jnp.stack([getattr(d, name)(a) for name in NAMES]))(x)
 
 
-def _rank_normal(x):
-    """Normal scores of the pooled ranks (ties share their mean rank), shape kept."""
-    flat = x.ravel()
-    order = np.argsort(flat, kind="stable")
-    ranks = np.empty(flat.size)
-    ranks[order] = np.arange(1, flat.size + 1)
-    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
-    if counts.max() > 1:  # average ranks of ties
-        ranks = (np.bincount(inverse, ranks) / counts)[inverse]
-    p = (ranks - 0.375) / (flat.size + 0.25)
-    return np.array([_NORMAL.inv_cdf(q) for q in p]).reshape(x.shape)
-
-
-def _rhat(x):
-    M, N = x.shape
-    W = x.var(axis=1, ddof=1).mean()
-    B = N * x.mean(axis=1).var(ddof=1)
-    return float(np.sqrt(((N - 1) / N * W + B / N) / W)) if W > 0 else np.nan
+def diagnose(x):
+    """(K, 3) float array: R-hat, bulk and tail ESS (columns in `NAMES`' order) of
+    each of the K sets of draws x (K, C, D), in one compiled program (through the
+    export cache where one is active). A row is NaN where its draws are constant
+    or a chain has fewer than 4 (nothing to diagnose)."""
+    x = np.asarray(x, float)
+    if x.ndim != 3:
+        raise ValueError(f"draws must have shape (parameters, chains, draws), got {x.shape}")
+    out = np.full((len(x), len(NAMES)), math.nan)
+    ok = (x.shape[2] >= 4) & (np.ptp(x.reshape(len(x), -1), axis=1) > 0)
+    if ok.any():
+        out[ok] = np.asarray(_cache.call("chain diagnostics", _kernel, {}, (jnp.asarray(x[ok]),),
+                                         lambda leaves: leaves[0]))
+    return out
 
 
 def rhat(x):
     """Rank-normalised split R-hat of draws x (C, D): the larger of the bulk's and
     the folded draws' (the tails'). 1 at convergence; NaN for constant draws."""
-    x = np.asarray(x, float)
-    if x.shape[1] < 4 or np.ptp(x) == 0:
-        return np.nan
-    s = _split(x)
-    return max(_rhat(_rank_normal(s)), _rhat(_rank_normal(np.abs(s - np.median(s)))))
-
-
-def _ess(x):
-    M, N = x.shape
-    centred = x - x.mean(axis=1, keepdims=True)
-    f = np.fft.rfft(centred, n=2 * N, axis=1)
-    acov = np.fft.irfft(f * np.conj(f), axis=1)[:, :N] / N  # biased autocovariance of each chain
-    W = acov[:, 0].mean() * N / (N - 1)
-    var_plus = W * (N - 1) / N + (x.mean(axis=1).var(ddof=1) if M > 1 else 0.0)
-    rho = 1.0 - (W - acov.mean(axis=0)) / var_plus
-    rho[0] = 1.0
-    pairs = rho[: 2 * (N // 2)].reshape(-1, 2).sum(axis=1)  # Geyer's initial positive sequence,
-    negative = np.flatnonzero(pairs < 0)
-    pairs = pairs[: negative[0]] if negative.size else pairs
-    tau = -1.0 + 2.0 * np.minimum.accumulate(pairs).sum()  # made monotone
-    return float(M * N / max(tau, 1.0 / np.log10(M * N)))
+    return float(diagnose(np.asarray(x, float)[None])[0, 0])
 
 
 def ess(x):
     """Bulk effective sample size of draws x (C, D), from the rank-normalised split
-    chains; NaN for constant draws."""
-    x = np.asarray(x, float)
-    if x.shape[1] < 4 or np.ptp(x) == 0:
-        return np.nan
-    return _ess(_rank_normal(_split(x)))
+    chains: how well the draws give the centre of the posterior (its mean and
+    median). NaN for constant draws."""
+    return float(diagnose(np.asarray(x, float)[None])[0, 1])
+
+
+def ess_tail(x):
+    """Tail effective sample size of draws x (C, D): the smaller of those of the
+    5 % and 95 % quantiles, how well the draws give the ends of a 90 % interval.
+    NaN for constant draws."""
+    return float(diagnose(np.asarray(x, float)[None])[0, 2])
 
 
 def hpd_interval(x, level):

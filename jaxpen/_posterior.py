@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _cache, _sample
-from ._diagnostics import ess, hpd_interval, rhat
+from ._diagnostics import diagnose, hpd_interval
 from ._io import atomic_open, check_header, json_safe, read_document, read_json
 from ._objective import _model
 from ._precision import check_x64
@@ -193,9 +193,10 @@ class Posterior:
     "acceptance"; per chain "step_size"; "warmup", "target_accept", "seed",
     "seconds".
 
-    samples[name]: (chains, draws) natural values; rhat[name], ess[name]: the
-    rank-normalised split R-hat and the bulk effective sample size; `warnings`:
-    R-hat >= 1.01, ESS < 400 or divergent transitions, named.
+    samples[name]: (chains, draws) natural values; rhat[name], ess[name],
+    ess_tail[name]: the rank-normalised split R-hat and the bulk and tail
+    effective sample sizes (blackjax's); `warnings`: R-hat >= 1.01, a bulk or
+    tail ESS < 400 or divergent transitions, named.
     """
 
     fit: object  # the FitResult
@@ -218,12 +219,20 @@ class Posterior:
         return {n: natural[..., i] for i, n in enumerate(self.names)}
 
     @cached_property
-    def rhat(self):
-        return {n: rhat(v) for n, v in self.samples.items()}
+    def _diagnostics(self):
+        return diagnose(np.stack([self.samples[n] for n in self.names]))
 
-    @cached_property
+    @property
+    def rhat(self):
+        return dict(zip(self.names, self._diagnostics[:, 0].tolist()))
+
+    @property
     def ess(self):
-        return {n: ess(v) for n, v in self.samples.items()}
+        return dict(zip(self.names, self._diagnostics[:, 1].tolist()))
+
+    @property
+    def ess_tail(self):
+        return dict(zip(self.names, self._diagnostics[:, 2].tolist()))
 
     @cached_property
     def warnings(self):
@@ -234,8 +243,12 @@ class Posterior:
                          "(warmup=, draws=) or use more informative priors")
         low = [f"{n} ({e:.0f})" for n, e in self.ess.items() if not e >= ESS_MIN]
         if low:
-            notes.append(f"effective sample size below {ESS_MIN} for {', '.join(low)}: the intervals are "
-                         "imprecise; draw more (draws=)")
+            notes.append(f"bulk effective sample size below {ESS_MIN} for {', '.join(low)}: the means and medians "
+                         "are imprecise; draw more (draws=)")
+        low = [f"{n} ({e:.0f})" for n, e in self.ess_tail.items() if not e >= ESS_MIN]
+        if low:
+            notes.append(f"tail effective sample size below {ESS_MIN} for {', '.join(low)}: the interval ends "
+                         "are imprecise; draw more (draws=)")
         div = int(np.sum(self.info["divergent"]))
         if div:
             notes.append(f"{div} divergent transitions of {self.chains * self.draws}: the sampler could not "
@@ -371,7 +384,8 @@ class Posterior:
             "format": FORMAT, "version": VERSION, "names": list(self.names),
             "priors": {n: p.to_dict() for n, p in self.priors.items()},
             "internal": self.internal.tolist(), "samples": {n: v.tolist() for n, v in self.samples.items()},
-            "rhat": self.rhat, "ess": self.ess, "info": info, "warnings": list(self.warnings),
+            "rhat": self.rhat, "ess": self.ess, "ess_tail": self.ess_tail, "info": info,
+            "warnings": list(self.warnings),
             "fit": self.fit.to_dict(),
         })
 

@@ -64,7 +64,7 @@ def trace(post):
             for c in range(post.chains):
                 ax.plot(post.samples[name][c], lw=0.4, color=color(c), alpha=0.8)
             ax.set_ylabel(_label(name))
-            ax.text(1.0, 1.0, f"R-hat {post.rhat[name]:.3f}, ESS {post.ess[name]:.0f}", transform=ax.transAxes,
-                    ha="right", va="bottom", fontsize=7.5)
+            ax.text(1.0, 1.0, f"R-hat {post.rhat[name]:.3f}, ESS {post.ess[name]:.0f} (tail {post.ess_tail[name]:.0f})",
+                    transform=ax.transAxes, ha="right", va="bottom", fontsize=7.5)
         axes[-1, 0].set_xlabel(f"draw (after {post.info['warmup']} warm-up steps), one colour per chain")
     return fig

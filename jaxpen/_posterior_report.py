@@ -21,7 +21,7 @@ def summary(post, level=0.95):
            f"(window adaptation to a mean acceptance of {info.get('target_accept', 0.8):g}, dense mass matrix), "
            "started from the fit",
            "",
-           f"  {'parameter':<{w}}{'median':>11}{'mean':>11}{'sd':>11}{pct:>26}{'R-hat':>8}{'ESS':>7}"
+           f"  {'parameter':<{w}}{'median':>11}{'mean':>11}{'sd':>11}{pct:>26}{'R-hat':>8}{'ESS':>7}{'tail':>7}"
            f"{'fit +- stderr':>24}"]
     for name in post.names:
         v = post.samples[name].ravel()
@@ -33,7 +33,7 @@ def summary(post, level=0.95):
             fitted = f"{num(p.value, '{:.4g}')} +- {num(p.stderr, '{:.2g}')}"
         out.append(f"  {name:<{w}}{num(np.median(v)):>11}{num(v.mean()):>11}{num(v.std()):>11}"
                    f"{'[' + num(lo) + ', ' + num(hi) + ']':>26}{num(post.rhat[name], '{:.3f}'):>8}"
-                   f"{num(post.ess[name], '{:.0f}'):>7}{fitted:>24}")
+                   f"{num(post.ess[name], '{:.0f}'):>7}{num(post.ess_tail[name], '{:.0f}'):>7}{fitted:>24}")
     out += [f"  {noise}"] + _at_bounds(post, level)
     out += ["", "Priors (on the natural scale unless internal):"]
     out += [f"  {n:<{w}}~ {p}" for n, p in post.priors.items()]

@@ -11,7 +11,7 @@ from ._api import MESSAGES
 from ._bootstrap import Bootstrap
 from ._data import UnitWarning, example_path
 from ._design import MESSAGES as DESIGN_MESSAGES
-from ._diagnostics import ess, rhat
+from ._diagnostics import ess, ess_tail, rhat
 from ._exact import exact_depth_tilde, lambertw0
 from ._objective import OBJECTIVES
 from ._params import Layout
@@ -28,4 +28,5 @@ __all__ = [
     "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_steps_tilde", "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Bootstrap", "UnitWarning", "example_path",
     "map_replicas", "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",
+    "ess_tail",
 ]

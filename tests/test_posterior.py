@@ -38,12 +38,28 @@ def ar1(rng, phi, chains, draws):
     return x
 
 
-@pytest.mark.parametrize("phi", [0.0, 0.5, 0.9])
-def test_ess_of_an_ar1_chain_is_its_known_value(phi):
+def tail_autocorrelation_time(phi, p=0.05):
+    """The integrated autocorrelation time of the indicator x <= q_p of a Gaussian
+    AR(1) chain: its lag-k covariance is the bivariate normal orthant probability
+    P(x_0 <= q, x_k <= q; correlation phi^k) - p^2."""
+    z, tau = stats.norm.ppf(p), 1.0
+    for k in range(1, 10_000):
+        r = phi**k
+        if r < 1e-12:
+            return tau
+        tau += 2 * (stats.multivariate_normal([0, 0], [[1, r], [r, 1]]).cdf([z, z]) - p * p) / (p * (1 - p))
+    raise AssertionError("the autocorrelation did not decay")
+
+
+# The estimates' relative sd at this size over 40 seeds: bulk 0.022, 0.030, 0.072 and
+# tail 0.018, 0.036, 0.081 (phi = 0, 0.5, 0.9); the tolerances are 4 of them, and the
+# tail's 2.5 % low bias (the smaller of two estimates, at the 5 % and 95 % quantiles).
+@pytest.mark.parametrize("phi, bulk_tol, tail_tol", [(0.0, 0.088, 0.097), (0.5, 0.12, 0.169), (0.9, 0.29, 0.35)])
+def test_ess_of_an_ar1_chain_is_its_known_value(phi, bulk_tol, tail_tol):
     # an AR(1) chain's integrated autocorrelation time is (1 + phi) / (1 - phi)
     x = ar1(np.random.default_rng(1), phi, 4, 5000)
-    want = x.size * (1 - phi) / (1 + phi)
-    assert jaxpen.model.ess(x) == pytest.approx(want, rel=0.12)
+    assert jaxpen.model.ess(x) == pytest.approx(x.size * (1 - phi) / (1 + phi), rel=bulk_tol)
+    assert jaxpen.model.ess_tail(x) == pytest.approx(x.size / tail_autocorrelation_time(phi), rel=tail_tol)
     assert jaxpen.model.rhat(x) < 1.01
 
 
@@ -58,10 +74,10 @@ def test_the_hpd_interval_of_a_monotone_density_starts_at_its_bound():
 
 
 def test_rhat_sees_chains_that_disagree():
-    x = np.random.default_rng(2).standard_normal((4, 1000))
+    x = np.random.default_rng(2).standard_normal((4, 5000))
     x[0] += 1.0  # one chain 1 sd off: split chains' means (1, 1, 0 x 6) vary by 3/14, W = 1, so
     assert jaxpen.model.rhat(x) == pytest.approx(math.sqrt(1 + 3 / 14), abs=0.02)  # R-hat = sqrt(1 + B / (N W))
-    y = np.random.default_rng(3).standard_normal((4, 1000))
+    y = np.random.default_rng(3).standard_normal((4, 5000))
     y[0] *= 3.0  # one chain wider: the folded (tail) R-hat sees it
     assert jaxpen.model.rhat(y) > 1.05
     assert math.isnan(jaxpen.model.rhat(np.ones((4, 100)))) and math.isnan(jaxpen.model.ess(np.ones((4, 100))))

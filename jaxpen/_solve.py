@@ -134,7 +134,9 @@ def _dopri8(straight):
 
     tab = diffrax.Dopri8.tableau
     n = len(tab.b_sol) - 1
-    assert tab.b_sol[n] == 0 and tab.b_error[n] == 0  # the last stage is FSAL only
+    if n != 13 or tab.b_sol[n] != 0 or tab.b_error[n] != 0:  # 14 stages, the last FSAL only
+        raise RuntimeError(f"diffrax {diffrax.__version__}'s Dopri8 tableau is not the 14-stage one of diffrax 0.7 "
+                           "that jaxpen's written-out step reads: install diffrax>=0.7.1,<0.8")
     A = np.zeros((n - 1, n))
     for i, row in enumerate(tab.a_lower[:n - 1]):
         A[i, :len(row)] = row

@@ -66,7 +66,7 @@ def resample(problem, result, B, *, seed=0, scheme="parametric"):
 LOSS_ACCURACY = 1e-12
 
 
-def _refit(theta0, data, sample, law, G, decay, cols, n_iter):
+def _refit(theta0, data, sample, law, n_groups, decay, cols, n_iter):
     """Levenberg-Marquardt (the fit's own step and damping, `_optimize.lm_solve`,
     `lm_damping`) from theta0 (the full-data optimum) on one resampled data set
     `sample` (weights, log_meas, log_ref), over the free columns `cols` (a static
@@ -81,11 +81,11 @@ def _refit(theta0, data, sample, law, G, decay, cols, n_iter):
     cols = jnp.asarray(cols)
 
     def evaluate(theta):
-        r, J, _, _, _ = _kernel(theta, data, weights, law, G, decay)
+        r, J, _, _, _ = _kernel(theta, data, weights, law, n_groups, decay)
         return r, J[:, cols], jnp.sum(r**2)
 
     def step(carry, _):
-        theta, r, J, f, lam, nu = carry
+        theta, r, J, f, lam, growth = carry
         A, g = J.T @ J, J.T @ r
         delta = lm_solve(A, g, lam, floor=1e-12 * jnp.trace(A), xp=jnp)
         delta = delta / jnp.maximum(1.0, jnp.linalg.norm(delta))
@@ -93,10 +93,10 @@ def _refit(theta0, data, sample, law, G, decay, cols, n_iter):
         trial = theta.at[cols].add(delta)
         r_t, J_t, f_t = evaluate(trial)
         better = jnp.isfinite(f_t) & (f_t < f)
-        rho = jnp.where(predicted > 0, (f - f_t) / jnp.where(predicted > 0, predicted, 1.0), 1.0)
-        lam, nu = lm_damping(lam, nu, better, rho, xp=jnp)
+        gain_ratio = jnp.where(predicted > 0, (f - f_t) / jnp.where(predicted > 0, predicted, 1.0), 1.0)
+        lam, growth = lm_damping(lam, growth, better, gain_ratio, xp=jnp)
         keep = lambda new, old: jnp.where(better, new, old)
-        return (keep(trial, theta), keep(r_t, r), keep(J_t, J), keep(f_t, f), lam, nu), None
+        return (keep(trial, theta), keep(r_t, r), keep(J_t, J), keep(f_t, f), lam, growth), None
 
     r, J, f = evaluate(theta0)
     init = (theta0, r, J, f, jnp.asarray(1e-3), jnp.asarray(2.0))
@@ -106,14 +106,14 @@ def _refit(theta0, data, sample, law, G, decay, cols, n_iter):
     return theta, 2.0 * g, gain <= LOSS_ACCURACY * f
 
 
-_STATIC = ("law", "G", "decay", "cols", "n_iter")
+_STATIC = ("law", "n_groups", "decay", "cols", "n_iter")
 _refit_one = jax.jit(_refit, static_argnames=_STATIC)
 
 
 @partial(jax.jit, static_argnames=_STATIC)
-def _refit_block(theta0, data, samples, law, G, decay, cols, n_iter):
+def _refit_block(theta0, data, samples, law, n_groups, decay, cols, n_iter):
     """`_refit` of a block of resamples (leading axis of theta0 and `samples`), vmapped."""
-    return jax.vmap(lambda t, s: _refit(t, data, s, law, G, decay, cols, n_iter))(theta0, samples)
+    return jax.vmap(lambda t, s: _refit(t, data, s, law, n_groups, decay, cols, n_iter))(theta0, samples)
 
 
 def _refit_many(thetas, data, samples, static):
@@ -171,9 +171,10 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, pas
     (`Bootstrap.warnings`, and through `warnings.warn`). Returns a `Bootstrap`."""
     samples = tuple(np.asarray(a, float) for a in resample(problem, result, B, seed=seed, scheme=scheme))
     t0 = time.monotonic()
-    L = result.layout
-    theta0 = L.inside(L.theta(result.values))  # a refit that starts at a bound stays there
-    static = dict(law=problem.law, G=L.G, decay=L.decay, cols=tuple(np.flatnonzero(L.free).tolist()), n_iter=n_iter)
+    layout = result.layout
+    theta0 = layout.inside(layout.theta(result.values))  # a refit that starts at a bound stays there
+    static = dict(law=problem.law, n_groups=layout.n_groups, decay=layout.decay,
+                  cols=tuple(np.flatnonzero(layout.free).tolist()), n_iter=n_iter)
     thetas = np.tile(theta0, (B, 1))
     ok = np.zeros(B, bool)
     values = np.full(thetas.shape, np.nan)
@@ -189,8 +190,8 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, pas
                                **static) for i, b in enumerate(todo)]
             out = tuple(np.stack([np.asarray(o[i]) for o in each]) for i in range(3))
         thetas[todo] = out[0]
-        values[todo] = L.natural(out[0])
-        ok[todo] = _converged(L, result.loss, *out, values[todo])
+        values[todo] = layout.natural(out[0])
+        ok[todo] = _converged(layout, result.loss, *out, values[todo])
     nan = np.full(values.shape[1], np.nan)
     low, high = (np.percentile(values[ok], q, axis=0) if ok.any() else nan for q in (2.5, 97.5))
     sd = values[ok].std(axis=0, ddof=1) if ok.sum() > 1 else nan
@@ -200,7 +201,7 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, pas
                      f"in {passes * n_iter} steps: the percentiles are over the {int(ok.sum())} converged ones alone "
                      "and may be biased; prefer the profile intervals (FitResult.conf_interval)")
         warnings.warn(notes[-1], UserWarning, stacklevel=3)
-    return Bootstrap(L.names, values, ok, low, high, sd, scheme, time.monotonic() - t0, tuple(result.fixed),
+    return Bootstrap(layout.names, values, ok, low, high, sd, scheme, time.monotonic() - t0, tuple(result.fixed),
                      tuple(notes))
 
 

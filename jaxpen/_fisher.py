@@ -32,7 +32,7 @@ def information(layout, values, law, existing, sd_old, new, noise):
     cols = {k: np.concatenate([old[k], new[k]]) if n_old else np.asarray(new[k]) for k in COLUMNS}
     gidx = np.searchsorted(layout.groups, cols["group"].astype(str))
     x = {k: cols[k] for k in COLUMNS if k != "group"}
-    depth, J, status = depth_and_jacobian(values, x, gidx, law, layout.decay, layout.G)
+    depth, J, status = depth_and_jacobian(values, x, gidx, law, layout.decay, layout.n_groups)
     Jl = J / depth[:, None]  # d log depth / d p
     valid = (status[n_old:] == 0) & np.isfinite(depth[n_old:]) & np.all(np.isfinite(Jl[n_old:]), axis=1)
     scale = np.where(values != 0, np.abs(values), 1.0)[free]

@@ -183,7 +183,7 @@ def prepare(ds, spin_law="linear", decay=False, objective="depths"):
 # ---- residuals --------------------------------------------------------------------
 
 def _model(Kv, Kz0, spin, x, group, law, decay, method="ode", law_index=0):
-    """`penetration` (unchecked) of drops x with per-group Kv[G], Kz0[G] and the
+    """`penetration` (unchecked) of drops x with per-group Kv[n_groups], Kz0[n_groups] and the
     shared spin parameters spin[P] (the law's, then tau when the spin decays);
     law_index: the data of a shared-kernel law (see `_shared_layout`)."""
     kw = {p: spin[i] for i, p in enumerate(law.params) if p != "law"}
@@ -203,8 +203,8 @@ def _residuals_natural(Kv, Kz0, spin, data, law, decay, method="ode"):
     return r * data.weight, out.status, out.depth
 
 
-@partial(jax.jit, static_argnames=("law", "G", "decay", "method"))
-def _kernel(theta, data, rows, law, G, decay, method="ode"):
+@partial(jax.jit, static_argnames=("law", "n_groups", "decay", "method"))
+def _kernel(theta, data, rows, law, n_groups, decay, method="ode"):
     """Weighted residuals r (N,), their Jacobian d r / d theta (N, P) by forward mode
     through the ODE solve, d log(depth) / d theta (N, P) for prediction errors, the
     model depths [m] (N,) and the solver status (N,). Every stage of a fit calls
@@ -212,7 +212,7 @@ def _kernel(theta, data, rows, law, G, decay, method="ode"):
     the fit's search does."""
 
     def res(t):
-        Kv, Kz0, spin = to_natural(t, G, data.lo, data.hi)
+        Kv, Kz0, spin = to_natural(t, n_groups, data.lo, data.hi)
         r, status, depth = _residuals_natural(Kv, Kz0, spin, data, law, decay, method)
         logd = jnp.log(depth)
         r = r * jnp.sqrt(rows)  # rows: weights of the squared residuals (0 leaves a drop out)
@@ -262,12 +262,12 @@ def _shared_layout(problem):
     laws = _shared_laws()
     if problem.law not in laws:
         return None
-    L = problem.layout
-    names = list(SHARED_PARAMS) + (["tau"] if L.decay else [])
-    at = [names.index(n) for n in L.shared]  # the problem's shared parameters in the kernel's layout
-    pos = np.concatenate([np.arange(2 * L.G), 2 * L.G + np.asarray(at, int)])
+    layout = problem.layout
+    names = list(SHARED_PARAMS) + (["tau"] if layout.decay else [])
+    at = [names.index(n) for n in layout.shared]  # the problem's shared parameters in the kernel's layout
+    pos = np.concatenate([np.arange(2 * layout.n_groups), 2 * layout.n_groups + np.asarray(at, int)])
     lo, hi = np.zeros(len(names)), np.ones(len(names))
-    lo[at], hi[at] = L.lo, L.hi
+    lo[at], hi[at] = layout.lo, layout.hi
     data = problem.data._replace(lo=jax.device_put(lo), hi=jax.device_put(hi),
                                  law=jax.device_put(np.int64(laws.index(problem.law))))
     return _switch_law(laws), data, pos
@@ -303,11 +303,11 @@ class Evaluator:
 
     def __init__(self, problem, rows, free, method="ode"):
         shared = _shared_layout(problem)
-        L = problem.layout
-        law, data, self._pos = shared if shared else (problem.law, problem.data, np.arange(L.size))
-        self._size = 2 * L.G + len(data.lo)
+        layout = problem.layout
+        law, data, self._pos = shared if shared else (problem.law, problem.data, np.arange(layout.size))
+        self._size = 2 * layout.n_groups + len(data.lo)
         self.rows = np.asarray(rows, float)
-        self.static = dict(law=law, G=L.G, decay=L.decay)
+        self.static = dict(law=law, n_groups=layout.n_groups, decay=layout.decay)
         if method != "ode":
             self.static["method"] = method
         parts, size = _parts(np.asarray(data.ref), threads())
@@ -356,7 +356,7 @@ class Evaluator:
         return 2.0 * e.J.T @ e.r
 
 
-def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
+def depth_and_jacobian(values, x, gidx, law, decay, n_groups, method="ode"):
     """Model depths [m] (shape), their Jacobian in the natural parameters (shape +
     (P,)) and the solver status (shape) for drops x (dict of arrays broadcasting to
     the shape of gidx) in groups gidx.
@@ -364,7 +364,7 @@ def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     pictures and searches; not with spin decay). A concrete batch is padded to a
     `bucket` size of at least SMALL, so that batches of similar sizes share one
     compiled program."""
-    static = dict(law=law, decay=decay, G=G, method=method)
+    static = dict(law=law, decay=decay, n_groups=n_groups, method=method)
     if is_traced((values, x, gidx)):
         return _depth_and_jacobian(values, x, gidx, **static)
     shape = np.shape(gidx)
@@ -379,10 +379,10 @@ def depth_and_jacobian(values, x, gidx, law, decay, G, method="ode"):
     return tuple(np.asarray(a)[:n].reshape(shape + np.shape(a)[1:]) for a in out)
 
 
-@partial(jax.jit, static_argnames=("law", "decay", "G", "method"))
-def _depth_and_jacobian(values, x, gidx, law, decay, G, method):
+@partial(jax.jit, static_argnames=("law", "decay", "n_groups", "method"))
+def _depth_and_jacobian(values, x, gidx, law, decay, n_groups, method):
     def depth(v):
-        out = _model(v[:G], v[G:2 * G], v[2 * G:], x, gidx, law, decay, method)
+        out = _model(v[:n_groups], v[n_groups:2 * n_groups], v[2 * n_groups:], x, gidx, law, decay, method)
         return out.depth, (out.depth, out.status)
 
     J, (d, status) = jax.jacfwd(depth, has_aux=True)(values)

@@ -100,14 +100,16 @@ def lm_predicted(A, g, delta):
     return linear, linear - delta @ A @ delta
 
 
-def lm_damping(lam, nu, accepted, rho, xp=np):
-    """Nielsen's update of the damping lam and its growth factor nu: after an
-    accepted step, from the gain ratio rho = actual / predicted decrease (at most
-    /4, for a good model; a poor model keeps or raises it), else lam * nu with nu
-    doubled. Lowered at every accepted step, the damping was rejected at the
-    next one, two kernel calls a step in compare's decay fits."""
-    down = xp.maximum(lam * xp.maximum(0.25, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-12)
-    return xp.where(accepted, down, lam * nu), xp.where(accepted, 2.0, 2.0 * nu)
+def lm_damping(lam, growth, accepted, gain_ratio, xp=np):
+    """Nielsen's update of the damping lam and its growth factor: after an
+    accepted step, from the gain ratio (actual / predicted decrease of the loss):
+    at most /4, for a good model (a poor one keeps or raises lam); after a
+    rejected one, lam * growth, and growth doubled. Lowering lam by a fixed factor
+    at every accepted step overshoots: the next trial is rejected, two kernel
+    calls a step in compare's decay fits.
+    """
+    down = xp.maximum(lam * xp.maximum(0.25, 1.0 - (2.0 * gain_ratio - 1.0) ** 3), 1e-12)
+    return xp.where(accepted, down, lam * growth), xp.where(accepted, 2.0, 2.0 * growth)
 
 
 def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
@@ -124,7 +126,7 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
     Returns (theta, iterations, converged)."""
     free = ev.free
     theta = np.array(theta0, float)
-    lam, nu = 1e-3, 2.0
+    lam, growth = 1e-3, 2.0
     flat = 0
     for it in range(1, max_iter + 1):
         e = ev(theta)
@@ -150,13 +152,13 @@ def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
             f_new = ev.loss(trial)
             if f_new < f or lam > 1e16 or unresolved:
                 break
-            lam, nu = (float(v) for v in lm_damping(lam, nu, False, 1.0))
+            lam, growth = (float(v) for v in lm_damping(lam, growth, False, 1.0))
         small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
         gnorm = 2.0 * np.linalg.norm(g)  # |grad loss| at theta (g = J^T r is half of it)
         if f_new < f or (unresolved and np.linalg.norm(ev.grad(trial)[act]) < gnorm):
-            rho = (f - f_new) / predicted if predicted > 0 else 1.0
+            gain_ratio = (f - f_new) / predicted if predicted > 0 else 1.0
             theta = trial
-            lam, nu = (float(v) for v in lm_damping(lam, nu, True, rho))
+            lam, growth = (float(v) for v in lm_damping(lam, growth, True, gain_ratio))
             flat = flat + 1 if f - f_new <= ftol * f else 0
         elif unresolved or lam > 1e16:  # neither the loss nor the gradient falls: the optimum, to rounding, or stuck
             return theta, it, bool(gnorm <= GRAD_TOL * (1.0 + f))

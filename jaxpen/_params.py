@@ -73,7 +73,7 @@ class Layout:
         return tuple(self.name(b, g) for b in PER_GROUP for g in self.groups) + self.shared
 
     @property
-    def G(self):
+    def n_groups(self):
         return len(self.groups)
 
     @property
@@ -98,25 +98,25 @@ class Layout:
     @property
     def per_group(self):
         """(P,) bool: Kv and Kz0 (the per-group parameters)."""
-        return np.arange(self.size) < 2 * self.G
+        return np.arange(self.size) < 2 * self.n_groups
 
     @property
     def free(self):
         """(P,) bool: the fitted parameters (not fixed; the shared ones only when
         a drop spins)."""
-        return np.array([n not in self.fixed and (self.spin_free or i < 2 * self.G)
+        return np.array([n not in self.fixed and (self.spin_free or i < 2 * self.n_groups)
                          for i, n in enumerate(self.names)])
 
     def split(self, v):
-        """(Kv (G,), Kz0 (G,), shared (S,)) of a per-parameter vector (numpy or jax)."""
-        G = self.G
-        return v[:G], v[G:2 * G], v[2 * G:]
+        """(Kv (n_groups,), Kz0 (n_groups,), shared (S,)) of a per-parameter vector (numpy or jax)."""
+        n_groups = self.n_groups
+        return v[:n_groups], v[n_groups:2 * n_groups], v[2 * n_groups:]
 
     def pick_group(self, group, who):
         """`group`, or the only group when it is None; ValueError (naming `who`, the
         caller) when it is None with several groups or not a group of the layout."""
         if group is None:
-            if self.G > 1:
+            if self.n_groups > 1:
                 raise ValueError(f"{who}: the fit has groups {list(self.groups)}; say which bed with group=")
             return self.groups[0]
         if group not in self.groups:
@@ -126,11 +126,11 @@ class Layout:
     def group_values(self, values, group):
         """(Kv, Kz0) of one group from values (P,)."""
         i = self.groups.index(group)
-        return float(values[i]), float(values[self.G + i])
+        return float(values[i]), float(values[self.n_groups + i])
 
     def ranges(self):
         """{name: (lo, hi)}: the open interval each parameter must lie in."""
-        out = {n: (0.0, math.inf) for n in self.names[:2 * self.G]}
+        out = {n: (0.0, math.inf) for n in self.names[:2 * self.n_groups]}
         out.update(zip(self.shared, zip(map(float, self.lo), map(float, self.hi))))
         return out
 
@@ -161,7 +161,7 @@ class Layout:
         above the bound on a half line)."""
         finite = np.isfinite(self.hi)
         mid = np.where(finite, 0.5 * (self.lo + np.where(finite, self.hi, 0.0)), self.lo + 0.1)
-        return np.concatenate([np.ones(self.G), np.full(self.G, 10.0), mid])
+        return np.concatenate([np.ones(self.n_groups), np.full(self.n_groups, 10.0), mid])
 
     def start(self, start=None):
         """theta0 from starting values {name: value} (a start on a bound is moved
@@ -189,10 +189,10 @@ class Layout:
         |theta| <= INSIDE (1.5 INSIDE below on a half line): at a bound the map onto
         theta is flat, so a refit that starts there cannot leave it."""
         theta = np.array(theta, float)
-        t = theta[2 * self.G:]
+        t = theta[2 * self.n_groups:]
         low = np.where(np.isfinite(self.hi), -INSIDE, -1.5 * INSIDE)
         kept = theta[keep] if keep is not None else None
-        theta[2 * self.G:] = np.clip(t, low, INSIDE)
+        theta[2 * self.n_groups:] = np.clip(t, low, INSIDE)
         if keep is not None:
             theta[keep] = kept
         return theta
@@ -201,7 +201,7 @@ class Layout:
         """Natural values (..., P) of theta (..., P); with slope, also d natural / d
         theta (..., P) (the map is elementwise). numpy: eager jax ops would each compile."""
         theta = np.asarray(theta, float)
-        G2 = 2 * self.G
+        G2 = 2 * self.n_groups
         finite = np.isfinite(self.hi)
         t = theta[..., G2:]
         sig = 0.5 * (1.0 + np.tanh(0.5 * t))  # the logistic function, without overflow
@@ -213,11 +213,11 @@ class Layout:
         return values, np.concatenate([per_group, np.where(finite, width * sig * (1.0 - sig), np.exp(t))], axis=-1)
 
 
-def to_natural(theta, G, lo, hi):
-    """theta -> (Kv (G,), Kz0 (G,), shared (S,)) inside a compiled kernel, where the
+def to_natural(theta, n_groups, lo, hi):
+    """theta -> (Kv (n_groups,), Kz0 (n_groups,), shared (S,)) inside a compiled kernel, where the
     bounds lo, hi (S,) are data; `Layout.natural` is the same map in numpy."""
-    Kv = jnp.exp(theta[:G])
-    Kz0 = jnp.exp(theta[G:2 * G])
-    t = theta[2 * G:]
+    Kv = jnp.exp(theta[:n_groups])
+    Kz0 = jnp.exp(theta[n_groups:2 * n_groups])
+    t = theta[2 * n_groups:]
     finite = jnp.isfinite(hi)
     return Kv, Kz0, jnp.where(finite, lo + jnp.where(finite, hi - lo, 1.0) * jax.nn.sigmoid(t), lo + jnp.exp(t))

@@ -81,7 +81,7 @@ class _Batch:
         # compile; a picture needs no more. Spin decay has no closed form.
         method = "ode" if problem.layout.decay else "exact"
         depth, J, status = depth_and_jacobian(fit.values, x, gidx, problem.law, problem.layout.decay,
-                                              problem.layout.G, method)
+                                              problem.layout.n_groups, method)
         ok = (status == 0) & np.isfinite(depth)
         return np.where(ok, depth, np.nan), J
 
@@ -303,7 +303,8 @@ def _fig4(problem, joint, gidx, is_ratio, ratio_meas, keys, f4, depth, grad, tit
     err = ratio_meas * problem.log_ratio_sigma if problem.weighted else None
     nu_all = nu[is_ratio]
     # Zoom panel when one group's spins are confined to a small part of the nu range.
-    gmax = [nu[is_ratio & (gidx == gi)].max() for gi in range(problem.layout.G) if (is_ratio & (gidx == gi)).any()]
+    gmax = [nu[is_ratio & (gidx == gi)].max() for gi in range(problem.layout.n_groups)
+            if (is_ratio & (gidx == gi)).any()]
     zoom = len(gmax) > 1 and min(gmax) < 0.4 * max(gmax)
     ncol = 2 if zoom else 1
     fig, axes = _figure(1, ncol, figsize=(5.0 * ncol + 0.4, 4.2), squeeze=False)

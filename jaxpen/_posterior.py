@@ -47,10 +47,10 @@ def _check_counts(draws, chains, warmup, target_accept):
 
 def _target(fit, pri):
     """(Target, z at the fit (K,), sd of z (K,)) of a joint fit and its priors."""
-    L = fit.layout
-    free = np.flatnonzero(L.free)
-    theta = L.inside(L.theta(fit.values))
-    slope = L.natural(theta, slope=True)[1]
+    layout = fit.layout
+    free = np.flatnonzero(layout.free)
+    theta = layout.inside(layout.theta(fit.values))
+    slope = layout.natural(theta, slope=True)[1]
     dof = fit.n_points - fit.n_params
     noise = math.sqrt(fit.loss / dof) if dof > 0 and fit.loss > 0 else 1.0
     z = np.append(theta[free], math.log(noise))
@@ -79,10 +79,11 @@ def log_posterior(fit, priors=None):
     check_x64("jaxpen.log_posterior")
     if fit.method != "joint":
         raise ValueError("log_posterior: the posterior uses the joint fit's likelihood; pass the result of jaxpen.fit")
-    L = fit.layout
-    pri = resolve(L, fit.weighted, priors)
+    layout = fit.layout
+    pri = resolve(layout, fit.weighted, priors)
     target, z, _ = _target(fit, pri)
-    static = dict(law=fit.problem.law, G=L.G, decay=L.decay, method="ode" if L.decay else "exact")
+    static = dict(law=fit.problem.law, n_groups=layout.n_groups, decay=layout.decay,
+                  method="ode" if layout.decay else "exact")
     fn = lambda zz: _sample.log_density(zz, target, **static)
     return LogPosterior(fn, tuple(pri), z, lambda zz: _natural(fit, np.asarray(zz, float)))
 
@@ -90,10 +91,10 @@ def log_posterior(fit, priors=None):
 def _all_natural(fit, z):
     """Every parameter's natural value (..., P) at internal draws z (..., K): the
     fixed ones the fit's."""
-    L = fit.layout
-    theta = np.broadcast_to(L.theta(fit.values), z.shape[:-1] + (L.size,)).copy()
-    theta[..., L.free] = z[..., :-1]
-    return L.natural(theta)
+    layout = fit.layout
+    theta = np.broadcast_to(layout.theta(fit.values), z.shape[:-1] + (layout.size,)).copy()
+    theta[..., layout.free] = z[..., :-1]
+    return layout.natural(theta)
 
 
 def _natural(fit, z):
@@ -112,15 +113,15 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000,
     if not fits:
         raise ValueError("sample_fits: no fits given")
     first = fits[0]
-    L = first.layout
+    layout = first.layout
     for f in fits:
         if f.method != "joint":
             raise ValueError("sample: the posterior uses the joint fit's likelihood; sample the result of jaxpen.fit")
-        if (f.names, f.fixed, f.vary, f.data.n, f.objective) != (L.names, first.fixed, first.vary, first.data.n,
+        if (f.names, f.fixed, f.vary, f.data.n, f.objective) != (layout.names, first.fixed, first.vary, first.data.n,
                                                                   first.objective):
             raise ValueError("sample: the fits of one batch must share their parameters, fixed values, objective "
                              "and number of drops")
-    pri = resolve(L, first.weighted, priors)
+    pri = resolve(layout, first.weighted, priors)
     rng = np.random.default_rng(seed)
     targets, z_fit, scale, z0 = [], [], [], []
     for f in fits:
@@ -131,8 +132,9 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000,
         z0.append(_sample.starts(rng, z, sd, chains))
     keys = jax.random.split(jax.random.PRNGKey(seed), len(fits) * chains).reshape(len(fits), chains, -1)
     t0 = time.perf_counter()
-    static = dict(law=first.problem.law, G=L.G, decay=L.decay, method="ode" if L.decay else "exact",
-                  warmup=warmup, draws=draws, target_accept=float(target_accept))
+    static = dict(law=first.problem.law, n_groups=layout.n_groups, decay=layout.decay,
+                  method="ode" if layout.decay else "exact", warmup=warmup, draws=draws,
+                  target_accept=float(target_accept))
     args = (keys, *(jnp.asarray(np.array(a)) for a in (z0, z_fit, scale)), _sample.stack(targets))
     # through the export cache (the command line's): a warm process does not trace it. Its
     # compiled program is not kept: jaxlib 0.10.2 crashes running the deserialised one
@@ -170,11 +172,11 @@ class PosteriorPrediction(NamedTuple):
     warnings: tuple = ()
 
 
-@partial(jax.jit, static_argnames=("law", "decay", "G", "method"))
-def _depths(values, x, gidx, law, decay, G, method):
+@partial(jax.jit, static_argnames=("law", "decay", "n_groups", "method"))
+def _depths(values, x, gidx, law, decay, n_groups, method):
     """Model depths [m] and status (M, n) of drops x at each of M parameter vectors."""
     def one(v):
-        out = _model(v[:G], v[G:2 * G], v[2 * G:], x, gidx, law, decay, method)
+        out = _model(v[:n_groups], v[n_groups:2 * n_groups], v[2 * n_groups:], x, gidx, law, decay, method)
         return out.depth, out.status
 
     return jax.vmap(one)(values)
@@ -318,7 +320,7 @@ class Posterior:
             raise TypeError("Posterior.predict takes concrete columns (it summarises draws); for a "
                             "differentiable prediction use FitResult.predict or FitResult.model")
         shape = np.shape(gidx)
-        L = fit.layout
+        layout = fit.layout
         flat_i = np.linspace(0, self.chains * self.draws - 1, min(max_draws, self.chains * self.draws)).astype(int)
         z = self.internal.reshape(-1, self.internal.shape[-1])[flat_i]
         values = _all_natural(fit, z)
@@ -327,8 +329,8 @@ class Posterior:
                  max(SMALL, bucket(n)))
         gi = xs.pop("group")
         depth, status = (np.asarray(a)[:, :n] for a in _depths(
-            jax.device_put(values), jax.device_put(xs), jax.device_put(gi), law=fit.problem.law, decay=L.decay,
-            G=L.G, method="ode" if L.decay else "exact"))
+            jax.device_put(values), jax.device_put(xs), jax.device_put(gi), law=fit.problem.law, decay=layout.decay,
+            n_groups=layout.n_groups, method="ode" if layout.decay else "exact"))
         bad = status != 0
         first = np.where(bad.any(axis=0), status[np.argmax(bad, axis=0), np.arange(n)], 0)
         log_d = np.log(np.where(bad, np.nan, depth))

@@ -92,7 +92,7 @@ def inputs(result, data):
 
 
 def data_range(result):
-    """Per group of the fit: (lowest h~, highest h~, highest |nu|) of its drops, (G, 3)."""
+    """Per group of the fit: (lowest h~, highest h~, highest |nu|) of its drops, (n_groups, 3)."""
     c = result.data.columns
     h_tilde = c["h"] / length_scale(c["d"], c["rho"], c["rho_g"], c["phi"])
     nu = np.abs(spin_ratio(c["omega"], c["d"], c["h"], c["g"]))
@@ -136,10 +136,10 @@ def _describe(code, i, status, ds):
 def predict(result, data=None):
     """`FitResult.predict`."""
     x, gidx, ds = inputs(result, data)
-    law, L = get_spin_law(result.spin_law), result.layout  # not result.problem: no need to prepare the fit's data
+    law, layout = get_spin_law(result.spin_law), result.layout  # not result.problem: no need to prepare the fit's data
     shape = np.shape(gidx)
     if is_traced(x):
-        Kv, Kz0, _ = L.split(jnp.asarray(result.values))
+        Kv, Kz0, _ = layout.split(jnp.asarray(result.values))
         spin, tau = spin_values(result)
         out = penetration(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], g=x["g"], Kv=Kv[gidx],
                           Kz0=Kz0[gidx], spin_law=law, tau=tau, check=False, **spin)
@@ -147,18 +147,18 @@ def predict(result, data=None):
         # the ODE's stderr on inputs without derivatives: its sensitivities cannot be
         # differentiated again by the solver
         fixed = jax.lax.stop_gradient(x)
-        stderr = delta_method(depth_and_jacobian(values, fixed, g, law, L.decay, L.G)[1], cov)
-        if L.decay:  # no closed form: the stderr has no derivative
+        stderr = delta_method(depth_and_jacobian(values, fixed, g, law, layout.decay, layout.n_groups)[1], cov)
+        if layout.decay:  # no closed form: the stderr has no derivative
             stderr = no_derivative(stderr, x)
         else:  # the ODE's value, differentiated through the closed form (its model to ~1e-11)
-            exact = delta_method(depth_and_jacobian(values, x, g, law, False, L.G, "exact")[1], cov)
+            exact = delta_method(depth_and_jacobian(values, x, g, law, False, layout.n_groups, "exact")[1], cov)
             stderr = stderr + (exact - jax.lax.stop_gradient(exact))
         pred = Prediction(out.depth, stderr, out.status,
                           extrapolated(result, x, gidx))
         return finish(pred, MESSAGES, lambda code, i, s: _describe(code, i, s, ds), ("depth", "stderr"))
     # flat and padded to a bucket size (depth_and_jacobian): a new shape compiles nothing new
     depth, J, status = depth_and_jacobian(result.values, {k: np.ravel(v) for k, v in x.items()}, np.ravel(gidx),
-                                          law, L.decay, L.G)
+                                          law, layout.decay, layout.n_groups)
     stderr = delta_method(J, np.asarray(result.covariance))
     s = status.reshape(shape)
     finish(Prediction(None, None, s, None), MESSAGES, lambda code, i, st: _describe(code, i, st, ds))

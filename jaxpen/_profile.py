@@ -173,31 +173,32 @@ def profile(result, name, level=0.95):
 def _refit(result, theta):
     """`result` refitted (Levenberg-Marquardt over its free parameters) from theta:
     the fit's own minimiser and statistics, as `jaxpen.fit` runs them."""
-    problem, L = result.problem, result.layout
-    theta, its, gnorm, ok, ev = minimize(problem, theta, np.ones(problem.ds.n), L.free, lbfgs=False)
+    problem, layout = result.problem, result.layout
+    theta, its, gnorm, ok, ev = minimize(problem, theta, np.ones(problem.ds.n), layout.free, lbfgs=False)
     st = statistics(problem, ev, theta)
     st.pop("warnings")
-    better = dataclasses.replace(result, values=L.natural(theta), converged=ok, iterations=its, grad_norm=gnorm, **st)
+    better = dataclasses.replace(result, values=layout.natural(theta), converged=ok, iterations=its, grad_norm=gnorm,
+                                 **st)
     object.__setattr__(better, "_problem_cache", problem)  # the same prepared data
     return better
 
 
 def _walk(result, name, level):
     """(the `Profile` of `name` about `result`'s values, theta of its lowest point)."""
-    L = result.layout
-    j = L.index(name)
-    if not L.free[j]:
+    layout = result.layout
+    j = layout.index(name)
+    if not layout.free[j]:
         raise ValueError(f"{name} was not fitted (fixed, or a spin parameter of data without spin): no profile")
     thr, method = threshold(result, level)
     if not math.isfinite(thr):
         raise ValueError(f"{result.n_points} points for {result.n_params} free parameters: no residual degree of "
                          "freedom, so no interval")
     problem = result.problem
-    free = L.free.copy()
+    free = layout.free.copy()
     free[j] = False
     ev = Evaluator(problem, np.ones(problem.ds.n), free)
-    theta_hat = L.theta(result.values)
-    slope = L.natural(theta_hat, slope=True)[1]
+    theta_hat = layout.theta(result.values)
+    slope = layout.natural(theta_hat, slope=True)[1]
     with np.errstate(invalid="ignore", divide="ignore"):
         cov_t = result.covariance / np.outer(slope, slope)  # the covariance of theta
     var = cov_t[j, j] if np.isfinite(cov_t[j, j]) and cov_t[j, j] > 0 else math.nan
@@ -206,7 +207,7 @@ def _walk(result, name, level):
     sd = min(math.sqrt(var), 1.0) if math.isfinite(var) else 1.0
     # d theta_others / d theta_j along the quadratic profile, for the warm starts;
     # none for a parameter at a bound, whose theta-covariance is meaningless there
-    usable = np.isfinite(cov_t[:, j]) & free & ~at_edge(L, theta_hat) & math.isfinite(var)
+    usable = np.isfinite(cov_t[:, j]) & free & ~at_edge(layout, theta_hat) & math.isfinite(var)
     shift = np.where(usable, cov_t[:, j], 0.0) / (var if math.isfinite(var) else 1.0)
 
     def refit(start, tj):
@@ -219,7 +220,7 @@ def _walk(result, name, level):
         for move in (shift, 0.0):
             theta = start + move * (tj - start[j])
             theta[j] = tj
-            theta = L.inside(np.clip(theta, -THETA_MAX, THETA_MAX), keep=j)  # others free to leave a bound
+            theta = layout.inside(np.clip(theta, -THETA_MAX, THETA_MAX), keep=j)  # others free to leave a bound
             theta, _, ok = _levenberg_marquardt(ev, theta)
             rise = ev.loss(theta) - result.loss
             if best is None or rise < best[1]:
@@ -267,14 +268,14 @@ def _walk(result, name, level):
                 break
         ends.append((_crossing(inside, crossed, thr), False))  # from the last, narrowest bracket
     (t_lo, open_lo), (t_hi, open_hi) = ends
-    lo, hi = _natural(L, j, theta_hat, t_lo), _natural(L, j, theta_hat, t_hi)
+    lo, hi = _natural(layout, j, theta_hat, t_lo), _natural(layout, j, theta_hat, t_hi)
     if open_lo:
-        lo = L.ranges()[name][0]
+        lo = layout.ranges()[name][0]
     if open_hi:
-        hi = L.ranges()[name][1]
+        hi = layout.ranges()[name][1]
     points.sort()
     t, dl, ok = (np.array(a) for a in zip(*points))
-    values = np.array([_natural(L, j, theta_hat, v) for v in t])
+    values = np.array([_natural(layout, j, theta_hat, v) for v in t])
     return Profile(name, values, dl, ok.astype(bool), thr, level, Interval(float(lo), float(hi), open_lo, open_hi),
                    float(result.values[j]), method), lowest[1]
 

@@ -56,44 +56,44 @@ class Target(NamedTuple):
     internal: jnp.ndarray
 
 
-def _plain(theta, data, law, G, decay, method):
-    Kv, Kz0, spin = to_natural(theta, G, data.lo, data.hi)
+def _plain(theta, data, law, n_groups, decay, method):
+    Kv, Kz0, spin = to_natural(theta, n_groups, data.lo, data.hi)
     return _residuals_natural(Kv, Kz0, spin, data, law, decay, method)[0]
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(2, 3, 4, 5))
-def _residuals(theta, data, law, G, decay, method):
+def _residuals(theta, data, law, n_groups, decay, method):
     """Weighted residuals (N,) at theta (P,); its derivative is in theta only."""
-    return _plain(theta, data, law, G, decay, method)
+    return _plain(theta, data, law, n_groups, decay, method)
 
 
 @_residuals.defjvp
-def _residuals_jvp(law, G, decay, method, primals, tangents):
+def _residuals_jvp(law, n_groups, decay, method, primals, tangents):
     theta, data = primals
-    f = lambda t: (_plain(t, data, law, G, decay, method),) * 2
+    f = lambda t: (_plain(t, data, law, n_groups, decay, method),) * 2
     J, r = jax.jacfwd(f, has_aux=True)(theta)
     return r, J @ tangents[0]
 
 
-def _log_jacobian(theta, G, lo, hi):
+def _log_jacobian(theta, n_groups, lo, hi):
     """(P,) log |d natural / d theta| of the map `to_natural`."""
-    t = theta[2 * G:]
+    t = theta[2 * n_groups:]
     finite = jnp.isfinite(hi)
     width = jnp.where(finite, hi - lo, 1.0)
     shared = jnp.where(finite, jnp.log(width) - jax.nn.softplus(-t) - jax.nn.softplus(t), t)
-    return jnp.concatenate([theta[:2 * G], shared])
+    return jnp.concatenate([theta[:2 * n_groups], shared])
 
 
-def log_density(z, target, law, G, decay, method):
+def log_density(z, target, law, n_groups, decay, method):
     """The log posterior density (up to a constant) at z (K,): -inf where the
     model is invalid or a prior is zero."""
     theta = target.base.at[target.free].set(z[:-1])
     log_noise = z[-1]
-    r = _residuals(theta, target.data, law, G, decay, method)
+    r = _residuals(theta, target.data, law, n_groups, decay, method)
     loglik = -0.5 * jnp.sum(r**2) * jnp.exp(-2.0 * log_noise) - r.shape[0] * log_noise
-    Kv, Kz0, spin = to_natural(theta, G, target.data.lo, target.data.hi)
+    Kv, Kz0, spin = to_natural(theta, n_groups, target.data.lo, target.data.hi)
     natural = jnp.concatenate([Kv, Kz0, spin])[target.free]
-    log_jac = _log_jacobian(theta, G, target.data.lo, target.data.hi)[target.free]
+    log_jac = _log_jacobian(theta, n_groups, target.data.lo, target.data.hi)[target.free]
     x = jnp.where(target.internal, z, jnp.append(natural, jnp.exp(log_noise)))
     jac = jnp.where(target.internal, 0.0, jnp.append(log_jac, log_noise))
     lp = loglik + jnp.sum(prior_log_density(x, target.kind, target.a, target.b) + jac)
@@ -101,8 +101,8 @@ def log_density(z, target, law, G, decay, method):
     return jnp.where(jnp.isfinite(lp) & bounded, lp, -jnp.inf)
 
 
-@partial(jax.jit, static_argnames=("law", "G", "decay", "method", "warmup", "draws", "target_accept"))
-def run(keys, z0, z_fit, scale, target, *, law, G, decay, method, warmup, draws, target_accept):
+@partial(jax.jit, static_argnames=("law", "n_groups", "decay", "method", "warmup", "draws", "target_accept"))
+def run(keys, z0, z_fit, scale, target, *, law, n_groups, decay, method, warmup, draws, target_accept):
     """NUTS with Stan's window adaptation (a dense mass matrix; the step size tuned
     to a mean acceptance rate `target_accept`) for B fits of C chains each: keys
     (B, C, key), z0 (B, C, K) starts, z_fit (B, K) the fits (a chain whose start
@@ -116,7 +116,7 @@ def run(keys, z0, z_fit, scale, target, *, law, G, decay, method, warmup, draws,
         # in standard units u = (z - z_fit) / scale: the warm-up's first window, with
         # the identity mass matrix, then meets the fit's scales (log Kz0 may be known
         # to 0.5 %, a logit to 1), not trees of ~1000 steps
-        ld = lambda u: log_density(z_fit + scale * u, target, law, G, decay, method)
+        ld = lambda u: log_density(z_fit + scale * u, target, law, n_groups, decay, method)
         adapt = bj.window_adaptation(bj.nuts, ld, is_mass_matrix_diagonal=False, target_acceptance_rate=target_accept)
 
         def chain(key, z):

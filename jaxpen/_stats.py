@@ -42,8 +42,9 @@ def curvature_pvalue(problem, e, theta, free, n, s2):
     not apply: C not fitted or at its bound, z within the span of J (a single nu),
     n - k - 1 < 1 (n residuals, k free parameters), or residuals that vanish to the
     solver's precision (as for `information`)."""
-    L = problem.layout
-    if L.law != "linear" or not free[j := L.index("C")] or at_edge(L, theta)[j] or e.r @ e.r <= n * 1e-20:
+    layout = problem.layout
+    if (layout.law != "linear" or not free[j := layout.index("C")] or at_edge(layout, theta)[j]
+            or e.r @ e.r <= n * 1e-20):
         return None
     k = int(free.sum())
     z = problem.nu * e.J[:, int(np.sum(free[:j]))]
@@ -119,16 +120,16 @@ def statistics(problem, ev, theta):
     and warnings."""
     e = ev(theta)
     free = ev.free
-    L = problem.layout
-    dnat = L.natural(theta, slope=True)[1][free]
+    layout = problem.layout
+    dnat = layout.natural(theta, slope=True)[1][free]
     n, k = int(np.sum(ev.rows > 0)), int(free.sum())
     rss = float(e.r @ e.r)
-    names = [nm for nm, f in zip(L.names, free) if f]
+    names = [nm for nm, f in zip(layout.names, free) if f]
     notes = []
     factor, null = _null_space(e.J)
     s2 = noise_scale(rss, n, k, problem.weighted)
     cov_t = factor @ factor.T * s2
-    undetermined = np.any(np.abs(null) > MIX, axis=0) | (n <= k) | _runaway(L, theta)[free]
+    undetermined = np.any(np.abs(null) > MIX, axis=0) | (n <= k) | _runaway(layout, theta)[free]
     for v in null:
         combo = [nm for nm, x in zip(names, v) if abs(x) > MIX]
         notes.append(f"not determined by these data: {' and '.join(combo) if len(combo) < 3 else ', '.join(combo)}"
@@ -147,7 +148,7 @@ def statistics(problem, ev, theta):
     # parameter of a fit whose residuals vanish (no noise scale): none is ever 0
     if free.any() and np.all(se[free] == 0):
         notes.append("the residuals vanish: there is no noise scale, so no standard error")
-    se = np.where(at_edge(L, theta) | (se == 0), np.nan, se)
+    se = np.where(at_edge(layout, theta) | (se == 0), np.nan, se)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     info = information(rss, n, k, problem.weighted)
@@ -155,8 +156,8 @@ def statistics(problem, ev, theta):
     if not problem.weighted and not np.isfinite(info["aic"]):
         notes.append("the residuals vanish (to the solver's precision): without a sigma column the likelihood, "
                      "and so AIC and BIC, are undefined")
-    values = L.natural(theta)
-    if "C" in L.names and free[jC := L.index("C")] and np.isfinite(se[jC]) and abs(values[jC]) < Z95 * se[jC]:
+    values = layout.natural(theta)
+    if "C" in layout.names and free[jC := layout.index("C")] and np.isfinite(se[jC]) and abs(values[jC]) < Z95 * se[jC]:
         notes.append(f"C = {values[jC]:.3g} +- {se[jC]:.2g} is not distinguishable from zero (its 95 % interval, "
                      f"C +- {Z95:.2f} stderr, contains 0): these data do not detect the effect of spin")
     if (p := curvature_pvalue(problem, e, theta, free, n, s2)) is not None and p < MISFIT_P:
@@ -203,22 +204,22 @@ def at_edge(layout, theta):
     """(P,) bool: a shared parameter within e^-10 (relative to its range) of a
     finite bound, or within e^-15 of its lower bound on a half line."""
     edge = np.zeros(layout.size, bool)
-    t = theta[2 * layout.G:]
-    edge[2 * layout.G:] = np.where(np.isfinite(layout.hi), np.abs(t) > 10, t < -15)
+    t = theta[2 * layout.n_groups:]
+    edge[2 * layout.n_groups:] = np.where(np.isfinite(layout.hi), np.abs(t) > 10, t < -15)
     return edge
 
 
 def bound_notes(problem, theta, free):
     """A warning for each free parameter pushed to the edge of its range."""
-    L = problem.layout
-    values = L.natural(theta)
-    notes = [f"{L.names[j]} = {values[j]:.3g} runs off to {'zero' if theta[j] < 0 else 'infinity'}: the "
+    layout = problem.layout
+    values = layout.natural(theta)
+    notes = [f"{layout.names[j]} = {values[j]:.3g} runs off to {'zero' if theta[j] < 0 else 'infinity'}: the "
              "data push it out of any physical range (is a group's Kv and Kz0 separable with its drops?), so its "
-             "standard error is undetermined" for j in np.flatnonzero(_runaway(L, theta) & free)]
-    why = {"linear": " (the linear law needs C nu < 1 for every drop)"}.get(L.law, "")
-    edge = at_edge(L, theta)
-    for name, lo, hi in zip(L.shared, L.lo, L.hi):
-        j = L.index(name)
+             "standard error is undetermined" for j in np.flatnonzero(_runaway(layout, theta) & free)]
+    why = {"linear": " (the linear law needs C nu < 1 for every drop)"}.get(layout.law, "")
+    edge = at_edge(layout, theta)
+    for name, lo, hi in zip(layout.shared, layout.lo, layout.hi):
+        j = layout.index(name)
         if free[j] and edge[j]:
             notes.append(f"{name} = {values[j]:.3g} sits at the edge of its allowed range "
                          f"({float(lo):.4g}, {float(hi):.4g}){why}: the data push it to its bound"

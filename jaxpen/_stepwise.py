@@ -38,7 +38,7 @@ def _chi_for_depth(target, Kv, Kz0, x):
 def chi_per_drop(problem, Kv, Kz0, depth):
     """The chi of each spinning drop with an omega = 0 reference: the root of the
     depth at its measured ratio times the model's reference depth (the paper's
-    step 2). Kv, Kz0: (G,) per group; depth: (N,) model depths [m] of every drop
+    step 2). Kv, Kz0: (n_groups,) per group; depth: (N,) model depths [m] of every drop
     (those of the reference rows are used). Returns (rows, chi, inside): the
     drops' indices, their chi, and whether the root lies inside the bracket."""
     use = problem.has_ref
@@ -63,7 +63,7 @@ def stepwise(problem, layout, *, search="auto", progress=False):
         raise ValueError("the stepwise procedure is the paper's, for the linear spin law only")
     if not problem.has_ref.any():
         raise ValueError("the stepwise procedure needs spinning drops with omega = 0 drops in their configuration")
-    G, n = layout.G, problem.ds.n
+    n_groups, n = layout.n_groups, problem.ds.n
     c = problem.ds.columns
     still = c["omega"] == 0
     free = layout.free & layout.per_group
@@ -82,7 +82,7 @@ def stepwise(problem, layout, *, search="auto", progress=False):
     dof = max(rows.size - 1, 1)
     se_C = math.sqrt(np.sum((chi - C * nu) ** 2) / dof / np.sum(nu**2)) if rows.size else math.nan
     values = np.concatenate([Kv, Kz0, [C]])
-    se = np.concatenate([st1["stderr"][:2 * G], [se_C]])
+    se = np.concatenate([st1["stderr"][:2 * n_groups], [se_C]])
 
     notes = [] if ok else [f"the stepwise fit did not converge: its step 1 (Kv, Kz0 on the omega = 0 drops) stopped "
                            f"with |grad loss| = {gnorm:.3g} after {its['lbfgs']} L-BFGS and "

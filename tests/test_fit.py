@@ -170,7 +170,7 @@ def test_laws_sharing_one_kernel_give_the_static_laws_numbers(noisy):
     ev = Evaluator(problem, np.ones(problem.ds.n), np.ones(len(theta), bool))(theta)
     assert ev.static["law"] is not problem.law  # the shared law
     r, J, J_logd, depth, _ = _kernel(jnp.asarray(theta), problem.data, jnp.ones(problem.ds.n), law=problem.law,
-                                     G=2, decay=False)
+                                     n_groups=2, decay=False)
     for got, want in ((ev.r, r), (ev.J, J), (ev.J_logd, J_logd), (ev.depth, depth)):
         np.testing.assert_allclose(got, np.asarray(want), rtol=1e-13, atol=1e-300)
 

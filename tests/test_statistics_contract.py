@@ -253,7 +253,7 @@ def test_bootstrap_refits_that_need_more_steps_get_them(weak_spin):
         ref = jaxpen.fit(cols, start=start)
         assert ref.converged
         # a parameter at a bound is there to within e^-10 of its range (`at_edge`)
-        edge = np.r_[np.zeros(2 * L.G), math.exp(-10) * (L.hi - L.lo)]
+        edge = np.r_[np.zeros(2 * L.n_groups), math.exp(-10) * (L.hi - L.lo)]
         assert np.all(np.abs(full.values[b] - ref.values) <= 1e-5 * np.abs(ref.values) + edge), (full.values[b], ref)
 
 

@@ -25,6 +25,45 @@ os.environ["JAXPEN_CACHE"] = tempfile.mkdtemp(prefix="jaxpen-tests-")
 atexit.register(shutil.rmtree, os.environ["JAXPEN_CACHE"], ignore_errors=True)
 os.environ["JAXPEN_EXPORT_CACHE"] = "0"
 
+# ---- pytest-xdist: tests that compile the same programs run on the same worker
+# Most of the suite's time is XLA compiles, and a worker compiles every program its
+# tests need: tests spread test by test over the workers (xdist's "load") compile
+# most programs once per worker. These families of test files share their programs
+# (the shared fits and their kernels and predictions; the solves, their derivatives
+# and the designs built on them), and each runs on one worker; the heaviest start
+# first and the rest go to whichever worker is free. A file not named here is a
+# family of its own. Only xdist's default distribution is replaced: an explicit
+# --dist keeps its own.
+FAMILIES = {
+    "fits": ("test_fit", "test_cli", "test_predict", "test_plan", "test_scripts", "test_contract", "test_profile",
+             "test_statistics_contract", "test_plausibility", "test_outdir", "test_cache", "test_fit_file",
+             "test_data", "test_docs"),
+    "solves": ("test_solve", "test_api", "test_exact", "test_properties", "test_scale", "test_architecture"),
+    "designs": ("test_design", "test_warnings_contract", "test_spin_laws", "test_calibration"),
+}
+_FAMILY = {f"{name}.py": family for family, names in FAMILIES.items() for name in names}
+
+
+def pytest_xdist_make_scheduler(config, log):
+    if config.getvalue("dist") != "load":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class Families(LoadScopeScheduling):
+        def _split_scope(self, nodeid):
+            path = nodeid.split("::", 1)[0]
+            return _FAMILY.get(path.rsplit("/", 1)[-1], path)
+
+        def _assign_work_unit(self, node):
+            # the families in the order above, then the other files in the order collected
+            order = list(FAMILIES)
+            first = min(self.workqueue, key=lambda s: order.index(s) if s in order else len(order))
+            self.workqueue.move_to_end(first, last=False)
+            super()._assign_work_unit(node)
+
+    return Families(config, log)
+
+
 # The tests that start other interpreters (each compiles everything again: 10-15 s)
 # are in the slow tier; a `Job` runs such a command once for the tests that check it.
 class Job:

@@ -152,6 +152,7 @@ def test_new_shapes_and_unwritable_folders(tmp_path):
         np.testing.assert_array_equal(run(1.5)[1], 1.5 * np.ones(3))  # cannot write: still works
 
 
+@pytest.mark.slow  # exports and compiles the fit kernel once more; the cheap kernel above checks the same paths
 def test_the_fit_kernel_through_the_cache_is_the_plain_jit(noisy_csv, tmp_path):
     problem = prepare(jaxpen.load_csv(noisy_csv))
     theta = np.linspace(-1, 1, problem.layout.size)

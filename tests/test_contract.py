@@ -146,7 +146,10 @@ def test_every_prediction_field_matches_central_differences(noisy_fit):
         assert_elasticities(J, fd, x, y)
 
 
-@pytest.mark.parametrize("shape", [(), pytest.param((3,), marks=pytest.mark.slow)])  # a scalar h: the case that broke
+# a scalar h: the case that broke. A second check of predict's derivative (tests/test_predict.py keeps
+# grad, jacfwd and jacrev of its depth and stderr against central differences, for a drop of scalars): slow tier
+@pytest.mark.slow
+@pytest.mark.parametrize("shape", [(), (3,)])
 def test_grad_of_predict_for_scalar_and_array_h(noisy_fit, shape):
     hs = jnp.full(shape, 0.1) * (1 + jnp.arange(int(np.prod(shape))).reshape(shape))
 

@@ -55,7 +55,11 @@ def test_design_height_round_trip():
     assert np.all(0.08 * nu < 1)
 
 
-@pytest.mark.parametrize("law,targets", [("linear", [0.05, 0.08, 0.2]), ("saturating", [0.05, 0.07, 0.09])])
+@pytest.mark.parametrize("law,targets", [
+    ("linear", [0.05, 0.08, 0.2]),
+    # a second law of the same round trip: slow tier
+    pytest.param("saturating", [0.05, 0.07, 0.09], marks=pytest.mark.slow),
+])
 def test_design_spin_round_trip(law, targets):
     kw = KW if law == "linear" else SAT
     omega = np.asarray(design_spin(np.array(targets), *SPHERE, 0.1, **kw))

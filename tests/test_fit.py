@@ -349,6 +349,7 @@ def test_bootstrap_intervals_cover_the_truth(noisy):
     assert "Bootstrap: 100 resampled data sets (parametric)" in res.report(bootstrap=boot)
 
 
+@pytest.mark.slow  # compiles the refit twice, vmapped and one by one; fits/paper_analysis.py runs a bootstrap fast
 def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy):
     from jaxpen._bootstrap import bootstrap
 

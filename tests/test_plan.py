@@ -131,6 +131,7 @@ def disc_plan():
                               against="linear", **LIMITS)
 
 
+@pytest.mark.slow  # a plan and a fit of the saturating law of their own; the D, A and C criteria stay fast
 def test_discrimination_statistic_is_the_rival_laws_best_fit(disc_plan):
     truth, p = disc_plan
 
@@ -151,8 +152,7 @@ def test_discrimination_statistic_is_the_rival_laws_best_fit(disc_plan):
     assert p.discrimination > 3 * statistic(spread)
 
 
-def test_plan_csv_is_filled_in_and_fitted(disc_plan, tmp_path):
-    # the linear plan of 8 drops shares the compiled fit kernel of the discrimination test
+def test_plan_csv_is_filled_in_and_fitted(tmp_path):
     p = jaxpen.plan(TRUTH, 8, noise=NOISE, criterion="D", **LIMITS)
     p.to_csv(tmp_path / "plan.csv")
     rows = list(csv.DictReader(open(tmp_path / "plan.csv")))

@@ -71,6 +71,7 @@ def test_depth_with_derivatives_is_the_plain_depth():
     np.testing.assert_allclose(with_jvp, plain, rtol=1e-14, atol=0)
 
 
+@pytest.mark.slow  # a solve compiled for each step budget
 def test_step_count_is_the_budget_the_solve_needs():
     u0, Kv, Kz = 2 * 1.3, 0.39, 7.2
     steps, ok = jaxpen.model.ode_steps_tilde(u0, Kv, Kz)
@@ -121,6 +122,9 @@ def _depth_of(method, **tol):
     return f
 
 
+# A second check of the depth's derivatives (tests/test_contract.py keeps jacfwd and jacrev of every
+# field against central differences): slow tier
+@pytest.mark.slow
 @pytest.mark.parametrize("drop", GRAD_DROPS)
 def test_gradients_against_finite_differences_and_exact(drop):
     d, rho, h, omega = drop
@@ -137,6 +141,7 @@ def test_gradients_against_finite_differences_and_exact(drop):
         assert np.all(rel < tol), (name, dict(zip(ARGS, rel)))
 
 
+@pytest.mark.slow  # its own vmapped gradient program; tests/test_contract.py checks the laid sphere's slope fast
 def test_no_nan_gradients_under_vmap_including_laid_sphere():
     h = jnp.array([0.0, 0.0, 1e-6, 0.2, 2.0])
     omega = jnp.array([0.0, 0.0, 0.0, 5.0, 10.0])

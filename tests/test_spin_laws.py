@@ -68,7 +68,8 @@ DECAY_CASES = [  # (d, rho, h, omega, tau) with rho_g = 2500, phi = 0.6
 ]
 
 
-@pytest.mark.parametrize("name", ["linear", "saturating"])
+# a second law of the same comparison: slow tier
+@pytest.mark.parametrize("name", ["linear", pytest.param("saturating", marks=pytest.mark.slow)])
 def test_decay_matches_scipy_on_the_same_equations(name):
     law = jaxpen.model.get_spin_law(name)
     p = {"C": 0.06} if name == "linear" else {"C": 0.08, "chi_max": 0.8}
@@ -105,6 +106,9 @@ def test_decay_gradients_match_finite_differences():
     assert np.all(g[:2] < 0) and g[4] < 0 and g[5] > 0  # drag, torque reduce depth; height adds
 
 
+# a second check of the decay's derivatives, compiling programs of its own: slow tier (the fast
+# tier keeps test_decay_gradients_match_finite_differences)
+@pytest.mark.slow
 def test_decay_h_gradient_at_rest_in_both_modes():
     """Without spin the decay is idle, so at h = 0 the h-derivative with tau is the
     constant-spin model's analytic limit, in reverse mode too (no 0 * inf)."""

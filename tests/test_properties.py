@@ -443,6 +443,7 @@ def test_bad_input(case):
 
 
 # 5 examples: the decay program is compiled for test_valid_drops already.
+@pytest.mark.slow  # the spin-decay ODE's gradient program, of its own in the fast tier
 @settings(max_examples=5)
 @given(batch=drops("linear", True), i=st.integers(0, N - 1), tau=NEGATIVE)
 def test_bad_tau_raises_under_jit(batch, i, tau):

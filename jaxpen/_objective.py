@@ -103,27 +103,40 @@ class Problem:
     def ref_sum(self, values):
         """Per row, the sum of `values` (..., N) over its references, and the
         number of references (N,); 0 where a row has none."""
-        values = np.asarray(values, float)
-        K = int(self.ref_key.max()) + 1 or 1  # at least one (empty) set when no row has references
-        rows = self.is_ref
-        sums = np.zeros((K,) + values.shape[:-1])
-        np.add.at(sums, self.ref_key[rows], np.moveaxis(values[..., rows], -1, 0))
-        count = np.bincount(self.ref_key[rows], minlength=K)
-        take = np.where(self.has_ref, self.ref_key, 0)
-        return (np.where(self.has_ref, np.moveaxis(sums[take], 0, -1), 0.0),
-                np.where(self.has_ref, count[take], 0))
+        return _ref_sum(self.ref_key, self.is_ref, self.has_ref, values)
 
     def ref_mean(self, values):
         """Per row, the mean of `values` (..., N) over its references (0 where none)."""
-        total, count = self.ref_sum(values)
-        return np.where(self.has_ref, total / np.maximum(count, 1), 0.0)
+        return _ref_mean(self.ref_key, self.is_ref, self.has_ref, values)
 
     @property
     def log_ratio_sigma(self):
         """(N,) standard deviation of log(delta / delta0) from the stated relative
         errors: the drop's and its reference's (a mean of logs), in quadrature."""
-        total, count = self.ref_sum(self.rel**2)
-        return np.sqrt(self.rel**2 + total / np.maximum(count, 1) ** 2)
+        return _log_ratio_sigma(self.ref_key, self.is_ref, self.has_ref, self.rel)
+
+
+def _ref_sum(ref_key, is_ref, has_ref, values):
+    """`Problem.ref_sum` of the reference structure (ref_key, is_ref, has_ref)."""
+    values = np.asarray(values, float)
+    K = int(ref_key.max()) + 1 or 1  # at least one (empty) set when no row has references
+    sums = np.zeros((K,) + values.shape[:-1])
+    np.add.at(sums, ref_key[is_ref], np.moveaxis(values[..., is_ref], -1, 0))
+    count = np.bincount(ref_key[is_ref], minlength=K)
+    take = np.where(has_ref, ref_key, 0)
+    return np.where(has_ref, np.moveaxis(sums[take], 0, -1), 0.0), np.where(has_ref, count[take], 0)
+
+
+def _ref_mean(ref_key, is_ref, has_ref, values):
+    """`Problem.ref_mean` of the reference structure."""
+    total, count = _ref_sum(ref_key, is_ref, has_ref, values)
+    return np.where(has_ref, total / np.maximum(count, 1), 0.0)
+
+
+def _log_ratio_sigma(ref_key, is_ref, has_ref, rel):
+    """`Problem.log_ratio_sigma` of the reference structure and the relative errors."""
+    total, count = _ref_sum(ref_key, is_ref, has_ref, rel**2)
+    return np.sqrt(rel**2 + total / np.maximum(count, 1) ** 2)
 
 
 def _drops(ds):
@@ -169,15 +182,14 @@ def prepare(ds, spin_law="linear", decay=False, objective="depths"):
     first = np.full(with_still.size, ds.n)  # the first reference row of each configuration:
     np.minimum.at(first, keys[is_ref], np.flatnonzero(is_ref))  # the model's delta0 is the same for all of them
     ref_index = np.where(has_ref, first[keys], np.arange(ds.n))
-    problem = Problem(ds, law, layout, objective, None, nu, rel, has_ref, is_ref, None, ref_key)
-    problem.log_ref = problem.ref_mean(log_meas)
+    log_ref = _ref_mean(ref_key, is_ref, has_ref, log_meas)
     is_ratio = has_ref if objective == "ratios" else np.zeros(ds.n, bool)
     # device_put, not jnp.asarray: on numpy input that compiles a copy for each new shape
     x = {k: jax.device_put(c[k]) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
-    s = np.where(is_ratio, problem.log_ratio_sigma, rel) if weighted else np.ones(ds.n)
-    problem.data = FitData(x, *jax.device_put((gidx, ref_index, log_meas, np.where(is_ratio, problem.log_ref, 0.0),
-                                               is_ratio, 1.0 / s, layout.lo, layout.hi)))
-    return problem
+    s = np.where(is_ratio, _log_ratio_sigma(ref_key, is_ref, has_ref, rel), rel) if weighted else np.ones(ds.n)
+    data = FitData(x, *jax.device_put((gidx, ref_index, log_meas, np.where(is_ratio, log_ref, 0.0), is_ratio, 1.0 / s,
+                                       layout.lo, layout.hi)))
+    return Problem(ds, law, layout, objective, data, nu, rel, has_ref, is_ref, log_ref, ref_key)
 
 
 # ---- residuals --------------------------------------------------------------------

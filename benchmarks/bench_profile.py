@@ -20,7 +20,7 @@ def main():
         res = jaxpen.fit(data, fix=jaxpen.EXAMPLE_FIXED, spin_law=law)
         times = []
         for _ in range(2):
-            res.__dict__.pop("_profiles", None)  # forget the profiles computed: time them again
+            res._caches["profiles"].clear()  # forget the profiles computed: time them again
             t0 = time.perf_counter()
             intervals = res.conf_interval()
             times.append(time.perf_counter() - t0)

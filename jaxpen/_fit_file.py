@@ -239,7 +239,7 @@ def read_fit(cls, d, where):
             warnings=tuple(d["warnings"]), excluded=tuple((e["row"], e["reason"]) for e in d["excluded"]),
             extra={k: np.asarray(v) for k, v in d["extra"].items()},
         )
-        res.__dict__["_profiles"] = _read_intervals(d.get("intervals", []), res)
+        res._caches["profiles"].update(_read_intervals(d.get("intervals", []), res))
         return res
     except (ValueError, LookupError, TypeError, AttributeError, DataError) as e:
         raise ValueError(f"{where}: not a complete jaxpen fit.json ({type(e).__name__}: {e})") from None

@@ -179,7 +179,7 @@ def _refit(result, theta):
     st.pop("warnings")
     better = dataclasses.replace(result, values=layout.natural(theta), converged=ok, iterations=its, grad_norm=gnorm,
                                  **st)
-    object.__setattr__(better, "_problem_cache", problem)  # the same prepared data
+    better._caches["problem"] = problem  # the same prepared data
     return better
 
 

@@ -11,6 +11,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -146,18 +147,24 @@ class FitResult:
         """The fitted value of one parameter (a float)."""
         return float(self.values[self.layout.index(name)])
 
+    @cached_property
+    def _caches(self):
+        """What this result computes once and keeps: "problem" (see `problem`;
+        the fit puts the one it ran on here) and "profiles" ({(name, level):
+        `Profile`})."""
+        return {"profiles": {}}
+
     @property
     def problem(self):
         """The data set prepared for this fit's spin law and objective: the arrays
         the fit ran on, the reference structure and the parameter layout. Rebuilt
-        from `data` on demand (numpy only, cheap) and kept."""
-        p = self.__dict__.get("_problem_cache")
-        if p is None:
+        from `data` on demand (numpy only, cheap) and kept in `_caches`."""
+        if "problem" not in self._caches:
             p = prepare(self.data, self.spin_law, self.decay, self.objective)
             if p.layout.names != self.names:
                 raise ValueError(f"the data's parameters {p.layout.names} are not the fit's {self.names}")
-            object.__setattr__(self, "_problem_cache", p)
-        return p
+            self._caches["problem"] = p
+        return self._caches["problem"]
 
     # ---- outputs ----------------------------------------------------------------
 
@@ -173,7 +180,7 @@ class FitResult:
     @property
     def profiles(self):
         """{(name, level): `Profile`} of the profiles computed so far."""
-        return dict(self.__dict__.get("_profiles", {}))
+        return dict(self._caches["profiles"])
 
     def __str__(self):
         return self.report()
@@ -251,7 +258,7 @@ class FitResult:
 
         self._joint_only("profile")
         key = (name, float(level))
-        cache = self.__dict__.setdefault("_profiles", {})
+        cache = self._caches["profiles"]
         if key not in cache:
             cache[key] = profile(self, name, level)
         return cache[key]
@@ -398,7 +405,7 @@ def fit_problem(problem, *, start=None, fix=None, rows=None, lbfgs=True, search=
     res = FitResult(method="joint", objective=problem.objective, layout=layout, data=problem.ds,
                     values=layout.natural(theta), converged=ok, iterations=its, grad_norm=gnorm,
                     warnings=tuple(notes), **st)
-    object.__setattr__(res, "_problem_cache", problem)
+    res._caches["problem"] = problem  # the data the fit ran on, prepared
     return res
 
 
@@ -464,7 +471,7 @@ def fit_stepwise(data: DataLike, *, fix: Mapping[str, float] | None = None, obje
     st = stepwise(problem, layout, search=search)
     res = FitResult(method="stepwise", objective=objective, layout=layout, data=ds,
                     warnings=tuple(ds.warnings) + tuple(st.pop("warnings")), excluded=tuple(st.pop("excluded")), **st)
-    object.__setattr__(res, "_problem_cache", problem)
+    res._caches["problem"] = problem  # the data the fit ran on, prepared
     return res
 
 

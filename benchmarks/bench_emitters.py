@@ -1,4 +1,4 @@
-"""XLA's two CPU code generators on jaxpen's programs (jaxpen/_xla.py).
+"""XLA's two CPU code generators on jaxpen's programs (jaxpen/_runtime/xla.py).
 
 Run:  python benchmarks/bench_emitters.py [--n 1024] [--repeats 7]
 

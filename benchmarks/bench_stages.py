@@ -47,7 +47,7 @@ def write_csv(path, n, seed=0):
 def stages(csv, out, cache, bootstrap):
     """{stage: seconds} of a `jaxpen fit` run, from its report's timing line."""
     env = {**os.environ, "JAXPEN_CACHE": cache}
-    cmd = [sys.executable, "-m", "jaxpen._cli", "fit", csv, "--out", out, "--bootstrap", str(bootstrap),
+    cmd = [sys.executable, "-m", "jaxpen._cli.main", "fit", csv, "--out", out, "--bootstrap", str(bootstrap),
            "--no-figures"]
     text = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
     line = next(s for s in text.splitlines() if s.startswith("Time: "))

@@ -14,28 +14,19 @@ Run:  python benchmarks/layer_walk.py
 """
 
 import importlib.metadata
+import importlib.util
 import inspect
 import sys
 import tempfile
+from pathlib import Path
 
-# module -> layer, top to bottom: the table of the Architecture page (and tests/test_architecture.py)
-LAYERS = {
-    "__main__": 0, "_cli": 0, "_cli_predict": 0, "_cli_sample": 0,
-    "__init__": 1, "model": 1, "priors": 1,
-    "_compare": 2, "_plan": 2, "_fisher": 2,
-    "_result": 3, "_fit_file": 3, "_predict": 3, "_report": 3, "_plots": 3, "_surface": 3, "_bootstrap": 3,
-    "_profile": 3,
-    "_stepwise": 3, "_posterior": 3, "_posterior_report": 3, "_posterior_plots": 3,
-    "_objective": 4, "_optimize": 4, "_stats": 4, "_params": 4, "_special": 4, "_sample": 4, "_priors": 4,
-    "_diagnostics": 4,
-    "_api": 5, "_design": 5, "_design_search": 5,
-    "_data": 6, "_values": 6, "_plausible": 6,
-    "_checks": 7,
-    "_runtime": 8, "_cache": 8, "_xla": 8,
-    "_solve": 9, "_exact": 9, "_spin": 9, "_scaling": 9, "_precision": 9,
-    "_io": 10, "_outdir": 10, "_style": 10,
-}
-RUNTIME = {"_runtime", "_cache"}  # modules that run functions they are handed
+# the layers of the Architecture page's table, as tests/test_architecture.py reads them
+_spec = importlib.util.spec_from_file_location("architecture", Path(__file__).parents[1] / "tests" /
+                                               "test_architecture.py")
+architecture = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(architecture)
+LAYERS = architecture.layers()
+RUNTIME = {"_runtime.batching", "_runtime.cache"}  # modules that run functions they are handed
 TARGET = "_solve_to_stop"  # the ODE solve: the kernel's innermost jaxpen function
 
 
@@ -56,13 +47,13 @@ def main():
             pass
         finally:
             sys.setprofile(None)
-    path = [(m.rsplit(".", 1)[-1], fn) for m, fn in seen["stack"] if m.startswith("jaxpen")]
+    path = [(m.removeprefix("jaxpen."), fn) for m, fn in seen["stack"] if m.startswith("jaxpen.")]
     print(f"{'layer':>5}  module.function")
     climbs, callbacks, prev = 0, 0, None
     for module, fn in path:
-        layer = LAYERS[module]
+        layer = LAYERS[architecture.unit(module)]
         mark = ""
-        if prev is not None and layer < LAYERS[prev]:
+        if prev is not None and layer < LAYERS[architecture.unit(prev)]:
             climbs += 1
             callbacks += prev in RUNTIME
             mark = "  <- climb" + (" (the runtime runs the function it was handed)" if prev in RUNTIME else "")

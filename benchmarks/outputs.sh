@@ -14,7 +14,7 @@ rm -rf "$OUT"; mkdir -p "$OUT"; OUT=$(cd "$OUT" && pwd)
 export JAXPEN_CACHE="$OUT/cache"
 run() {
   name=$1; shift
-  (cd "$OUT" && python -P -c "import sys; sys.path.insert(0, '$SRC'); from jaxpen._cli import run; run()" "$@" \
+  (cd "$OUT" && python -P -c "import sys; sys.path.insert(0, '$SRC'); from jaxpen._cli.main import run; run()" "$@" \
     > "$OUT/$name.txt" 2>&1; echo "rc=$?" >> "$OUT/$name.txt")
 }
 SPHERE=(--d 0.025 --rho 8160 --rho-g 2500 --phi 0.6)

@@ -14,16 +14,16 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from . import model, priors  # noqa: E402
-from ._api import Penetration, penetration, penetration_depth  # noqa: E402
-from ._compare import Comparison, compare  # noqa: E402
-from ._data import EXAMPLE_FIXED, DataError, Dataset, load_csv, load_example  # noqa: E402
-from ._design import Design, design_height, design_spin  # noqa: E402
-from ._plan import Plan, plan, predicted_stderr  # noqa: E402
-from ._posterior import Posterior  # noqa: E402
-from ._precision import PrecisionError  # noqa: E402
-from ._predict import Prediction  # noqa: E402
-from ._result import FitResult, Param, fit, fit_stepwise  # noqa: E402
-from ._spin import SPIN_LAWS, SpinLaw  # noqa: E402
+from ._data.dataset import EXAMPLE_FIXED, DataError, Dataset, load_csv, load_example  # noqa: E402
+from ._fit.posterior import Posterior  # noqa: E402
+from ._fit.predict import Prediction  # noqa: E402
+from ._fit.result import FitResult, Param, fit, fit_stepwise  # noqa: E402
+from ._physics.precision import PrecisionError  # noqa: E402
+from ._physics.spin import SPIN_LAWS, SpinLaw  # noqa: E402
+from ._si.api import Penetration, penetration, penetration_depth  # noqa: E402
+from ._si.design import Design, design_height, design_spin  # noqa: E402
+from ._studies.compare import Comparison, compare  # noqa: E402
+from ._studies.plan import Plan, plan, predicted_stderr  # noqa: E402
 
 try:
     __version__ = _metadata.version(__name__)

@@ -7,19 +7,19 @@ Everything here is in the dimensionless variables of the paper (z~ = z / L,
 t~ = t / T) unless a docstring says SI; `jaxpen.penetration` is the SI front end.
 """
 
-from ._api import MESSAGES
-from ._bootstrap import Bootstrap
-from ._data import UnitWarning, example_path
-from ._design import MESSAGES as DESIGN_MESSAGES
-from ._diagnostics import ess, ess_tail, rhat
-from ._exact import exact_depth_tilde, lambertw0
-from ._objective import OBJECTIVES
-from ._params import Layout
-from ._posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
-from ._runtime import map_replicas
-from ._scaling import Scaled, impact_speed, length_scale, scale, spin_ratio
-from ._solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_steps_tilde, ode_trajectory_tilde
-from ._spin import get_spin_law, kz_of_nu
+from ._data.dataset import UnitWarning, example_path
+from ._fit.bootstrap import Bootstrap
+from ._fit.posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
+from ._inference.diagnostics import ess, ess_tail, rhat
+from ._inference.objective import OBJECTIVES
+from ._inference.params import Layout
+from ._physics.exact import exact_depth_tilde, lambertw0
+from ._physics.scaling import Scaled, impact_speed, length_scale, scale, spin_ratio
+from ._physics.solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_steps_tilde, ode_trajectory_tilde
+from ._physics.spin import get_spin_law, kz_of_nu
+from ._runtime.batching import map_replicas
+from ._si.api import MESSAGES
+from ._si.design import MESSAGES as DESIGN_MESSAGES
 
 __all__ = [
     "MESSAGES", "DESIGN_MESSAGES", "OBJECTIVES",

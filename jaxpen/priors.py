@@ -7,6 +7,6 @@ its range, log tau, log noise). Unnamed parameters keep `default_priors`.
                        "chi_max": jaxpen.priors.uniform(0.2, 1.0)})
 """
 
-from ._priors import NOISE, Prior, default_priors, lognormal, loguniform, normal, uniform
+from ._inference.priors import NOISE, Prior, default_priors, lognormal, loguniform, normal, uniform
 
 __all__ = ["Prior", "uniform", "loguniform", "normal", "lognormal", "default_priors", "NOISE"]

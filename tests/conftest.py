@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from jaxpen._xla import with_fast_compile
+from jaxpen._runtime.xla import with_fast_compile
 
 # The suite compiles some 650 programs: XLA's faster-compiling CPU emitters, as the
-# command line uses them (jaxpen/_xla.py), take about 40 % off their XLA time. Set
+# command line uses them (jaxpen/_runtime/xla.py), take about 40 % off their XLA time. Set
 # before JAX starts its backend; subprocesses inherit it.
 os.environ["XLA_FLAGS"] = with_fast_compile(os.environ.get("XLA_FLAGS", ""))
 
 import jaxpen  # noqa: E402
 
-# The command line's caches (tests call jaxpen._cli.main) go to a folder of this
+# The command line's caches (tests call jaxpen._cli.main.main) go to a folder of this
 # session, not the user's; its export cache is off except where a test turns it on
 # (tests/test_cache.py, tests/test_install.py): exporting kernels that the library
 # tests compile anyway would compile each of them twice.

@@ -10,8 +10,8 @@ import pytest
 from conftest import Job, scipy_depth_tilde
 
 import jaxpen
-from jaxpen import _runtime
-from jaxpen._xla import FAST_COMPILE
+from jaxpen._runtime import batching as _runtime
+from jaxpen._runtime.xla import FAST_COMPILE
 
 GOOD = dict(d=0.02, rho=14920.0, rho_g=2500.0, phi=0.6, h=0.1, omega=5.0)
 KW = dict(Kv=0.39, Kz0=7.2, C=0.08)
@@ -112,12 +112,12 @@ H = np.geomspace(0.002, 2.0, 2100)          # 3 blocks, dealt to the devices in 
 kw = dict(Kv=0.39, Kz0=7.2, C=0.08)
 np.testing.assert_allclose(jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, H, 5.0, **kw),
                            jaxpen.penetration_depth(0.03, 7710.0, 2500.0, 0.6, H, 5.0, method="exact", **kw), rtol=1e-8)
-from jaxpen import _api
-from jaxpen._solve import Tolerances
+from jaxpen._si import api as _api
+from jaxpen._physics.solve import Tolerances
 flat = {k: np.full(10, 0.5) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "C")}
 compiled = _api._evaluate.lower(flat, jaxpen.model.get_spin_law("linear"), "ode", Tolerances()).compile()
 assert all(len(s.device_set) == 4 for s in compiled.input_shardings[0][0].values())
-from jaxpen import _xla
+from jaxpen._runtime import xla as _xla
 assert _api.block_program()[1] == ({"xla_cpu_use_fusion_emitters": False} if _xla._applies("") else None)
 print(repr(np.asarray(ode).tolist()), float(g))
 """
@@ -160,7 +160,7 @@ def test_blocks_on_threads_give_the_numbers_of_single_blocks(monkeypatch):
 
 
 def test_fast_compile_flag_is_added_only_where_measured(monkeypatch):
-    from jaxpen import _xla
+    from jaxpen._runtime import xla as _xla
 
     monkeypatch.setattr(_xla.importlib.metadata, "version", lambda dist: "0.10.2")
     assert _xla.with_fast_compile("") == _xla.FAST_COMPILE
@@ -177,7 +177,7 @@ def test_fast_compile_flag_is_added_only_where_measured(monkeypatch):
 
 
 def test_cli_predict(capsys):
-    from jaxpen._cli import main
+    from jaxpen._cli.main import main
 
     rc = main(["predict", "--d", "0.02", "--rho", "14920", "--rho-g", "2500", "--phi", "0.6", "--h", "0.1",
                "--omega", "5", "--Kv", "0.39", "--Kz0", "7.2", "--C", "0.08"])

@@ -1,63 +1,71 @@
-"""The modules' import graph, read from the source (every import, those inside
-functions included): every module sits in one layer of the Architecture page and
-imports only its own layer and those below, with no cycle; no module is longer
-than 500 lines. And `import jaxpen` stays light: the solvers and optimisers load
-when first used."""
+"""The import graph, read from the source (every import, those inside functions
+included): every module sits in the layer of its subpackage (the table of
+docs/architecture.md, read here) and imports only its own layer and those below,
+with no cycle among modules; no module is longer than 500 lines. And `import
+jaxpen` stays light: the solvers and optimisers load when first used."""
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parent.parent / "jaxpen"
-
-# The layers, top to bottom (docs/architecture.md): a module may import its own
-# layer and those below it.
-LAYERS = (
-    {"__main__", "_cli", "_cli_predict", "_cli_sample"},  # the command line
-    {"__init__", "model", "priors"},                                # the public namespaces
-    {"_compare", "_plan", "_fisher"},                     # studies on fits
-    {"_result", "_fit_file", "_predict", "_report", "_plots", "_surface", "_bootstrap", "_profile", "_stepwise",
-     "_posterior", "_posterior_report", "_posterior_plots"},  # a fit, its views, its posterior
-    {"_objective", "_optimize", "_stats", "_params", "_special",
-     "_sample", "_priors", "_diagnostics"},               # the fit's machinery, the sampler
-    {"_api", "_design", "_design_search"},                # SI prediction and inverse design
-    {"_data", "_values", "_plausible"},                   # data sets
-    {"_checks"},                                          # the input-check table
-    {"_runtime", "_cache", "_xla"},                       # the process runtime
-    {"_solve", "_exact", "_spin", "_scaling", "_precision"},  # the model
-    {"_io", "_outdir", "_style"},                         # files, output folders, the look of figures
-)
-LAYER = {m: i for i, layer in enumerate(LAYERS) for m in layer}
+REPO = Path(__file__).resolve().parent.parent
+PACKAGE = REPO / "jaxpen"
 
 
-def imports(path):
-    """The jaxpen modules that the file at path imports ("__init__" for the package)."""
+def layers(page=REPO / "docs" / "architecture.md"):
+    """{unit: layer index, 0 at the top} from the table of the Architecture page: a
+    unit is a subpackage of jaxpen/ or a module at its top, named in code spans in
+    the table's second column."""
+    rows = re.findall(r"^\|[^|\n]+\|([^|\n]+)\|", page.read_text().split("## The layers, top to bottom")[1], re.M)
+    units = [re.findall(r"`([\w.]+)`", row) for row in rows]
+    return {u: i for i, row in enumerate(u for u in units if u) for u in row}
+
+
+def module_name(path):
+    """A file's module, relative to jaxpen and dotted ("_fit.result", "model",
+    "_fit.__init__" for a subpackage's own file)."""
+    return ".".join(path.relative_to(PACKAGE).with_suffix("").parts)
+
+
+def unit(module):
+    """The layer unit of a module: its subpackage, or itself at the top."""
+    first = module.split(".")[0]
+    return first if (PACKAGE / first).is_dir() else module
+
+
+def _resolve(here, level, module, names):
+    """The jaxpen modules that `from <level dots><module> import names` in module
+    `here` names."""
+    if level == 0:
+        parts = module.split(".")[1:]
+    else:
+        parts = here.split(".")[:-level] + [p for p in (module or "").split(".") if p]
+    folder = PACKAGE.joinpath(*parts)
+    if folder.is_dir():  # a package: its modules imported by name, else its __init__
+        found = {".".join(parts + [n]) for n in names if (folder / f"{n}.py").exists()}
+        return found | ({".".join(parts + ["__init__"])} if set(names) - {n.split(".")[-1] for n in found} else set())
+    return {".".join(parts)}
+
+
+def imports(path, here=None):
+    """The jaxpen modules that the file at path imports (dotted, as `module_name`)."""
+    here = here or module_name(path)
     out = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
-            for alias in node.names:
-                parts = alias.name.split(".")
-                if parts[0] == "jaxpen":
-                    out.add(parts[1] if len(parts) > 1 else "__init__")
-        elif isinstance(node, ast.ImportFrom):
-            if node.level == 0 and not (node.module or "").startswith("jaxpen"):
-                continue
-            parts = (node.module or "").split(".")[1 if node.level == 0 else 0:]
-            parts = [p for p in parts if p]
-            if parts:
-                out.add(parts[0])
-            else:  # from . import a, b (or from jaxpen import a, b)
-                names = {alias.name for alias in node.names}
-                modules = {n for n in names if (PACKAGE / f"{n}.py").exists()}
-                out |= modules or {"__init__"}
-                if names - modules:
-                    out.add("__init__")
-    return out
+            out |= {".".join(a.name.split(".")[1:]) or "__init__" for a in node.names
+                    if a.name.split(".")[0] == "jaxpen"}
+        elif isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").split(".")[0] == "jaxpen"):
+            out |= _resolve(here, node.level, node.module, [a.name for a in node.names])
+    return {m.removesuffix(".__init__") if m != "__init__" else m for m in out}
 
 
 def graph():
-    return {p.stem: imports(p) - {p.stem} for p in sorted(PACKAGE.glob("*.py"))}
+    """{module: the modules it imports}, every module of jaxpen."""
+    modules = {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+    return {m.removesuffix(".__init__"): imports(p, m) - {m.removesuffix(".__init__")} for m, p in modules.items()}
 
 
 def cycles(edges):
@@ -92,22 +100,26 @@ def cycles(edges):
 
 
 def test_every_module_imports_only_its_layer_and_those_below():
-    edges = graph()
-    assert set(edges) == set(LAYER), set(edges) ^ set(LAYER)  # a new module gets a layer
-    up = {(m, n) for m, targets in edges.items() for n in targets if LAYER[n] < LAYER[m]}
+    layer, edges = layers(), graph()
+    assert {unit(m) for m in edges} == set(layer), {unit(m) for m in edges} ^ set(layer)  # a new package gets a layer
+    up = {(m, n) for m, targets in edges.items() for n in targets if layer[unit(n)] < layer[unit(m)]}
     assert not up, sorted(up)
 
 
 def test_no_module_is_longer_than_500_lines():
-    long = {p.name: n for p in PACKAGE.glob("*.py") if (n := len(p.read_text().splitlines())) > 500}
+    long = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 500}
     assert not long, long
 
 
 def test_the_graph_sees_imports_inside_functions_and_cycles(tmp_path):
-    module = tmp_path / "m.py"
-    module.write_text("import numpy\nfrom . import _io\n\ndef f():\n    from ._objective import x\n"
-                      "    import jaxpen._api\n    from jaxpen import _cache\n")
-    assert imports(module) == {"_io", "_objective", "_api", "_cache"}
+    module = tmp_path / "m.py"  # read as if it were jaxpen/_fit/result.py
+    module.write_text("import numpy\nfrom . import plots\nfrom .. import model\nfrom .._files.io import x\n\n"
+                      "def f():\n    from .._inference import objective as _objective\n    import jaxpen._si.api\n"
+                      "    from jaxpen._runtime import cache\n    from jaxpen import fit\n")
+    assert imports(module, "_fit.result") == {"_fit.plots", "model", "_files.io", "_inference.objective", "_si.api",
+                                              "_runtime.cache", "__init__"}
+    assert unit("_fit.plots") == "_fit" and unit("model") == "model"
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
@@ -123,8 +135,8 @@ def test_import_jaxpen_loads_no_solver_nor_optimiser():
     assert out.strip() == ""
 
 
-def test_the_layer_walk_uses_these_layers():
-    """benchmarks/layer_walk.py (the Architecture page's walk) keeps a copy of the table."""
-    tree = ast.parse((PACKAGE.parent / "benchmarks" / "layer_walk.py").read_text())
-    (table,) = [n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "LAYERS"]
-    assert ast.literal_eval(table) == LAYER
+def test_the_table_names_each_unit_once_in_order():
+    page = (REPO / "docs" / "architecture.md").read_text()
+    named = re.findall(r"`([\w.]+)`", "".join(re.findall(r"^\|[^|\n]+\|([^|\n]+)\|", page, re.M)))
+    assert len(named) == len(set(named)) == len(layers()), named
+    assert layers()["_cli"] == 0 and layers()["_files"] == max(layers().values())

@@ -1,4 +1,4 @@
-"""The export cache (jaxpen/_cache.py): a warm entry is used, and a deleted,
+"""The export cache (jaxpen/_runtime/cache.py): a warm entry is used, and a deleted,
 truncated, corrupted or foreign entry, or a new version key, falls back to tracing
 with the same numbers; a damaged compiled entry, or one of another machine, falls
 back to the exported kernel. A cheap kernel stands in for the solver here; the fit
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import jaxpen
-from jaxpen import _cache
-from jaxpen._objective import Evaluator, prepare
+from jaxpen._inference.objective import Evaluator, prepare
+from jaxpen._runtime import cache as _cache
 
 traces = []
 
@@ -265,7 +265,7 @@ def test_use_is_reentrant_and_restores_the_store_before(tmp_path):
 def test_the_active_store_reaches_the_compute_threads(cache):
     import threading
 
-    from jaxpen import _runtime
+    from jaxpen._runtime import batching as _runtime
 
     seen = []
 

@@ -11,7 +11,7 @@ import pytest
 from conftest import SAMPLE
 
 import jaxpen
-from jaxpen._cli import _FORMATS, main
+from jaxpen._cli.main import _FORMATS, main
 
 DROP = ["--d", "0.025", "--rho", "8160", "--rho-g", "2500", "--phi", "0.6", "--h", "0.1"]
 MODEL = ["--Kv", "0.39", "--Kz0", "7.2"]
@@ -229,11 +229,11 @@ class _Comparison:
 
 
 def test_compare_writes_its_figure_in_each_format(capsys, monkeypatch, tmp_path):
-    import jaxpen._style
+    import jaxpen._files.style
 
     saved = []
     monkeypatch.setattr(jaxpen, "compare", lambda *a, **kw: _Comparison())
-    monkeypatch.setattr(jaxpen._style, "save", lambda figs, out, formats=("png",): saved.append(formats) or [])
+    monkeypatch.setattr(jaxpen._files.style, "save", lambda figs, out, formats=("png",): saved.append(formats) or [])
     assert main(["compare", "--out", str(tmp_path), "--format", "svg,pdf"]) == 0
     assert saved == [("svg", "pdf")]
 
@@ -245,7 +245,7 @@ def test_a_bad_format_is_refused_before_fitting(capsys, monkeypatch):
 
 
 def test_the_formats_are_those_figures_save_in():
-    from jaxpen._style import FORMATS
+    from jaxpen._files.style import FORMATS
 
     assert _FORMATS == FORMATS
 
@@ -291,10 +291,10 @@ def test_a_malformed_prior_is_refused_before_fitting(capsys, monkeypatch, prior,
 
 
 def test_sample_refuses_an_unknown_prior_and_a_missing_blackjax(capsys, monkeypatch, noisy_fit, tmp_path):
-    import jaxpen._cli
-    import jaxpen._sample
+    import jaxpen._cli.main
+    import jaxpen._inference.sample
 
-    monkeypatch.setattr(jaxpen._cli, "_joint_fit", lambda a, ds, fixed: noisy_fit)
+    monkeypatch.setattr(jaxpen._cli.main, "_joint_fit", lambda a, ds, fixed: noisy_fit)
     monkeypatch.setattr(jaxpen.FitResult, "sample", lambda *a, **kw: pytest.fail("sampled"))
     rc, out, err = run(capsys, "sample", "--prior", "Kq[A]=normal:1,2:internal", "--out", tmp_path / "p")
     assert rc == 2 and "jaxpen sample: error: priors: unknown or unfitted parameter 'Kq[A]'" in err
@@ -303,7 +303,7 @@ def test_sample_refuses_an_unknown_prior_and_a_missing_blackjax(capsys, monkeypa
     def missing():
         raise ImportError("a posterior needs blackjax (the bayes extra): pip install 'jaxpen[bayes]'")
 
-    monkeypatch.setattr(jaxpen._sample, "blackjax", missing)
+    monkeypatch.setattr(jaxpen._inference.sample, "blackjax", missing)
     monkeypatch.setattr(jaxpen, "fit", lambda *a, **kw: pytest.fail("fitted"))
     rc, out, err = run(capsys, "sample")
     assert rc == 2 and out == ""

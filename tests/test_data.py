@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 import pytest
 
-from jaxpen._data import (
+from jaxpen._data.dataset import (
     DataError,
     Dataset,
     UnitWarning,
@@ -536,7 +536,7 @@ def test_a_file_over_the_input_limit_is_refused_naming_the_setting(tmp_path, mon
 def test_a_failed_write_names_its_file(tmp_path):
     import errno
 
-    from jaxpen._io import atomic_open
+    from jaxpen._files.io import atomic_open
 
     target = tmp_path / "fit.json"
     with pytest.raises(OSError) as e, atomic_open(target) as f:

@@ -1,4 +1,4 @@
-"""Inverse design (jaxpen._design): round trips through penetration_depth, implicit
+"""Inverse design (jaxpen._si.design): round trips through penetration_depth, implicit
 gradients against finite differences, unreachable targets, and the CLI.
 
 Compiles dominate the run time (~5 s per new shape, law or transformation), so the
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import jaxpen
-from jaxpen._cli import add_design_parser, design_main
-from jaxpen._design import MESSAGES, design_height, design_spin
+from jaxpen._cli.main import add_design_parser, design_main
+from jaxpen._si.design import MESSAGES, design_height, design_spin
 
 # The paper's 25 mm steel sphere on 1 mm glass beads, with its Kv, Kz0 and C.
 SPHERE = (0.025, 8160.0, 2500.0, 0.6)

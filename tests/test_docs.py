@@ -535,7 +535,7 @@ _HELP_ENV = {"COLUMNS": "100", "NO_COLOR": "1", "PYTHON_COLORS": "0"}  # stable 
 
 def help_text(args):
     """What `jaxpen <args> --help` prints, at 100 columns."""
-    from jaxpen._cli import main
+    from jaxpen._cli.main import main
 
     old = {k: os.environ.get(k) for k in _HELP_ENV}
     os.environ.update(_HELP_ENV)
@@ -602,7 +602,7 @@ if __name__ == "__main__":
         write_cli()
         print(f"wrote {CLI_PAGE}")
     elif sys.argv[1:2] == ["--write-outputs"]:
-        from jaxpen._xla import with_fast_compile  # as tests/conftest.py sets it for the tests
+        from jaxpen._runtime.xla import with_fast_compile  # as tests/conftest.py sets it for the tests
 
         os.environ["XLA_FLAGS"] = with_fast_compile(os.environ.get("XLA_FLAGS", ""))
         os.environ["JAXPEN_EXPORT_CACHE"] = "0"

@@ -14,7 +14,7 @@ from scipy.optimize import least_squares
 from scipy.special import lambertw
 
 import jaxpen
-from jaxpen._objective import Evaluator
+from jaxpen._inference.objective import Evaluator
 
 
 def truth(res):
@@ -133,7 +133,7 @@ def test_standard_errors_match_finite_difference_hessian(noisy):
 def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
     """L-BFGS stops on a relative loss change; the LM polish then reaches the
     quadratic convergence L-BFGS lacks: a far smaller gradient, few steps."""
-    from jaxpen._optimize import _lbfgs, _levenberg_marquardt
+    from jaxpen._inference.optimize import _lbfgs, _levenberg_marquardt
 
     _, res = noisy
     problem = res.problem
@@ -162,7 +162,7 @@ def test_laws_sharing_one_kernel_give_the_static_laws_numbers(noisy):
     """The fit kernel takes the law as data for laws whose parameters are among
     C, chi_max (one compile for all of them): residuals and Jacobian equal those of
     the kernel compiled for the law itself."""
-    from jaxpen._objective import _kernel, prepare
+    from jaxpen._inference.objective import _kernel, prepare
 
     path, _ = noisy
     problem = prepare(jaxpen.load_csv(path), "saturating")
@@ -307,7 +307,7 @@ def test_predict_matches_the_fit_and_composes_with_jit_and_vmap(noisy):
 
 
 def test_cli_fit_and_predict_keep_every_row(noisy, tmp_path, capsys):
-    from jaxpen._cli import main
+    from jaxpen._cli.main import main
 
     path, res = noisy
     out = tmp_path / "out"
@@ -351,7 +351,7 @@ def test_bootstrap_intervals_cover_the_truth(noisy):
 
 @pytest.mark.slow  # compiles the refit twice, vmapped and one by one; fits/paper_analysis.py runs a bootstrap fast
 def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy):
-    from jaxpen._bootstrap import bootstrap
+    from jaxpen._fit.bootstrap import bootstrap
 
     _, res = noisy
     for scheme in ("parametric", "bayesian"):
@@ -361,7 +361,7 @@ def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy):
 
 
 def test_resampling_schemes(noisy):
-    from jaxpen._bootstrap import resample
+    from jaxpen._fit.bootstrap import resample
 
     _, res = noisy
     problem = res.problem
@@ -405,7 +405,7 @@ def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path):
 # ---- outputs are never half-written ---------------------------------------------------
 
 def test_a_failed_write_leaves_the_previous_file_intact(noisy, tmp_path, monkeypatch):
-    import jaxpen._result
+    import jaxpen._fit.result
 
     _, res = noisy
     path = tmp_path / "fit.json"
@@ -416,7 +416,7 @@ def test_a_failed_write_leaves_the_previous_file_intact(noisy, tmp_path, monkeyp
         f.write(json.dumps(obj)[:100])
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(jaxpen._result.json, "dump", dump_half)
+    monkeypatch.setattr(jaxpen._fit.result.json, "dump", dump_half)
     with pytest.raises(OSError):
         res.to_json(path)
     assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["fit.json"]
@@ -426,8 +426,8 @@ def test_a_failed_write_leaves_the_previous_file_intact(noisy, tmp_path, monkeyp
 
 
 def test_cli_interrupted_mid_write_keeps_complete_files(noisy, tmp_path, capsys, monkeypatch):
-    import jaxpen._data
-    from jaxpen._cli import main
+    import jaxpen._data.dataset
+    from jaxpen._cli.main import main
 
     path, _ = noisy
     out = tmp_path / "out"
@@ -443,7 +443,7 @@ def test_cli_interrupted_mid_write_keeps_complete_files(noisy, tmp_path, capsys,
             if self.rows > 3:
                 raise KeyboardInterrupt
 
-    monkeypatch.setattr(jaxpen._data.csv, "writer", Interrupting)
+    monkeypatch.setattr(jaxpen._data.dataset.csv, "writer", Interrupting)
     capsys.readouterr()
     assert main(["fit", str(path), "--out", str(out), "--no-figures", "--objective", "ratios"]) == 130
     err = capsys.readouterr().err

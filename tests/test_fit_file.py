@@ -66,7 +66,7 @@ def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, m
     matches)."""
     import base64
 
-    from jaxpen import _fit_file
+    from jaxpen._fit import fit_file as _fit_file
 
     monkeypatch.setattr(_fit_file, "PACK_MIN", 8)
     monkeypatch.setattr(_fit_file, "_TABLE", table)  # 0: every array dense
@@ -115,7 +115,7 @@ def test_packed_arrays_read_back_exactly_and_stay_checked(noisy_fit, tmp_path, m
 @pytest.mark.parametrize("a", [[0.0, -0.0, 1.0], [1.0, np.nan, 1.0, 2.0], np.arange(300.0), [2.0, 3.0, 2.0, 2.0]],
                          ids=["signed-zeros", "nan", "300-distinct", "two-values"])
 def test_a_packed_array_is_its_bits(a):
-    from jaxpen._fit_file import pack, unpack
+    from jaxpen._fit.fit_file import pack, unpack
 
     a = np.asarray(a, dtype=np.float64)
     back = unpack(json.loads(json.dumps(pack(a))))

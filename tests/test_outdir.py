@@ -11,8 +11,8 @@ import warnings
 import pytest
 
 import jaxpen
-from jaxpen._cli import main
-from jaxpen._outdir import MANIFEST, _sha256, output_folder, read_manifest
+from jaxpen._cli.main import main
+from jaxpen._files.outdir import MANIFEST, _sha256, output_folder, read_manifest
 
 
 def run(capsys, *argv):
@@ -115,10 +115,10 @@ class _Comparison:
 
 
 def test_compare_publishes_whole_or_not_at_all(capsys, monkeypatch, tmp_path):
-    import jaxpen._style
+    import jaxpen._files.style
 
     out = tmp_path / "O"
-    monkeypatch.setattr(jaxpen._style, "save", lambda figs, folder, formats=("png",): [
+    monkeypatch.setattr(jaxpen._files.style, "save", lambda figs, folder, formats=("png",): [
         (folder / "compare_laws.png").write_bytes(b"png") and str(folder / "compare_laws.png")])
     monkeypatch.setattr(jaxpen, "compare", lambda *a, **kw: _Comparison("first"))
     assert run(capsys, "compare", "--out", out)[0] == 0

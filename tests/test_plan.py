@@ -12,7 +12,7 @@ from scipy import stats
 from scipy.special import lambertw, polygamma
 
 import jaxpen
-from jaxpen._cli import main
+from jaxpen._cli.main import main
 
 SPHERES = [(0.02, 14920.0), (0.08, 1150.0)]
 BED = (2500.0, 0.6)

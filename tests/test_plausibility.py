@@ -1,5 +1,5 @@
 """Plausibility warnings: values valid as numbers but outside the plausible SI
-ranges (jaxpen._data.PLAUSIBLE) warn naming the column, the rows and the unit that
+ranges (jaxpen._data.dataset.PLAUSIBLE) warn naming the column, the rows and the unit that
 fixes the whole column; the warnings stay on the Dataset, in fit.json and in the
 FitResult of a fit.
 
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import jaxpen
-from jaxpen._data import PLAUSIBLE, Dataset, UnitWarning, load_csv
-from jaxpen._plausible import _rpm_like, round_in_rpm
+from jaxpen._data.dataset import PLAUSIBLE, Dataset, UnitWarning, load_csv
+from jaxpen._data.plausible import _rpm_like, round_in_rpm
 
 RPM = 60 / (2 * math.pi)  # rad/s -> rpm
 

@@ -13,7 +13,7 @@ from PIL import Image
 from scipy.special import lambertw
 
 import jaxpen
-from jaxpen._plots import FILES
+from jaxpen._fit.plots import FILES
 
 pytestmark = pytest.mark.slow  # figure rendering
 
@@ -304,7 +304,7 @@ def test_figures_draw_the_data_and_the_fitted_model(fitted):
 def test_figures_save_in_this_process_in_each_format(fitted, tmp_path, monkeypatch):
     """save draws in the calling process (no fork beside JAX's threads: safe in a
     notebook), in each format asked for, and refuses an unknown one."""
-    from jaxpen import _style
+    from jaxpen._files import style as _style
 
     joint, stepwise = fitted
     figs = {k: v for k, v in joint.figures(baseline=stepwise).items() if k in (FILES[2], FILES[4])}
@@ -332,7 +332,7 @@ def paper_figures(fitted, tmp_path_factory):
     """{titles: {name: Figure}}: every figure jaxpen draws, for the tiny fits (the
     linear joint fit with its stepwise baseline, a saturating fit with its profile
     intervals), without titles and with them."""
-    from jaxpen._compare import Comparison
+    from jaxpen._studies.compare import Comparison
 
     joint, stepwise = fitted
     sat = jaxpen.fit(joint.data, spin_law="saturating")
@@ -487,7 +487,7 @@ def test_fig4_tells_configurations_apart_and_marks_its_zoom_with_an_outline(pape
 
 
 def test_every_model_curve_comes_from_one_batched_solve(fitted, monkeypatch):
-    import jaxpen._plots as plots
+    import jaxpen._fit.plots as plots
 
     joint, stepwise = fitted
     calls = []

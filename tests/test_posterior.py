@@ -21,8 +21,8 @@ from scipy.special import gammaln, lambertw
 
 import jaxpen
 from jaxpen import priors
-from jaxpen._diagnostics import hpd_interval
-from jaxpen._priors import as_arrays, log_density
+from jaxpen._inference.diagnostics import hpd_interval
+from jaxpen._inference.priors import as_arrays, log_density
 
 pytestmark = pytest.mark.slow  # full posteriors (NUTS compiles for some 40 s)
 

@@ -10,8 +10,8 @@ from scipy import stats
 from scipy.optimize import least_squares
 
 import jaxpen
-from jaxpen._objective import Evaluator
-from jaxpen._special import chi2_1_ppf, chi2_sf, f_1_ppf
+from jaxpen._inference.objective import Evaluator
+from jaxpen._inference.special import chi2_1_ppf, chi2_sf, f_1_ppf
 
 
 def test_distribution_functions_match_scipy():

@@ -7,7 +7,7 @@ import tracemalloc
 import numpy as np
 
 import jaxpen
-from jaxpen._objective import prepare
+from jaxpen._inference.objective import prepare
 
 
 def drops(n, seed=0):

@@ -47,7 +47,7 @@ def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities, straight):
     # scan over a stage buffer): one step must be diffrax's own.
     import diffrax
 
-    from jaxpen import _solve
+    from jaxpen._physics import solve as _solve
 
     rhs = _solve._with_sensitivities(_solve._rhs_constant) if sensitivities else _solve._rhs_constant
     term = diffrax.ODETerm(rhs)
@@ -177,7 +177,7 @@ def test_broadcasting_shapes():
 
 
 def test_second_call_with_same_shapes_does_not_retrace():
-    from jaxpen import _api
+    from jaxpen._si import api as _api
 
     h = np.linspace(0.01, 0.5, 6)
     kw = dict(Kv=0.39, Kz0=7.2, C=0.08)

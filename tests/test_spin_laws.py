@@ -123,7 +123,7 @@ def test_decay_h_gradient_at_rest_in_both_modes():
 def test_a_users_law_is_never_taken_for_a_built_in_of_its_name():
     """The designs pick their search map by the built-in law itself, and the kernel
     cache keys it the same way: a law of the user's named "linear" is not the linear law."""
-    from jaxpen._spin import builtin_name
+    from jaxpen._physics.spin import builtin_name
 
     mine = jaxpen.SpinLaw("linear", ("C",), lambda nu, p: 2.0 * p["C"] * nu, jaxpen.SPIN_LAWS["linear"].bounds)
     assert builtin_name(mine) is None and mine.cache_key is None

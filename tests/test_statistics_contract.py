@@ -15,11 +15,11 @@ from conftest import columns
 from scipy import stats
 
 import jaxpen
-from jaxpen._objective import Evaluator
-from jaxpen._optimize import GRAD_TOL, _lbfgs, _levenberg_marquardt
-from jaxpen._profile import threshold
-from jaxpen._special import chi2_cdf, f_1_sf
-from jaxpen._stats import curvature_pvalue, noise_scale
+from jaxpen._fit.profile import threshold
+from jaxpen._inference.objective import Evaluator
+from jaxpen._inference.optimize import GRAD_TOL, _lbfgs, _levenberg_marquardt
+from jaxpen._inference.special import chi2_cdf, f_1_sf
+from jaxpen._inference.stats import curvature_pvalue, noise_scale
 
 CURVATURE = "the linear law misfits the spin dependence"
 OVERSTATED = "the sigma column looks overstated"
@@ -233,7 +233,7 @@ def test_bootstrap_refits_that_need_more_steps_get_them(weak_spin):
     warning, with the count); the default rounds converge them, to the values of
     independent fits of the same resampled data (jaxpen.fit from the full-data
     optimum), within what the fits' gradient tolerance leaves."""
-    from jaxpen._bootstrap import bootstrap, resample
+    from jaxpen._fit.bootstrap import bootstrap, resample
 
     res, problem, L = weak_spin, weak_spin.problem, weak_spin.layout
     B = 60
@@ -343,16 +343,16 @@ def test_the_curvature_test_is_calibrated_under_the_linear_law():
 
 
 def test_a_stepwise_fit_that_did_not_converge_says_so(noisy_csv, monkeypatch):
-    import jaxpen._stepwise
+    import jaxpen._fit.stepwise
 
     assert not [w for w in jaxpen.fit_stepwise(noisy_csv).warnings if "did not converge" in w]
-    real = jaxpen._stepwise.minimize
+    real = jaxpen._fit.stepwise.minimize
 
     def stopped_short(*args, **kw):  # an optimiser that stops where it is not converged
         theta, its, gnorm, _, ev = real(*args, **kw)
         return theta, its, gnorm, False, ev
 
-    monkeypatch.setattr(jaxpen._stepwise, "minimize", stopped_short)
+    monkeypatch.setattr(jaxpen._fit.stepwise, "minimize", stopped_short)
     step = jaxpen.fit_stepwise(noisy_csv)
     assert not step.converged
     (note,) = [w for w in step.warnings if "did not converge" in w]

@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 import jaxpen
-from jaxpen._compare import tied
-from jaxpen._data import Dataset
+from jaxpen._data.dataset import Dataset
+from jaxpen._studies.compare import tied
 
 RPM = 60 / (2 * math.pi)  # rpm in 1 rad/s
 # A new user's 20 drops: a 20 mm steel sphere on glass beads, four heights, spins of

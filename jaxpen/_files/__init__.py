@@ -1,0 +1,2 @@
+"""Files: atomic writes, JSON documents, output folders published whole, the figures'
+look."""

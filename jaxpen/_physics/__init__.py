@@ -1,0 +1,2 @@
+"""The model: the diffrax solve, the Lambert-W closed form, spin laws, the scaling,
+float64."""

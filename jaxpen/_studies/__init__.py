@@ -1,0 +1,1 @@
+"""Studies on fits: model comparison, experiment planning and its Fisher information."""

@@ -1,0 +1,250 @@
+"""Model comparison: every spin law, with and without spin decay, on one data set."""
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._data.dataset import configuration_keys
+from .._files.io import atomic_open
+from .._fit.predict import spin_values
+from .._fit.result import DataLike, as_dataset, fit_problem
+from .._inference.objective import Evaluator, prepare, shared_law
+from .._physics.precision import check_x64
+from .._physics.scaling import impact_speed
+from .._physics.spin import SPIN_LAWS
+from .._runtime.batching import SMALL
+from .._si.api import penetration
+
+
+def _cv_error(result, folds, seed):
+    """k-fold cross-validated prediction error: RMS of the weighted residuals of
+    each fold's drops under the fit to the other folds (warm-started at `result`,
+    Levenberg-Marquardt only)."""
+    problem = result.problem
+    n = problem.ds.n
+    # The omega = 0 references of the ratio drops stay in every training set: a
+    # held-out ratio needs its reference, and a group whose only omega = 0 drop were
+    # held out would leave its Kv, Kz0 undetermined.
+    is_ref = problem.is_ref
+    fold = np.full(n, -1)
+    fold[~is_ref] = np.random.default_rng(seed).permutation(int((~is_ref).sum())) % folds
+    start = {p.name: p.value for p in result.params.values() if p.vary}
+    held = np.empty(n)
+    for f in range(folds):
+        part = fit_problem(problem, start=start, fix=result.fixed, rows=(fold != f).astype(float), lbfgs=False)
+        r = Evaluator(problem, np.ones(n), np.ones(len(part.names), bool))(part.layout.theta(part.values)).r
+        held[fold == f] = r[fold == f]
+    return math.sqrt(np.mean(held[fold >= 0] ** 2))
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Every spin law, with and without decay, fitted to one data set (`compare`).
+
+    rows: one dict per model (model, k, loss, reduced_chi2, aic, delta_aic, bic,
+    cv_rmse: the k-fold cross-validated RMS weighted residual, converged,
+    parameters, warnings); fits: {model: `FitResult`}; folds: k; fixed: the
+    parameters held fixed. warnings: what the reader must know of the ranking: the
+    models tied at the lowest AIC (`tied`), named together, when there are several."""
+
+    rows: list
+    fits: dict
+    folds: int
+    fixed: dict
+    warnings: tuple = ()
+
+    @property
+    def best(self):
+        """The `FitResult` with the lowest AIC (the first of those tied with it, if
+        any: see `warnings`)."""
+        return self.fits[min(self.rows, key=lambda r: r["aic"])["model"]]
+
+    def __str__(self):
+        ds = next(iter(self.fits.values())).data
+        fixed = f"; fixed: {', '.join(f'{k} = {v:g}' for k, v in self.fixed.items())}" if self.fixed else ""
+        return "\n".join([f"Model comparison on {ds.path} ({ds.n} drops){fixed}", "", table(self.rows, self.folds),
+                          "", _verdict(self.rows)])
+
+    def to_json(self, path):
+        with atomic_open(path) as f:
+            json.dump(self.rows, f, indent=2)
+
+    def figure(self, titles=False):
+        """delta/delta0 against nu: the data and every model (a matplotlib Figure);
+        titles: a title on every panel (its configuration) and on the figure, else
+        the configuration is a note in the panel."""
+        return figure(self.fits, titles=titles)
+
+
+def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: int = 5, seed: int = 0,
+            objective: str = "depths", search: str = "auto", progress: bool = False) -> "Comparison":
+    """Fit every spin law of `SPIN_LAWS`, with and without decay, to one data set
+    (a `Dataset`, a CSV path or a mapping of columns) and rank them by AIC, with a
+    k-fold cross-validated prediction error. search: as for `fit`. Returns a
+    `Comparison`; models tied at the lowest AIC (dAIC < 2, `tied`) are named
+    together in its `warnings` and its printout, which then names no winner."""
+    check_x64("jaxpen.compare")
+    ds = as_dataset(data)
+    fix = dict(fix or {})
+    rows, fits = [], {}
+    for law in SPIN_LAWS:
+        for decay in (False, True):
+            name = law + (" + decay" if decay else "")
+            if progress:
+                print(f"  fitting {name} and its {folds} cross-validation folds ...", flush=True)
+            # Start from the nested model's optimum (linear inside the others, each
+            # law inside its decay variant), with Levenberg-Marquardt alone: the same
+            # optimum in far fewer kernel calls. Not converged so, it is fitted again
+            # with L-BFGS first (from a generic start, LM alone can miss the optimum
+            # of a law with decay), and the lower loss kept.
+            problem = prepare(ds, law, decay, objective)
+            inner = fits.get(law if decay else "linear")
+            start = None if inner is None else {p.name: p.value for p in inner.params.values() if p.vary}
+            res = fit_problem(problem, start=start, fix=fix, lbfgs=inner is None, search=search)
+            if not res.converged and inner is not None:
+                res = min(res, fit_problem(problem, start=start, fix=fix, search=search), key=lambda r: r.loss)
+            fits[name] = res
+            rows.append({"model": name, "k": res.n_params, "loss": res.loss, "reduced_chi2": res.reduced_chi2,
+                         "aic": res.aic, "bic": res.bic, "cv_rmse": _cv_error(res, folds, seed),
+                         "converged": res.converged, "parameters": dict(zip(res.names, map(float, res.values))),
+                         "warnings": list(res.warnings)})
+    best = min(r["aic"] for r in rows)
+    for r in rows:
+        r["delta_aic"] = r["aic"] - best
+    tie = tied(rows)
+    return Comparison(rows, fits, folds, fix, warnings=(_tie_text(tie),) if len(tie) > 1 else ())
+
+
+# Models within 2 AIC units of the lowest are tied: their relative likelihood
+# exp(-dAIC / 2) is above exp(-1) = 0.37, "substantial support" (Burnham & Anderson,
+# Model Selection and Multimodel Inference, 2002, sec. 2.6); for two models of
+# equal k, a chi^2 difference below 2.
+TIE_AIC = 2.0
+
+
+def _nested(small, big):
+    """Whether model `small` is a special case of model `big` (names as in the
+    rows): a law inside its decay variant, and the linear law inside every law (its
+    limit C nu / chi_max -> 0)."""
+    def law(m):
+        return m.removesuffix(" + decay")
+
+    return small != big and law(small) in (law(big), "linear") and (big.endswith("decay") or
+                                                                    not small.endswith("decay"))
+
+
+def tied(rows):
+    """The rows tied at the lowest AIC, the lowest first: those with delta_aic <
+    `TIE_AIC`, except the models the best one is a special case of (`_nested`): they
+    add parameters, and a dAIC below 2 there only says that what the parameters add
+    is not supported (Arnold, J. Wildl. Manage. 74, 1175, 2010), as the decay
+    variant of a law whose decay the data do not show scores exactly 2."""
+    best = min(rows, key=lambda r: r["aic"])
+    return sorted((r for r in rows if r["aic"] - best["aic"] < TIE_AIC and not _nested(best["model"], r["model"])),
+                  key=lambda r: r["aic"])
+
+
+def _tie_text(tie):
+    names = [f"{r['model']} ({r['k']} parameters)" for r in tie]
+    return (f"tied: {', '.join(names[:-1])} and {names[-1]} lie within {TIE_AIC:g} AIC units of each other "
+            f"(dAIC up to {tie[-1]['delta_aic']:.2f}): the data do not choose between them")
+
+
+def table(rows, folds):
+    head = (f"{'model':<22}{'k':>3}{'loss':>10}{'chi2_red':>10}{'AIC':>10}{'dAIC':>8}{'BIC':>10}"
+            f"{f'CV-RMS({folds}-fold)':>16}  converged")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(f"{r['model']:<22}{r['k']:>3}{r['loss']:>10.2f}{r['reduced_chi2']:>10.3f}{r['aic']:>10.2f}"
+                     f"{r['delta_aic']:>8.2f}{r['bic']:>10.2f}{r['cv_rmse']:>16.3f}  {r['converged']}")
+    return "\n".join(lines)
+
+
+def _verdict(rows):
+    lin = next(r for r in rows if r["model"] == "linear")
+    tie = tied(rows)
+    best = tie[0]
+    if len(tie) > 1:
+        head, it = f"Tied at the lowest AIC: {_tie_text(tie).removeprefix('tied: ')}; no single winner", "the lowest"
+    else:
+        head, it = f"Lowest AIC: {best['model']} ({best['k']} parameters)", "it"
+    text = [f"{head}; the linear law is {lin['delta_aic']:.1f} AIC units above {it} (reduced chi^2 "
+            f"{lin['reduced_chi2']:.2f} against {best['reduced_chi2']:.2f})."]
+    for w in lin["warnings"]:
+        if "edge of its allowed range" in w:
+            text.append(f"linear: {w}")
+    return "\n".join(text)
+
+
+MAX_PANELS = 12  # configurations drawn by `figure` (those with the most spinning drops)
+
+
+def figure(fits, *, titles=False):
+    """delta/delta0 against nu: one panel per spinning configuration (sphere,
+    height, bed), its own drops and every model's curve for it; titles: as for
+    `Comparison.figure`."""
+    import matplotlib
+
+    from .._files.style import STYLE, color, new_figure, notes, outside_legend
+
+    problem0 = next(iter(fits.values())).problem
+    ds = problem0.ds
+    c = ds.columns
+    keys = configuration_keys(ds)
+    ratio = np.exp(np.log(c["delta"]) - problem0.log_ref)
+    err = ratio * problem0.log_ratio_sigma if problem0.weighted else None
+    configs = sorted(np.unique(keys[problem0.has_ref]), key=lambda k: -np.sum((keys == k) & problem0.has_ref))
+    shown = configs[:MAX_PANELS]
+    laws = list(dict.fromkeys(fit.spin_law for fit in fits.values()))  # a colour per law, dashed with decay
+    ncols = min(len(shown), 4) or 1
+    nrows = -(-len(shown) // ncols) or 1
+    with matplotlib.rc_context(STYLE):
+        fig, axes = new_figure(nrows, ncols, figsize=(3.3 * ncols, 2.8 * nrows + 0.6), squeeze=False)
+        for ax in axes.flat[len(shown):]:
+            ax.set_visible(False)
+        for ax, k in zip(axes.flat, shown):
+            rows = (keys == k) & problem0.has_ref
+            i0 = np.flatnonzero(rows)[0]
+            ax.errorbar(problem0.nu[rows], ratio[rows], yerr=None if err is None else err[rows], fmt="o", ms=3.5,
+                        mfc="none", color="k", lw=0.7, capsize=1.5, zorder=3, label="data")
+            # SMALL points: penetration's smaller compiled block; and the laws as
+            # data (shared_law): two compiled programs (closed form, decay ODE), not six
+            nu = np.linspace(0.0, problem0.nu[rows].max() * 1.05, SMALL)
+            omega = nu * impact_speed(c["h"][i0], c["g"][i0]) / c["d"][i0]
+            for name, fit in fits.items():
+                spin, tau = spin_values(fit)
+                law, spin = shared_law(fit.problem.law, spin)
+                Kv, Kz0 = fit.layout.group_values(fit.values, ds.group[i0])
+                out = penetration(c["d"][i0], c["rho"][i0], c["rho_g"][i0], c["phi"][i0], c["h"][i0], omega,
+                                  g=c["g"][i0], Kv=Kv, Kz0=Kz0, spin_law=law, tau=tau,
+                                  method="ode" if fit.decay else "exact", check=False, **spin)
+                d = np.where(np.asarray(out.status) == 0, np.asarray(out.depth), np.nan)
+                ax.plot(nu, d / d[0], color=color(laws.index(fit.spin_law)), ls="--" if fit.decay else "-", lw=1.2,
+                        label=f"{name} (AIC {fit.aic:.1f})")
+            ax.axhline(1.0, color="0.7", lw=0.6)
+            ax.set_xlim(left=0)
+        for i, ax in enumerate(axes.flat[:len(shown)]):
+            if i + ncols >= len(shown):  # the lowest panel of its column
+                ax.set_xlabel(r"spin parameter $\nu = \omega_i d / v_i$")
+        for ax in axes[:, 0]:
+            ax.set_ylabel(r"depth ratio $\delta / \delta_0$")
+        if titles:
+            fig.suptitle(r"Depth ratio $\delta/\delta_0$ against $\nu$ per spinning configuration: the data and "
+                         "every model fitted to all of them", fontsize=9)
+        texts = []
+        for ax, k in zip(axes.flat, shown):
+            i0 = np.flatnonzero((keys == k) & problem0.has_ref)[0]
+            texts.append((ax, f"{ds.group[i0]}: $d$ = {1e3 * c['d'][i0]:.3g} mm, $h$ = {1e3 * c['h'][i0]:.3g} mm"))
+        if titles:
+            for ax, text in texts:
+                ax.set_title(text, fontsize=8)
+        elif texts:  # in a corner of each panel clear of the data
+            notes(texts, size=7)
+        handles = axes.flat[0].get_legend_handles_labels()[0]
+        more = f"; {len(configs) - len(shown)} more configurations not drawn" if len(configs) > len(shown) else ""
+        outside_legend(fig, handles, fontsize=7,
+                       title=f"spinning configurations with the most drops{more}" if more else None)
+    return fig

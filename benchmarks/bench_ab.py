@@ -10,13 +10,12 @@ turns, each with its own cache, and prints the medians and their ratio:
 
 OUT in the command is replaced by a fresh folder per run. Warm (the default): one
 untimed run of each tree fills its cache first. `--cold`: an empty cache for every
-run. Each tree runs through the `jaxpen` command of this environment, with
-PYTHONPATH set to the tree, so that the tree's own jaxpen is imported.
+run. Each tree runs as `python -m jaxpen` with PYTHONPATH set to the tree, so that
+the tree's own jaxpen (and its command line) is imported.
 """
 
 import argparse
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -36,9 +35,6 @@ def main():
     ap.add_argument("command", nargs=argparse.REMAINDER, help="the jaxpen command, after --")
     a = ap.parse_args()
     command = [c for c in a.command if c != "--"]
-    exe = shutil.which("jaxpen", path=str(Path(sys.executable).parent)) or shutil.which("jaxpen")
-    if exe is None:
-        sys.exit("no `jaxpen` command found (pip install -e .)")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         base = tmp / "base"
@@ -53,8 +49,8 @@ def main():
                 out = tmp / f"out-{name}-{i}"
                 env = dict(os.environ, PYTHONPATH=str(trees[name]), JAXPEN_CACHE=str(cache))
                 t = time.perf_counter()
-                p = subprocess.run([exe, *[str(out) if c == "OUT" else c for c in command]], env=env,
-                                   capture_output=True, text=True)
+                p = subprocess.run([sys.executable, "-m", "jaxpen", *[str(out) if c == "OUT" else c for c in command]],
+                                   env=env, capture_output=True, text=True)
                 if p.returncode != 0:
                     sys.exit(f"{name}: {command} exited {p.returncode}:\n{p.stderr[-2000:]}")
                 return time.perf_counter() - t

@@ -25,6 +25,28 @@ os.environ["JAXPEN_CACHE"] = tempfile.mkdtemp(prefix="jaxpen-tests-")
 atexit.register(shutil.rmtree, os.environ["JAXPEN_CACHE"], ignore_errors=True)
 os.environ["JAXPEN_EXPORT_CACHE"] = "0"
 
+# ---- hypothesis: a fixed seed in the fast tier, fresh examples in the slow one
+# `python -m pytest -m slow` runs every property test (tests/test_properties.py), the
+# fast tier's too, randomized and with EXPLORE times the examples: each slow-tier run
+# tries inputs no earlier run tried. The fast tier keeps its derandomized examples.
+EXPLORE = 3
+
+
+def pytest_configure(config):
+    if config.option.markexpr.strip() == "slow":
+        os.environ["JAXPEN_HYPOTHESIS_EXPLORE"] = str(EXPLORE)  # read by tests/test_properties.py at import
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest's -m selection
+def pytest_collection_modifyitems(config, items):
+    if os.environ.get("JAXPEN_HYPOTHESIS_EXPLORE"):
+        from hypothesis import is_hypothesis_test
+
+        for item in items:
+            if is_hypothesis_test(getattr(item, "obj", None)):
+                item.add_marker(pytest.mark.slow)
+
+
 # ---- pytest-xdist: tests that compile the same programs run on the same worker
 # Most of the suite's time is XLA compiles, and a worker compiles every program its
 # tests need: tests spread test by test over the workers (xdist's "load") compile

@@ -14,15 +14,18 @@
 Some tests carry explicit cases of their own (`@example`, a test of one input),
 whose comment says what they guard.
 
-Reproducible: the "jaxpen-properties" profile below fixes the seed
-(derandomize), has no deadline (the first example of a test includes JAX
-compiles) and no example database. Run time (about 40 s on two CPU cores) is
-mostly JAX compiles: see "The compiled programs". The example counts are what
-keep the file within that budget; a comment at each test gives its count.
+In the fast tier the "jaxpen-properties" profile below fixes the seed
+(derandomize): the same examples every run. The slow tier (`python -m pytest -m
+slow`) runs every test of this file randomized, with 3 times its examples
+(`examples`), so that each run explores inputs no earlier one tried. No deadline
+(the first example of a test includes JAX compiles), no example database. Run time
+is mostly JAX compiles: see "The compiled programs". The example counts keep the
+fast tier's share within its budget; a comment at each test gives its count.
 """
 
 import functools
 import math
+import os
 import re
 import warnings
 from statistics import NormalDist
@@ -36,16 +39,25 @@ from hypothesis import strategies as st
 
 import jaxpen
 
+# The slow tier (`python -m pytest -m slow`, tests/conftest.py) sets the variable: every
+# test then draws fresh examples, this many times its count, and a failure prints the
+# `@reproduce_failure` that replays it.
+EXPLORE = int(os.environ.get("JAXPEN_HYPOTHESIS_EXPLORE", "0"))
 settings.register_profile(
     "jaxpen-properties",
-    derandomize=True,  # a fixed seed: CI sees the same examples every run
+    derandomize=not EXPLORE,  # the fast tier: a fixed seed, the same examples every run
     deadline=None,  # the first example of a test may include JAX compiles
     database=None,  # nothing read from or written to .hypothesis/
-    max_examples=10,  # the default; each test sets its own
-    print_blob=False,
+    max_examples=10,  # the default; each test sets its own (`examples`)
+    print_blob=bool(EXPLORE),
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 settings.load_profile("jaxpen-properties")
+
+
+def examples(n):
+    """A test's example count: n in the fast tier, EXPLORE x n in the slow one."""
+    return n * max(EXPLORE, 1)
 
 N = 12  # drops in every batch, rows of the data set: one compile per program
 G = 9.81
@@ -254,7 +266,7 @@ def depth_and_grads(law, decay, batch):
 @pytest.mark.slow  # 8 examples of 6 law/decay cases, each compiling its batch's solves
 @pytest.mark.parametrize("decay", [False, True], ids=["constant-spin", "decay"])
 @pytest.mark.parametrize("law", SHIPPED)
-@settings(max_examples=8)
+@settings(max_examples=examples(8))
 @given(data=st.data())
 def test_valid_drops(law, decay, data):
     batch = data.draw(drops(law, decay), label="batch")
@@ -296,7 +308,7 @@ def test_valid_drops(law, decay, data):
 # 3 examples (the decay program is compiled for test_valid_drops already): the
 # h-gradient at rest with spin decay is finite, not NaN.
 @pytest.mark.slow  # the spin-decay ODE's sensitivities compile for 20 s
-@settings(max_examples=3)
+@settings(max_examples=examples(3))
 @given(batch=drops("linear", True), tiny=st.lists(real(5e-324, 2e-308), min_size=N // 2, max_size=N // 2))
 def test_h_gradient_at_rest_with_decay(batch, tiny):
     batch["h"] = np.ravel(np.column_stack([np.zeros(N // 2), tiny]))  # h = 0, subnormal h
@@ -308,7 +320,7 @@ def test_h_gradient_at_rest_with_decay(batch, tiny):
 # For 0 < h << 1 um, d depth/dh is its limit at rest (below u0 = 2 h~ = 1e-8), not off
 # by ~3e-12 / sqrt(h / m) (3 % at h = 1e-20 m) as the ODE's own derivative would be.
 @pytest.mark.slow  # its gradient program compiles for 18 s; tests/test_exact.py checks the limit at rest
-@settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
+@settings(max_examples=examples(3), phases=[Phase.explicit, Phase.generate])
 @given(batch=drops("linear", False), tiny=st.lists(real(1e-300, 1e-15), min_size=N // 2, max_size=N // 2))
 def test_h_gradient_is_continuous_at_rest(batch, tiny):
     # Drops 2k and 2k + 1: one sphere and bed without spin, from h = 0 and from a
@@ -323,7 +335,7 @@ def test_h_gradient_is_continuous_at_rest(batch, tiny):
 # With spin decay and a spin, every derivative of the depth is finite for
 # 0 < tau < ~1e-154 too, as the depth is (a tiny rate that underflows its square).
 @pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
-@settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
+@settings(max_examples=examples(3), phases=[Phase.explicit, Phase.generate])
 @given(series=spin_series("linear", True), tiny=st.lists(real(1e-300, 1e-160), min_size=N, max_size=N))
 def test_gradients_with_tiny_tau(series, tiny):
     series["tau"] = np.array(tiny)
@@ -342,7 +354,7 @@ def _near_smallest_normal():
 # smallest normal double (about 2.2e-308 to 1e-307), e.g. d = 0.0625, rho = rho_g =
 # 1000, phi = 0.5, h = 1, Kv = Kz0 = 1, C = 0.5, tau = 1, nu = 4e-308.
 @pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
-@settings(max_examples=3, phases=[Phase.explicit, Phase.generate])
+@settings(max_examples=examples(3), phases=[Phase.explicit, Phase.generate])
 @example(x=_near_smallest_normal())
 @given(x=st.builds(lambda b: {k: np.full(N, v) for k, v in b.items()}, bed("linear", True)))
 def test_h_gradient_with_nu_near_smallest_normal(x):
@@ -405,7 +417,7 @@ def bad_batch(draw):
 
 # 15 examples: each raises under jit twice (about 30 s in all): slow tier.
 @pytest.mark.slow
-@settings(max_examples=15)
+@settings(max_examples=examples(15))
 @given(case=bad_batch())
 def test_bad_input(case):
     good, bad, expect = case
@@ -444,7 +456,7 @@ def test_bad_input(case):
 
 # 5 examples: the decay program is compiled for test_valid_drops already.
 @pytest.mark.slow  # the spin-decay ODE's gradient program, of its own in the fast tier
-@settings(max_examples=5)
+@settings(max_examples=examples(5))
 @given(batch=drops("linear", True), i=st.integers(0, N - 1), tau=NEGATIVE)
 def test_bad_tau_raises_under_jit(batch, i, tau):
     batch["tau"][i] = tau
@@ -456,7 +468,7 @@ def test_bad_tau_raises_under_jit(batch, i, tau):
 # 3 examples: under jax.jit(jax.grad) a bad drop raises, its gradient never a
 # silent 0.
 @pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
-@settings(max_examples=3)
+@settings(max_examples=examples(3))
 @given(case=bad_batch())
 def test_bad_input_under_jit_of_grad(case):
     _, bad, expect = case
@@ -469,7 +481,7 @@ def test_bad_input_under_jit_of_grad(case):
 # 2 examples: an eager jax.grad compiles jaxpen's programs for it; a bad drop raises
 # its check's message (not a TracerArrayConversionError).
 @pytest.mark.slow  # a gradient program of its own; tests/test_api.py and tests/test_solve.py check the same paths
-@settings(max_examples=2)
+@settings(max_examples=examples(2))
 @given(case=bad_batch())
 def test_bad_input_under_eager_grad(case):
     _, bad, expect = case
@@ -903,7 +915,7 @@ def csv_like_text(draw):
 # 400 examples: no JAX here; the explicit ones: blank rows (whitespace to str.strip:
 # ASCII, \x1c, NBSP; load_csv reads such a file again by the csv path, which skips
 # them), a quoted field, a lone CR.
-@settings(max_examples=400)
+@settings(max_examples=examples(400))
 @example(text="d,h\n1,2\n ,\t\n")
 @example(text="d,h\n1,2\n\xa0,\x1c\n3,4")
 @example(text='d,h\n"1",2\n')
@@ -919,7 +931,7 @@ def test_plain_splitting_reads_what_the_csv_module_reads(text):
 
 
 # 300 examples: no JAX here, 1 to 2 ms each.
-@settings(max_examples=300)
+@settings(max_examples=examples(300))
 @given(f=csv_file())
 def test_mutated_csv(csv_dir, f):
     path = csv_dir / "mutated.csv"
@@ -973,7 +985,7 @@ def _plain(quote_at_line, field):
 # 40 examples: no JAX. A stray quote is refused naming its line, or, where the CSV
 # rules allow it, every row is read (the explicit examples: a quote in line 2's note
 # field, and in the header's last name).
-@settings(max_examples=40)
+@settings(max_examples=examples(40))
 @example(f=_plain(2, len(HEADER) - 1))  # line 2's note field opens a quote
 @example(f=_plain(1, len(HEADER) - 1))  # so does the header's last name
 @given(f=quote_file())
@@ -1024,7 +1036,7 @@ def check_non_utf8(csv_dir, f):
 
 # 20 examples: no JAX. The message names the line and the byte's position within
 # it (not within the decoder's 8 kB chunk).
-@settings(max_examples=20)
+@settings(max_examples=examples(20))
 @example(f=_latin1_note())
 @given(f=non_utf8_file(st.sampled_from(["\n", "\r\n"]), st.just(False)))
 def test_non_utf8_names_line(csv_dir, f):
@@ -1032,7 +1044,7 @@ def test_non_utf8_names_line(csv_dir, f):
 
 
 # CR line ends and a byte-order mark: the line and byte are counted as the reader counts them
-@settings(max_examples=5, phases=[Phase.explicit, Phase.generate])
+@settings(max_examples=examples(5), phases=[Phase.explicit, Phase.generate])
 @example(f=_latin1_note("\r"))
 @example(f=_latin1_note("\n", "\ufeff"))
 @given(f=st.one_of(non_utf8_file(st.just("\r"), st.booleans()), non_utf8_file(TERMINATORS, st.just(True))))
@@ -1090,7 +1102,7 @@ def _base_fit():
 
 
 # 4 examples (the fit compiles once, ~10 s, then ~0.5 s a fit).
-@settings(max_examples=4)
+@settings(max_examples=examples(4))
 @given(tc=benign_table(), data=st.data())
 def test_fit_valid_mutated_csv(csv_dir, tc, data):
     t, changed = tc
@@ -1212,7 +1224,7 @@ def _valid_number(col, v):
 
 
 # 100 examples: no JAX (fit refuses before it compiles anything).
-@settings(max_examples=100)
+@settings(max_examples=examples(100))
 @given(case=bad_column_value(), cols=st.one_of(st.builds(base_columns), represented(range(N))))
 def test_from_columns_refuses_bad_value(case, cols):
     col, i, value, named = case
@@ -1229,7 +1241,7 @@ def test_from_columns_refuses_bad_value(case, cols):
 
 
 # 60 examples: no JAX.
-@settings(max_examples=60)
+@settings(max_examples=examples(60))
 @given(case=reshaped_columns())
 def test_from_columns_keeps_every_row(case):
     keep, cols = case
@@ -1245,7 +1257,7 @@ def test_from_columns_keeps_every_row(case):
 
 
 # 40 examples: no JAX.
-@settings(max_examples=40)
+@settings(max_examples=examples(40))
 @given(col=st.sampled_from(HEADER), kind=st.sampled_from(["shorter", "longer", "missing", "2-d", "scalar"]))
 def test_from_columns_refuses_bad_shape(col, kind):
     cols = base_columns()

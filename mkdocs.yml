@@ -47,6 +47,16 @@ plugins:
           options:
             docstring_style: google
             show_source: false
+            # each public name under a heading of its own, with its signature, as in
+            # diffrax's reference
+            show_root_heading: true
+            show_root_full_path: true
+            show_signature: true
+            separate_signature: true
+            show_signature_annotations: true
+            signature_crossrefs: false
+            members_order: source
+            heading_level: 3
 
 nav:
   - Home: index.md

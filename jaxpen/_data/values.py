@@ -13,9 +13,12 @@ from .checks import QUANTITIES
 
 
 class DataError(ValueError):
-    """A data set that cannot be used; the message names the file (or the name given
-    to `Dataset.from_columns`) and, where it applies, the row (file line, header =
-    line 1, or column index) and the column."""
+    """A data set that cannot be used (a `ValueError`), raised at its first problem.
+
+    The message names the file (or the name given to `Dataset.from_columns`) and,
+    where it applies, the row (file line, header = line 1, or column index) and the
+    column, e.g. ``bad.csv, line 3, column 'h': -0.0688 is not >= 0``.
+    """
 
 
 def _where(source, row=None, column=None):

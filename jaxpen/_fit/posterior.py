@@ -187,19 +187,26 @@ def _depths(values, x, gidx, law, decay, n_groups, method):
 class Posterior:
     """The posterior of a fit's parameters by NUTS (`FitResult.sample`).
 
-    fit: the `FitResult` it started from. names: the sampled parameters, the
-    fit's free ones, then "noise" (the standard deviation of a residual: in units
-    of the stated errors with a sigma column, else the relative scatter of the
-    depths). internal: (chains, draws, K) draws on the internal scale (theta,
-    then log noise). priors: {name: `jaxpen.priors.Prior`}. info: the sampler's
-    record: per draw (chains, draws) "steps" (leapfrog steps), "divergent",
-    "acceptance"; per chain "step_size"; "warmup", "target_accept", "seed",
-    "seconds".
-
-    samples[name]: (chains, draws) natural values; rhat[name], ess[name],
-    ess_tail[name]: the rank-normalised split R-hat and the bulk and tail
-    effective sample sizes (blackjax's); `warnings`: R-hat >= 1.01, a bulk or
-    tail ESS < 400 or divergent transitions, named.
+    Attributes:
+        fit: the `FitResult` it started from.
+        names: the sampled parameters, the fit's free ones, then "noise" (the
+            standard deviation of a residual, dimensionless: in units of the stated
+            errors with a sigma column, else the relative scatter of the depths).
+        internal: (chains, draws, K) draws on the internal scale (theta, then log
+            noise).
+        priors: {name: `jaxpen.priors.Prior`}.
+        info: the sampler's record: per draw (chains, draws) "steps" (leapfrog
+            steps), "divergent", "acceptance"; per chain "step_size"; "warmup",
+            "target_accept", "seed", "seconds" [s].
+        chains (int): the number of chains.
+        draws (int): the number of draws per chain.
+        samples (dict): {name: (chains, draws) natural values} (dimensionless, as
+            every sampled parameter).
+        rhat (dict): {name: the rank-normalised split R-hat} (blackjax's).
+        ess (dict): {name: the bulk effective sample size}.
+        ess_tail (dict): {name: the tail effective sample size}.
+        warnings (tuple): R-hat >= 1.01, a bulk or tail ESS < 400 or divergent
+            transitions, named (a tuple of str).
     """
 
     fit: object  # the FitResult
@@ -266,14 +273,28 @@ class Posterior:
         return self.samples[name].ravel()
 
     def interval(self, name, level=0.95, *, kind="equal-tailed"):
-        """(low, high): the credible interval of `name` holding a fraction `level` of
-        the draws. kind: "equal-tailed" (a fraction (1 - level) / 2 of the draws
-        below and above it) or "hpd" (the highest posterior density interval: the
-        shortest one, estimated from the draws). Where the posterior piles against a
-        bound of the parameter's range (chi_max near 1 on data that bound it from
-        below only) the equal-tailed interval still cuts its upper tail off, and so
-        starts higher; the HPD interval runs to the bound, and its other end is
-        then a one-sided limit."""
+        """The credible interval of `name` holding a fraction `level` of the draws.
+
+        Where the posterior piles against a bound of the parameter's range (chi_max
+        near 1 on data that bound it from below only) the equal-tailed interval still
+        cuts its upper tail off, and so starts higher; the HPD interval runs to the
+        bound, and its other end is then a one-sided limit.
+
+        Args:
+            name (str): a sampled parameter (one of `names`).
+            level (float): the fraction of the draws inside, in (0, 1) (dimensionless).
+            kind (str): "equal-tailed" (a fraction (1 - level) / 2 of the draws below
+                and above it) or "hpd" (the highest posterior density interval: the
+                shortest one, estimated from the draws).
+
+        Returns:
+            interval (tuple[float, float]): (low, high), on the parameter's natural
+                scale (dimensionless).
+
+        Raises:
+            ValueError: when level is not in (0, 1), name is not a sampled
+                parameter, or kind is neither "equal-tailed" nor "hpd".
+        """
         if not 0 < level < 1:
             raise ValueError(f"level must lie in (0, 1), got {level!r}")
         x = self._flat(name)
@@ -291,7 +312,11 @@ class Posterior:
     def summary(self, level=0.95):
         """The report `print` shows: each parameter's median, mean, sd, credible
         interval, R-hat and ESS beside the fit's value and stderr; the priors; the
-        sampler's record; the warnings."""
+        sampler's record; the warnings.
+
+        Args:
+            level (float): the credible intervals' fraction of the draws, in (0, 1).
+        """
         from .posterior_report import summary
 
         return summary(self, level)
@@ -306,14 +331,30 @@ class Posterior:
     # ---- predictions ----------------------------------------------------------------
 
     def predict(self, data=None, *, level=0.95, max_draws=1000, seed=0):
-        """Posterior predictive depths [m] of drops (data as `FitResult.predict`
-        takes it: None for the fitted drops, a `Dataset`, a CSV path or a mapping
-        of columns in SI units), from at most `max_draws` draws spread over the
-        chains. Returns a `PosteriorPrediction`. The predictive band adds the
-        noise: a residual of standard deviation noise on log depth (times the
-        fitted data's median relative error sigma / delta with a sigma column).
-        Drops outside the fitted range are flagged and warned about, as by
-        `FitResult.predict`."""
+        """Posterior predictive depths [m] of drops.
+
+        The predictive band adds the noise: a residual of standard deviation noise
+        on log depth (times the fitted data's median relative error sigma / delta
+        with a sigma column). Drops outside the fitted range are flagged and warned
+        about, as by `FitResult.predict`.
+
+        Args:
+            data (Dataset | str | Mapping | None): the drops, as `FitResult.predict`
+                takes them: None for the fitted drops, a `Dataset`, a CSV path or a
+                mapping of columns in SI units (d [m], rho, rho_g [kg/m^3], phi,
+                h [m], omega [rad/s], g [m/s^2]).
+            level (float): the bands' fraction, in (0, 1) (dimensionless).
+            max_draws (int): the most draws used, spread over the chains.
+            seed (int): seeds the noise of the predictive band.
+
+        Returns:
+            prediction (PosteriorPrediction): arrays of the batch shape.
+
+        Raises:
+            PrecisionError: when JAX's float64 mode is off.
+            TypeError: when the columns are traced (under jit, vmap or grad).
+            ValueError: for bad drops or groups, as `FitResult.predict` raises them.
+        """
         check_x64("jaxpen.Posterior.predict")
         fit = self.fit
         x, gidx, ds = inputs(fit, data)
@@ -372,7 +413,19 @@ class Posterior:
         return {"posterior_corner": corner(self), "posterior_trace": trace(self)}
 
     def save_figures(self, outdir, *, dpi=200, formats=("png",)):
-        """Write the figures to `outdir` as posterior_corner.png etc.; returns the paths."""
+        """Write the figures to `outdir` as posterior_corner.png etc.
+
+        Args:
+            outdir (str | os.PathLike): the folder (created).
+            dpi (int): the figures' resolution, dots per inch.
+            formats (tuple[str, ...]): the file formats, each of "png", "pdf", "svg".
+
+        Returns:
+            paths (list[str]): the paths written.
+
+        Raises:
+            ValueError: when formats is empty or names another format.
+        """
         from .._files.style import save
 
         return save(self.figures(), outdir, dpi=dpi, formats=formats)
@@ -393,12 +446,24 @@ class Posterior:
         })
 
     def to_json(self, path):
+        """Write posterior.json (`to_dict`) to `path` (atomically).
+
+        Args:
+            path (str | os.PathLike): the file to write.
+        """
         with atomic_open(path) as f:
             json.dump(self.to_dict(), f)
 
     @classmethod
     def from_json(cls, path):
-        """The `Posterior` a `to_json` file holds (its fit and data included)."""
+        """The `Posterior` a `to_json` file holds (its fit and data included).
+
+        Args:
+            path (str | os.PathLike): a posterior.json file.
+
+        Raises:
+            ValueError: when the file is not a readable, complete jaxpen posterior.json.
+        """
         d = read_json(path, "posterior.json")
         try:
             check_header(d, FORMAT, VERSION)

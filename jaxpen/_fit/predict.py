@@ -29,12 +29,18 @@ INPUTS = ("d", "rho", "rho_g", "phi", "h", "omega", "g")
 class Prediction(NamedTuple):
     """Model depths for a batch of drops (arrays of the batch shape).
 
-    depth: final depth [m]; stderr: its delta-method standard error [m] from the
-    fit's covariance, NaN where the depth depends on a parameter the data do not
-    determine (`FitResult.identified` is then False); status: 0 where valid, else 1 +
-    the index of the failed check in `jaxpen.model.MESSAGES`; extrapolated: the drop
-    lies outside the fitted data's range in (H~0, nu) (see `FitResult.predict`);
-    warnings: what the reader must know (a tuple of str, empty under a transformation)."""
+    Attributes:
+        depth: final depth [m].
+        stderr: its delta-method standard error [m] from the fit's covariance, NaN
+            where the depth depends on a parameter the data do not determine
+            (`FitResult.identified` is then False).
+        status: 0 where valid, else 1 + the index of the failed check in
+            `jaxpen.model.MESSAGES` (integer).
+        extrapolated: whether the drop lies outside the fitted data's range in
+            (H~0, nu) (see `FitResult.predict`; bool).
+        warnings: what the reader must know (a tuple of str, empty under a
+            transformation).
+    """
 
     depth: jnp.ndarray
     stderr: jnp.ndarray

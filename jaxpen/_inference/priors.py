@@ -20,13 +20,25 @@ _LOG_2PI = math.log(2.0 * math.pi)
 class Prior:
     """A prior density of one parameter.
 
-    kind: "uniform" (a, b: the interval), "loguniform" (a, b: the interval, a > 0;
-    flat in log x), "normal" (a: mean, b: standard deviation) or "lognormal"
-    (a: median > 0, b: standard deviation of log x). internal: the density is of
-    the fit's internal coordinate theta (log Kv, log Kz0, the logit of a bounded
-    parameter's position in its range, log tau, log noise) rather than of the
-    parameter itself. Whatever its support, the density is cut to the
-    parameter's valid range (the internal scale never leaves it).
+    Made by `uniform`, `loguniform`, `normal`, `lognormal`. Whatever its support,
+    the density is cut to the parameter's valid range (the internal scale never
+    leaves it). a and b are in the units of the coordinate the prior is on: the
+    fitted parameters and the noise are dimensionless.
+
+    Attributes:
+        kind: "uniform" (a, b: the interval), "loguniform" (a, b: the interval,
+            a > 0; flat in log x), "normal" (a: mean, b: standard deviation) or
+            "lognormal" (a: median > 0, b: standard deviation of log x).
+        a: the first number of the distribution (see kind).
+        b: the second number of the distribution (see kind).
+        internal: the density is of the fit's internal coordinate theta (log Kv,
+            log Kz0, the logit of a bounded parameter's position in its range, log
+            tau, log noise) rather than of the parameter itself (default False).
+
+    Raises:
+        ValueError: when kind is not one of the four, a or b is not finite, a >= b
+            (uniform, loguniform), a <= 0 (loguniform, lognormal) or b <= 0
+            (normal, lognormal).
     """
 
     kind: str
@@ -61,7 +73,16 @@ class Prior:
         return (0.0 if self.kind == "lognormal" else -math.inf), math.inf
 
     def sample(self, rng, size=None):
-        """Draws (numpy) of the coordinate the prior is on: `rng` a numpy Generator."""
+        """Draws (numpy) of the coordinate the prior is on.
+
+        Args:
+            rng (numpy.random.Generator): the random number generator.
+            size (int | tuple[int, ...] | None): the shape of the draws, as numpy's;
+                None (default) for one draw.
+
+        Returns:
+            draws (float | numpy.ndarray): of shape `size`.
+        """
         a, b = float(self.a), float(self.b)
         if self.kind == "uniform":
             return rng.uniform(a, b, size)
@@ -80,22 +101,79 @@ class Prior:
 
 
 def uniform(lo, hi, *, internal=False):
-    """Flat on (lo, hi)."""
+    """Flat on (lo, hi).
+
+    Args:
+        lo (float): lower end of the interval (the parameter's unit; dimensionless
+            for the fitted parameters and the noise).
+        hi (float): upper end of the interval, > lo.
+        internal (bool): if True, the density is of the fit's internal coordinate (see
+            `Prior`) rather than of the parameter itself (default False).
+
+    Returns:
+        prior (Prior): the prior ("uniform", lo, hi).
+
+    Raises:
+        ValueError: when lo or hi is not finite, or lo >= hi.
+    """
     return Prior("uniform", lo, hi, internal)
 
 
 def loguniform(lo, hi, *, internal=False):
-    """Flat in log x on (lo, hi), 0 < lo: a scale-free prior on a positive parameter."""
+    """Flat in log x on (lo, hi): a scale-free prior on a positive parameter.
+
+    Args:
+        lo (float): lower end of the interval, > 0 (the parameter's unit;
+            dimensionless for the fitted parameters and the noise).
+        hi (float): upper end of the interval, > lo.
+        internal (bool): if True, the density is of the fit's internal coordinate (see
+            `Prior`) rather than of the parameter itself (default False).
+
+    Returns:
+        prior (Prior): the prior ("loguniform", lo, hi).
+
+    Raises:
+        ValueError: when lo or hi is not finite, lo <= 0, or lo >= hi.
+    """
     return Prior("loguniform", lo, hi, internal)
 
 
 def normal(mean, sd, *, internal=False):
-    """Gaussian of mean `mean` and standard deviation `sd`."""
+    """Gaussian of mean `mean` and standard deviation `sd`.
+
+    Args:
+        mean (float): the mean (the parameter's unit; dimensionless for the fitted
+            parameters and the noise).
+        sd (float): the standard deviation, > 0 (the same unit).
+        internal (bool): if True, the density is of the fit's internal coordinate (see
+            `Prior`) rather than of the parameter itself (default False).
+
+    Returns:
+        prior (Prior): the prior ("normal", mean, sd).
+
+    Raises:
+        ValueError: when mean or sd is not finite, or sd <= 0.
+    """
     return Prior("normal", mean, sd, internal)
 
 
 def lognormal(median, sd_log, *, internal=False):
-    """log x Gaussian, of median `median` > 0 and standard deviation `sd_log` of log x."""
+    """log x Gaussian, of median `median` and standard deviation `sd_log` of log x.
+
+    Args:
+        median (float): the median, > 0 (the parameter's unit; dimensionless for the
+            fitted parameters and the noise).
+        sd_log (float): the standard deviation of log x, > 0 (dimensionless).
+        internal (bool): if True, the density is of the fit's internal coordinate (see
+            `Prior`) rather than of the parameter itself (default False).
+
+    Returns:
+        prior (Prior): the prior ("lognormal", median, sd_log).
+
+    Raises:
+        ValueError: when median or sd_log is not finite, median <= 0, or
+            sd_log <= 0.
+    """
     return Prior("lognormal", median, sd_log, internal)
 
 
@@ -106,9 +184,18 @@ def default_priors(layout, weighted):
     parameter on a finite range (C of the linear law, where C nu_max < 1;
     chi_max in (0, 1)): flat on it. On a half line (C of the bounded laws, tau):
     lognormal(0.1, 3) and lognormal(1, 3). The noise, the standard deviation of a
-    residual (in units of the stated errors with a sigma column, else the relative
-    scatter of the depths): loguniform(1e-3, 1e3) and loguniform(1e-6, 1), flat in
-    log (scale-free) over every plausible value.
+    residual (dimensionless: in units of the stated errors with a sigma column,
+    else the relative scatter of the depths): loguniform(1e-3, 1e3) and
+    loguniform(1e-6, 1), flat in log (scale-free) over every plausible value.
+
+    Args:
+        layout (Layout): the fit's parameter layout (`FitResult.layout`): the
+            parameters' names, their valid ranges and which are free.
+        weighted (bool): whether the data have a sigma column (`FitResult.weighted`); it
+            picks the noise's prior.
+
+    Returns:
+        priors (dict[str, Prior]): the free parameters in layout order, then "noise".
     """
     out = {}
     for name, (lo, hi), free in zip(layout.names, layout.ranges().values(), layout.free):

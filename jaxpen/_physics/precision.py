@@ -15,7 +15,13 @@ FIX = "turn it back on with jax.config.update('jax_enable_x64', True) (or set JA
 
 
 class PrecisionError(RuntimeError):
-    """Raised when jaxpen is called with JAX's float64 mode turned off."""
+    """Raised when jaxpen is called with JAX's float64 mode turned off.
+
+    `import jaxpen` turns the mode on; every public entry point checks that it is
+    still on when called, and raises this (a `RuntimeError`) naming the entry point
+    otherwise. The message says how to turn it back on:
+    ``jax.config.update('jax_enable_x64', True)`` (or set ``JAX_ENABLE_X64=1``).
+    """
 
 
 def check_x64(what):

@@ -12,14 +12,25 @@ import jax.numpy as jnp
 
 
 class SpinLaw(NamedTuple):
-    """name: as used by `spin_law=`; params: parameter names, in fit order;
-    chi: function (nu, params: dict) -> chi, elementwise and differentiable;
-    bounds: function nu_max -> {param: (lo, hi)}, the open interval a fit keeps
-    each parameter in so that |chi| < 1 holds up to nu_max (hi may be inf);
-    cache_key: what names this law's functions in jaxpen's export cache (the
-    built-in laws' "law:<name>"); None, the default, for a law of the user's,
-    whose kernels are then traced in each process (its name does not fix its
-    functions, and it must never meet a built-in law's entries)."""
+    """A spin law chi(nu; params), with Kz(nu) = Kz(0) (1 - |chi(|nu|)|).
+
+    The built-in laws are in `jaxpen.SPIN_LAWS`; a law of one's own is a `SpinLaw`
+    passed as `spin_law=`. It is valid where |chi(nu)| < 1 (Kz > 0): outside that
+    the projectile has no stopping point.
+
+    Attributes:
+        name: the law's name, as used by `spin_law=`.
+        params: the names of its parameters, in fit order (the built-in laws' C and
+            chi_max are dimensionless).
+        chi: function (nu, params: dict) -> chi, elementwise and differentiable;
+            nu and chi are dimensionless.
+        bounds: function nu_max -> {param: (lo, hi)}, the open interval a fit keeps
+            each parameter in so that |chi| < 1 holds up to nu_max (hi may be inf).
+        cache_key: what names this law's functions in jaxpen's export cache (the
+            built-in laws' "law:<name>"); None, the default, for a law of the
+            user's, whose kernels are then traced in each process (its name does
+            not fix its functions, and it must never meet a built-in law's entries).
+    """
 
     name: str
     params: tuple[str, ...]

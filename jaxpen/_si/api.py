@@ -34,17 +34,24 @@ _CODE = {m: i + 1 for i, m in enumerate(MESSAGES)}  # status value of each messa
 class Penetration(NamedTuple):
     """Result of `penetration` (arrays of the broadcast input shape).
 
-    depth: final depth delta [m]; depth_tilde: delta / L [1]; t_stop: time from
-    impact to rest [s] (NaN with method="exact", which has no stop time); nu:
-    omega d / v_i [1]; Kz: Kz(nu) [1]; L: length scale [m]; status: 0 where
-    valid, else 1 + the index of the failed check in `jaxpen.model.MESSAGES`
-    (only returned by `penetration(..., check=False)`).
-
     Every float field is differentiable (forward and reverse mode) in every
     input and parameter; t_stop's derivative follows from the forward
     sensitivities at the stop, d t_stop/dq = -(dv/dq) / (dv/dt). Where a
     derivative does not exist it is NaN: t_stop's with method="exact", and its
     derivative in h at h = 0 (infinite there). status is an integer and has none.
+
+    Attributes:
+        depth: final depth delta [m].
+        depth_tilde: final depth in units of the length scale, delta / L
+            (dimensionless).
+        t_stop: time from impact to rest [s]; NaN with method="exact", which has no
+            stop time.
+        nu: spin parameter omega d / v_i (dimensionless).
+        Kz: frictional coefficient Kz(nu) (dimensionless).
+        L: length scale [m].
+        status: 0 where valid, else 1 + the index of the failed check in
+            `jaxpen.model.MESSAGES` (integer; only returned by
+            `penetration(..., check=False)`).
     """
 
     depth: jnp.ndarray
@@ -183,29 +190,42 @@ def penetration(
         d: sphere diameter [m], > 0.
         rho: sphere density [kg/m^3], > 0.
         rho_g: grain (material) density [kg/m^3], > 0.
-        phi: packing fraction [1], in (0, 1).
+        phi: packing fraction (dimensionless), in (0, 1).
         h: drop height above the free surface [m], >= 0 (impact speed sqrt(2 g h)).
         omega: spin relative to the bed [rad/s]; must be 0 where h = 0.
-        Kv: dimensionless inertial drag coefficient of Eq. 3 / Eq. 8 [1], > 0.
-        Kz0: dimensionless frictional coefficient Kz(0) of Eq. 3 / Eq. 8 [1], > 0.
-        g: gravity [m/s^2].
-        spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`); its parameters
-            are keyword arguments (linear: ``C``, chi = C nu; saturating and
-            rational: ``C`` and ``chi_max``).
+        Kv: inertial drag coefficient of Eq. 3 / Eq. 8 (dimensionless), > 0.
+        Kz0: frictional coefficient Kz(0) of Eq. 3 / Eq. 8 (dimensionless), > 0.
+        g: gravity [m/s^2], > 0.
+        spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`), or a `SpinLaw`;
+            its parameters are keyword arguments (``**spin_params``).
         tau: None (default) for the paper's constant spin; else the dimensionless
-            torque stress >= 0 of spin decay: the spin falls
-            at the constant rate d omega/dt = -tau g / d until it stops, and Kz
-            follows nu(t) = omega(t) d / v_i (only with method="ode").
+            torque stress >= 0 of spin decay: the spin falls at the constant rate
+            d omega/dt = -tau g / d until it stops, and Kz follows
+            nu(t) = omega(t) d / v_i (only with method="ode").
         method: "ode" (diffrax solve with a stopping event) or "exact" (Lambert-W
             closed form, valid because Kz(nu) is constant along a trajectory).
-        rtol: relative tolerance of the ODE's step controller.
+        rtol: relative tolerance of the ODE's step controller (dimensionless).
         atol: absolute tolerance of the ODE's step controller (dimensionless state).
-        max_steps: the ODE's step budget.
+        max_steps: the ODE's step budget (a count).
         check: if True (default) bad input raises ValueError (concrete inputs) or an
             equinox runtime error (under jit/vmap/grad); if False nothing raises and
             `status` flags bad drops, whose values are NaN.
+        **spin_params: the spin law's parameters (dimensionless), exactly those it
+            takes: linear: ``C`` >= 0, chi = C nu; saturating and rational:
+            ``C`` >= 0 and ``chi_max`` in (0, 1].
+
     Returns:
         `Penetration` with fields of the broadcast shape.
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
+        ValueError: with check=True and concrete inputs, for the first bad drop (an
+            invalid input, a spin law without stopping point, |chi(nu)| >= 1, or no
+            stop within max_steps), naming its index and values; also for an empty
+            batch, a method other than "ode" or "exact", method="exact" with tau, or
+            an unknown spin_law name.
+        TypeError: when ``**spin_params`` misses a parameter of the spin law or
+            names one it does not take.
     """
     check_x64("jaxpen.penetration")
     law = law_taking(spin_law, spin_params)
@@ -238,6 +258,30 @@ def penetration_depth(
 
     The linear law's ``C`` (chi = C nu) is a keyword argument, like every spin-law
     parameter. Differentiable with jax.grad / jax.jacfwd in every argument.
+
+    Args:
+        d: sphere diameter [m], > 0.
+        rho: sphere density [kg/m^3], > 0.
+        rho_g: grain (material) density [kg/m^3], > 0.
+        phi: packing fraction (dimensionless), in (0, 1).
+        h: drop height above the free surface [m], >= 0.
+        omega: spin relative to the bed [rad/s]; must be 0 where h = 0.
+        Kv: inertial drag coefficient (dimensionless), > 0.
+        Kz0: frictional coefficient Kz(0) (dimensionless), > 0.
+        g: gravity [m/s^2], > 0.
+        method: "ode" or "exact", as for `penetration`.
+        **kwargs (Any): the other keyword arguments of `penetration` (``spin_law``,
+            ``tau``, ``rtol``, ``atol``, ``max_steps``, ``check``) and the spin
+            law's parameters (dimensionless), e.g. ``C``.
+
+    Returns:
+        The depth delta [m], an array of the broadcast input shape
+        (`Penetration.depth`).
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
+        ValueError: for bad input, as `penetration` raises it.
+        TypeError: for missing or unexpected spin-law parameters.
     """
     return penetration(d, rho, rho_g, phi, h, omega, Kv=Kv, Kz0=Kz0, g=g, method=method, **kwargs).depth
 

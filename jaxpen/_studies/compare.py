@@ -44,11 +44,17 @@ def _cv_error(result, folds, seed):
 class Comparison:
     """Every spin law, with and without decay, fitted to one data set (`compare`).
 
-    rows: one dict per model (model, k, loss, reduced_chi2, aic, delta_aic, bic,
-    cv_rmse: the k-fold cross-validated RMS weighted residual, converged,
-    parameters, warnings); fits: {model: `FitResult`}; folds: k; fixed: the
-    parameters held fixed. warnings: what the reader must know of the ranking: the
-    models tied at the lowest AIC (`tied`), named together, when there are several."""
+    Attributes:
+        rows: one dict per model (model, k, loss, reduced_chi2, aic, delta_aic, bic,
+            cv_rmse: the k-fold cross-validated RMS weighted residual, converged,
+            parameters, warnings); the losses, residuals and parameters are
+            dimensionless.
+        fits: {model: `FitResult`}.
+        folds: k, the number of cross-validation folds.
+        fixed: the parameters held fixed ({name: value}).
+        warnings: what the reader must know of the ranking: the models tied at the
+            lowest AIC (`tied`), named together, when there are several.
+    """
 
     rows: list
     fits: dict
@@ -69,23 +75,55 @@ class Comparison:
                           "", _verdict(self.rows)])
 
     def to_json(self, path):
+        """Write `rows` to `path` as JSON (atomically).
+
+        Args:
+            path (str | os.PathLike): the file to write.
+        """
         with atomic_open(path) as f:
             json.dump(self.rows, f, indent=2)
 
     def figure(self, titles=False):
-        """delta/delta0 against nu: the data and every model (a matplotlib Figure);
-        titles: a title on every panel (its configuration) and on the figure, else
-        the configuration is a note in the panel."""
+        """delta/delta0 against nu: the data and every model.
+
+        Args:
+            titles (bool): a title on every panel (its configuration) and on the figure,
+                else the configuration is a note in the panel.
+
+        Returns:
+            figure (matplotlib.figure.Figure): the figure.
+        """
         return figure(self.fits, titles=titles)
 
 
 def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: int = 5, seed: int = 0,
             objective: str = "depths", search: str = "auto", progress: bool = False) -> "Comparison":
-    """Fit every spin law of `SPIN_LAWS`, with and without decay, to one data set
-    (a `Dataset`, a CSV path or a mapping of columns) and rank them by AIC, with a
-    k-fold cross-validated prediction error. search: as for `fit`. Returns a
-    `Comparison`; models tied at the lowest AIC (dAIC < 2, `tied`) are named
-    together in its `warnings` and its printout, which then names no winner."""
+    """Fit every spin law of `SPIN_LAWS`, with and without decay, to one data set and
+    rank them by AIC, with a k-fold cross-validated prediction error.
+
+    Models tied at the lowest AIC (dAIC < 2, `tied`) are named together in the
+    result's `warnings` and its printout, which then names no winner.
+
+    Args:
+        data: a `Dataset`, a CSV path or a mapping of columns (SI units).
+        fix: {name: value} held fixed in every model, as for `fit`
+            (dimensionless), e.g. {"Kv[dem]": 0.68}.
+        folds: k, the number of cross-validation folds.
+        seed: seeds the random assignment of the drops to the folds.
+        objective: "depths" or "ratios", as for `fit`.
+        search: the model the L-BFGS search runs on, as for `fit`.
+        progress: print a line as each model and its folds are fitted.
+
+    Returns:
+        The `Comparison`.
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
+        TypeError: when data is not a `Dataset`, a CSV path or a mapping.
+        ValueError: for bad data (`DataError`), a fixed name that a model lacks
+            (fixing chi_max or tau fails on the linear law without decay) or
+            outside its range, or an unknown objective or search.
+    """
     check_x64("jaxpen.compare")
     ds = as_dataset(data)
     fix = dict(fix or {})

@@ -99,6 +99,10 @@ def test_design_needs_the_spin_laws_parameters_when_spinning(capsys):
     assert rc == 2 and "needs --C" in err
     rc, out, err = run(capsys, *DESIGN, *MODEL, "--omega", "10", "--spin-law", "saturating", "--C", "0.05")
     assert rc == 2 and "needs --chi-max" in err
+
+
+@pytest.mark.slow  # a design of its own program; tests/test_design.py::test_cli_design checks the command's design
+def test_design_without_spin_needs_no_spin_law_parameters(capsys):
     rc, out, err = run(capsys, *DESIGN, *MODEL)  # omega = 0: the law has no effect
     assert rc == 0, err
     assert "(Kz(nu) = 7.2; linear, C not needed at omega = 0)" in out

@@ -32,7 +32,7 @@ def test_predict_is_differentiable_in_every_column(noisy_fit, field):
     f = lambda x: getattr(res.predict({**dict(zip(COLS, x)), "group": "A"}), field)
     want = _central(res, field)
     x = jnp.asarray(X0)
-    for how in (jax.grad, jax.jacfwd, jax.jacrev):
+    for how in (jax.jacfwd, jax.grad):  # forward and reverse mode (grad is jacrev for a scalar output)
         got = np.asarray(jax.jit(how(f))(x))
         np.testing.assert_allclose(got, want, rtol=2e-5, err_msg=f"{how.__name__} of {field}")
 

@@ -1101,7 +1101,9 @@ def _base_fit():
     return jaxpen.fit(jaxpen.Dataset.from_columns(base()))
 
 
-# 4 examples (the fit compiles once, ~10 s, then ~0.5 s a fit).
+# 4 examples (the fit compiles once, ~10 s, then ~0.5 s a fit): slow tier, where fits
+# of mutated columns are a second check of load_csv's tests above
+@pytest.mark.slow
 @settings(max_examples=examples(4))
 @given(tc=benign_table(), data=st.data())
 def test_fit_valid_mutated_csv(csv_dir, tc, data):

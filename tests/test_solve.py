@@ -61,6 +61,7 @@ def test_written_out_dopri8_step_is_diffrax_dopri8(sensitivities, straight):
     np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow  # two solves of their own; tests/test_contract.py checks the derivatives' values
 def test_depth_with_derivatives_is_the_plain_depth():
     # the plain solve runs the straight-line stages, the one with sensitivities the
     # scanned ones; the steps are chosen on y alone, so the depths agree to rounding

@@ -69,8 +69,12 @@ def test_the_made_up_drops_and_the_example_are_silent():
     assert quiet(jaxpen.load_example)[0].warnings == ()
 
 
-def test_spins_in_rpm_warn_and_the_fit_says_so_first():
-    ds, msgs = quiet(Dataset.from_columns, drops(omega=OMEGA * RPM), name="rpm.csv")
+def rpm_data():
+    return quiet(Dataset.from_columns, drops(omega=OMEGA * RPM), name="rpm.csv")
+
+
+def test_spins_in_rpm_warn():
+    ds, msgs = rpm_data()
     nu_max = float(np.max(OMEGA * RPM * SPHERE["d"] / np.sqrt(2 * 9.81 * H)))
     assert nu_max < 5  # no range of PLAUSIBLE sees it: the round values do
     (msg,) = msgs
@@ -78,6 +82,11 @@ def test_spins_in_rpm_warn_and_the_fit_says_so_first():
                           "is a round number of rad/s written in rpm: 2, 4, 6, 8 rad/s x 60 / (2 pi)"), msg
     assert msg.endswith("the column reads as rpm: give omega in rad/s (rad/s = rpm x 2 pi / 60)"), msg
     assert ds.warnings == (msg,)
+
+
+@pytest.mark.slow  # a fit of its own shape; tests/test_plausibility.py checks that a fit keeps a column's warning
+def test_a_fit_of_spins_in_rpm_says_so_first():
+    ds, (msg,) = rpm_data()
     assert fit(ds).warnings[0] == msg
 
 

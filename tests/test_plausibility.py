@@ -44,6 +44,19 @@ def caught(fn, *args, **kw):
     return out, [str(w.message) for w in rec if issubclass(w.category, UnitWarning)]
 
 
+@pytest.mark.parametrize("column", ["d", "rho", "rho_g", "h", "omega", "delta"])
+def test_the_largest_float_in_a_column_gives_its_unit_warning_and_nothing_else(column):
+    # a value that overflows in another unit (1.8e308 kg/m^3 in g/cm^3) is implausible, not a numpy warning
+    cols = example_columns()
+    cols[column] = cols[column].copy()
+    cols[column][0] = np.finfo(float).max
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        Dataset.from_columns(cols)
+    assert [w.category for w in rec] == [UnitWarning], [str(w.message) for w in rec]
+    assert f"column '{column}'" in str(rec[0].message) or "swapped" in str(rec[0].message)
+
+
 # (rescaling, the column named, rows outside, what is outside, the unit(s) that fix the column)
 SLIPS = {
     "d in mm": (dict(d=1e3), "d", 92, "above 0.5 m", "plausible in mm: give d in m"),

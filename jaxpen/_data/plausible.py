@@ -149,7 +149,8 @@ def _fixed_by(columns, col, checks, rows):
     the selected rows, with column `col` given in that unit."""
     names = []
     for name, factor in UNITS[col]:
-        scaled = {**columns, col: columns[col] * factor}
+        with np.errstate(over="ignore"):  # a huge value in another unit: inf, implausible
+            scaled = {**columns, col: columns[col] * factor}
         if all(_holds(p, scaled)[rows].all() for p in checks):
             names.append(name)
     return names

@@ -14,13 +14,17 @@ REPO = Path(__file__).resolve().parent.parent
 PACKAGE = REPO / "jaxpen"
 
 
-def layers(page=REPO / "docs" / "architecture.md"):
-    """{unit: layer index, 0 at the top} from the table of the Architecture page: a
-    unit is a subpackage of jaxpen/ or a module at its top, named in code spans in
-    the table's second column."""
+def table(page=REPO / "docs" / "architecture.md"):
+    """The layers of the Architecture page's table, top to bottom: each the units
+    (a subpackage of jaxpen/ or a module at its top) named in code spans in its
+    second column."""
     rows = re.findall(r"^\|[^|\n]+\|([^|\n]+)\|", page.read_text().split("## The layers, top to bottom")[1], re.M)
-    units = [re.findall(r"`([\w.]+)`", row) for row in rows]
-    return {u: i for i, row in enumerate(u for u in units if u) for u in row}
+    return [units for row in rows if (units := re.findall(r"`([\w.]+)`", row))]
+
+
+def layers():
+    """{unit: layer index, 0 at the top}, from `table`."""
+    return {u: i for i, row in enumerate(table()) for u in row}
 
 
 def module_name(path):
@@ -136,7 +140,6 @@ def test_import_jaxpen_loads_no_solver_nor_optimiser():
 
 
 def test_the_table_names_each_unit_once_in_order():
-    page = (REPO / "docs" / "architecture.md").read_text()
-    named = re.findall(r"`([\w.]+)`", "".join(re.findall(r"^\|[^|\n]+\|([^|\n]+)\|", page, re.M)))
-    assert len(named) == len(set(named)) == len(layers()), named
+    named = [u for row in table() for u in row]
+    assert len(named) == len(set(named)), named
     assert layers()["_cli"] == 0 and layers()["_files"] == max(layers().values())

@@ -276,6 +276,8 @@ def _check_header(source, row, header, required, delimiter=None):
 
 _KNOWN = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
 _UNITS = {**SI_UNITS, "g": "m/s^2", "group": "1"}  # every known column's SI unit ("1": none), for `header_help`
+
+
 def _numeric_arrays(mapping, keys, header):
     """{column: float64 array} of the numeric columns when every one was given as an
     array of numpy's int or float kinds (never a list: numpy reads a True among

@@ -100,11 +100,6 @@ class Problem:
         c = self.ds.columns
         return int(np.unique(c["h"][(self.ds.group == group) & (c["omega"] == 0)]).size)
 
-    def ref_sum(self, values):
-        """Per row, the sum of `values` (..., N) over its references, and the
-        number of references (N,); 0 where a row has none."""
-        return _ref_sum(self.ref_key, self.is_ref, self.has_ref, values)
-
     def ref_mean(self, values):
         """Per row, the mean of `values` (..., N) over its references (0 where none)."""
         return _ref_mean(self.ref_key, self.is_ref, self.has_ref, values)
@@ -117,7 +112,9 @@ class Problem:
 
 
 def _ref_sum(ref_key, is_ref, has_ref, values):
-    """`Problem.ref_sum` of the reference structure (ref_key, is_ref, has_ref)."""
+    """Per row, the sum of `values` (..., N) over its references, and the number of
+    references (N,); 0 where a row has none. ref_key, is_ref, has_ref: the
+    reference structure (see `Problem`)."""
     values = np.asarray(values, float)
     K = int(ref_key.max()) + 1 or 1  # at least one (empty) set when no row has references
     sums = np.zeros((K,) + values.shape[:-1])

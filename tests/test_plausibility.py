@@ -57,6 +57,15 @@ def test_the_largest_float_in_a_column_gives_its_unit_warning_and_nothing_else(c
     assert f"column '{column}'" in str(rec[0].message) or "swapped" in str(rec[0].message)
 
 
+def test_a_subnormal_spin_is_not_taken_for_rpm():
+    # its rad/s value underflows: it has no significant digits to be round in
+    assert round_in_rpm(5e-324) == (False, 1.0)
+    cols = example_columns()
+    cols["omega"] = np.where(cols["omega"] == cols["omega"].max(), 5e-324, cols["omega"])
+    ds, msgs = caught(Dataset.from_columns, cols)
+    assert ds.n == len(cols["omega"]) and msgs == []
+
+
 # (rescaling, the column named, rows outside, what is outside, the unit(s) that fix the column)
 SLIPS = {
     "d in mm": (dict(d=1e3), "d", 92, "above 0.5 m", "plausible in mm: give d in m"),

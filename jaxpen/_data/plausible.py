@@ -187,9 +187,12 @@ def round_in_rpm(x):
     not itself that round, within half a unit of x's last written digit (its
     shortest repr); chance, the probability 2 tol / step that a spin measured in
     rad/s, not converted, lands that close to such a u (step: the spacing of
-    3-digit numbers at u)."""
-    mantissa, exp = np.format_float_scientific(x, unique=True, trim="-").split("e")
+    3-digit numbers at u). A spin whose rad/s value u is subnormal (or 0) has no
+    3 significant digits to be round in: no match."""
     u = x / RPM
+    if u < np.finfo(float).tiny:
+        return False, 1.0
+    mantissa, exp = np.format_float_scientific(x, unique=True, trim="-").split("e")
     tol = 0.5 * 10.0 ** (int(exp) - len(mantissa.replace(".", "")) + 1) / RPM + 4 * np.spacing(u)
     chance = min(1.0, 2 * tol / 10.0 ** (math.floor(math.log10(u)) - 2))
     return _round(x) != x and abs(u - _round(u)) <= tol, chance

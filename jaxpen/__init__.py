@@ -15,9 +15,11 @@ _jax.config.update("jax_enable_x64", True)
 
 from . import model, priors  # noqa: E402
 from ._data.dataset import EXAMPLE_FIXED, DataError, Dataset, load_csv, load_example  # noqa: E402
+from ._fit.fitting import fit, fit_stepwise  # noqa: E402
 from ._fit.posterior import Posterior  # noqa: E402
 from ._fit.predict import Prediction  # noqa: E402
-from ._fit.result import FitResult, Param, fit, fit_stepwise  # noqa: E402
+from ._fit.records import Param  # noqa: E402
+from ._fit.result import FitResult, JointFit, StepwiseFit  # noqa: E402
 from ._physics.precision import PrecisionError  # noqa: E402
 from ._physics.spin import SPIN_LAWS, SpinLaw  # noqa: E402
 from ._si.api import Penetration, penetration, penetration_depth  # noqa: E402
@@ -33,7 +35,7 @@ except _metadata.PackageNotFoundError:  # a source tree that was never installed
 __all__ = [
     "__version__", "model", "priors",
     "penetration", "penetration_depth", "Penetration",
-    "fit", "fit_stepwise", "FitResult", "Param", "Prediction", "Posterior",
+    "fit", "fit_stepwise", "FitResult", "JointFit", "StepwiseFit", "Param", "Prediction", "Posterior",
     "compare", "Comparison", "plan", "Plan", "predicted_stderr",
     "design_height", "design_spin", "Design",
     "load_csv", "load_example", "EXAMPLE_FIXED", "Dataset", "DataError", "PrecisionError",

@@ -10,6 +10,7 @@ t~ = t / T) unless a docstring says SI; `jaxpen.penetration` is the SI front end
 from ._data.dataset import UnitWarning, example_path
 from ._fit.bootstrap import Bootstrap
 from ._fit.posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
+from ._fit.records import ChiPoints, Convergence, Estimates, PerDrop, Statistics
 from ._inference.diagnostics import ess, ess_tail, rhat
 from ._inference.objective import OBJECTIVES
 from ._inference.params import Layout
@@ -26,7 +27,8 @@ __all__ = [
     "Scaled", "scale", "length_scale", "impact_speed", "spin_ratio",
     "exact_depth_tilde", "lambertw0",
     "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_steps_tilde", "ode_trajectory_tilde",
-    "get_spin_law", "kz_of_nu", "Layout", "Bootstrap", "UnitWarning", "example_path",
+    "get_spin_law", "kz_of_nu", "Layout", "Estimates", "Statistics", "Convergence", "PerDrop", "ChiPoints",
+    "Bootstrap", "UnitWarning", "example_path",
     "map_replicas", "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",
     "ess_tail",
 ]

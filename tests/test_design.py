@@ -154,12 +154,14 @@ def fit_result(groups, shared, spin_law="linear"):
     values = np.array([groups[g][0] for g in layout.groups] + [groups[g][1] for g in layout.groups]
                       + list(shared.values()))
     P, N = layout.size, ds.n
-    return jaxpen.FitResult(
-        method="joint", objective="depths", layout=layout, data=ds,
-        values=values, stderr=np.full(P, 0.01), covariance=1e-4 * np.eye(P), correlation=np.eye(P),
-        loss=0.0, n_points=N, n_params=P, reduced_chi2=np.nan, aic=np.nan, bic=np.nan,
-        converged=True, identified=False, iterations={"lm": 0}, grad_norm=0.0, residuals=np.zeros(N),
-        predicted=np.full(N, 0.05), predicted_stderr=np.zeros(N))
+    m = jaxpen.model
+    return jaxpen.JointFit(
+        objective="depths", layout=layout, data=ds,
+        estimates=m.Estimates(values, np.full(P, 0.01), 1e-4 * np.eye(P), np.eye(P)),
+        statistics=m.Statistics(loss=0.0, n_points=N, n_params=P, reduced_chi2=np.nan, aic=np.nan, bic=np.nan,
+                                identified=False),
+        convergence=m.Convergence(converged=True, iterations={"lm": 0}, grad_norm=0.0),
+        per_drop=m.PerDrop(np.zeros(N), np.full(N, 0.05), np.zeros(N)))
 
 
 def test_cli_design(capsys, tmp_path):

@@ -188,8 +188,35 @@ def test_joint_loss_is_at_most_stepwise_loss(noisy):
     step = jaxpen.fit_stepwise(path)
     assert step.method == "stepwise" and np.isfinite(step.loss)
     assert res.loss <= step.loss
-    assert len(step.extra["chi"]) == 10  # every spun drop has a reference
+    assert len(step.chi.chi) == 10  # every spun drop has a reference
     assert "Stepwise fit" in res.report(baseline=step)
+
+
+def test_joint_and_stepwise_are_two_types(noisy):
+    """Each kind of fit is its own type, of records, and fit.json gives each back as
+    its own kind; only the joint fit refits itself."""
+    from dataclasses import fields
+
+    path, res = noisy
+    step = jaxpen.fit_stepwise(path)
+    assert type(res) is jaxpen.JointFit and type(step) is jaxpen.StepwiseFit
+    assert isinstance(res, jaxpen.FitResult) and isinstance(step, jaxpen.FitResult)
+    assert len(fields(jaxpen.JointFit)) <= 12 and len(fields(jaxpen.StepwiseFit)) <= 12
+    assert not any(hasattr(step, m) for m in ("bootstrap", "profile", "conf_interval", "sample"))
+    # the views read the records
+    assert res.loss is res.statistics.loss and res.values is res.estimates.values
+    assert res.predicted is res.per_drop.predicted and res.converged is res.convergence.converged
+    # the step-2 chi points are the drops' chi: chi = C nu through the origin is their slope
+    nu, chi = step.chi.nu, step.chi.chi
+    assert step.value("C") == pytest.approx(np.sum(nu * chi) / np.sum(nu**2), rel=1e-12)
+    back = jaxpen.FitResult.from_dict(step.to_dict())
+    assert type(back) is jaxpen.StepwiseFit
+    np.testing.assert_array_equal(back.chi.chi, step.chi.chi)
+    np.testing.assert_array_equal(back.chi.group, step.chi.group)
+    with pytest.raises(ValueError, match="holds a 'stepwise' fit, not one of \\['joint'\\]"):
+        jaxpen.JointFit.from_dict(step.to_dict())
+    with pytest.raises(TypeError, match="build a JointFit or a StepwiseFit"):
+        jaxpen.FitResult(**{f.name: getattr(res, f.name) for f in fields(res)})
 
 
 def test_fixed_parameters_and_bad_starts(noisy):

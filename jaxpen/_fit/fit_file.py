@@ -1,4 +1,4 @@
-"""fit.json on disk: its compact per-drop arrays, and the checks it passes on load.
+"""fit.json on disk: the mapping a fit writes, its compact per-drop arrays, and the checks it passes on load.
 
 fit.json's arrays (`values`, `stderr`, `covariance`, ...) are what every reader
 uses; its `groups` and `shared` sections are a readable copy of them. A file whose
@@ -27,8 +27,9 @@ import warnings
 import numpy as np
 
 from .._data.dataset import DataError, Dataset
-from .._files.io import check_header
+from .._files.io import check_header, json_safe
 from .._inference.params import PER_GROUP, Layout
+from .records import ChiPoints, records
 
 FORMAT = "jaxpen-fit"  # fit.json "format"; "version" counts changes of its layout
 VERSION = 2  # 2: the tabled arrays
@@ -185,6 +186,37 @@ def _copy(d, path, j, values, stderr):
     _agree(key + ".stderr", entry.get("stderr"), float(stderr[j]))
 
 
+def written(res):
+    """The fit.json mapping of a fit result `res` (`FitResult.to_dict`)."""
+    pick = lambda n: {"value": res.value(n), "stderr": res.params[n].stderr}
+    name = Layout.name
+    out = {
+        "format": FORMAT, "version": VERSION,
+        "method": res.method, "objective": res.objective, "spin_law": res.spin_law, "decay": res.decay,
+        "groups": {g: {b: pick(name(b, g)) for b in PER_GROUP} for g in res.groups},
+        "shared": {n: pick(n) for n in res.layout.shared},
+        "fixed": dict(res.fixed), "vary": [bool(v) for v in res.vary],
+        "parameters": list(res.names),
+        "values": res.values.tolist(), "stderr": res.stderr.tolist(),
+        "covariance": res.covariance.tolist(), "correlation": res.correlation.tolist(),
+        "loss": res.loss, "n_points": res.n_points, "n_params": res.n_params,
+        "reduced_chi2": res.reduced_chi2, "residual_scatter": res.residual_scatter,
+        "aic": res.aic, "bic": res.bic, "converged": res.converged, "identified": res.identified,
+        "iterations": sum(res.iterations.values()), "iterations_by_stage": dict(res.iterations),
+        "grad_norm": res.grad_norm,
+        "residuals": np.asarray(res.residuals).tolist(), "predicted": np.asarray(res.predicted).tolist(),
+        "predicted_stderr": np.asarray(res.predicted_stderr).tolist(),
+        "warnings": list(res.warnings),
+        "intervals": [{"parameter": p.name, "level": p.level, "low": p.interval.low, "high": p.interval.high,
+                       "open_low": p.interval.open_low, "open_high": p.interval.open_high,
+                       "threshold": p.threshold, "method": p.method} for p in res.profiles.values()],
+        "excluded": [{"row": row, "reason": why} for row, why in res.excluded],
+        "extra": res._extra(),
+    }
+    per_drop = {k: np.asarray(getattr(res.per_drop, k)) for k in ("residuals", "predicted", "predicted_stderr")}
+    return packed(json_safe(out), res.data, per_drop)
+
+
 def checked_data(d, digest=None):
     """The embedded data set d of a fit.json; unless it matches the SHA-256
     `digest` it was written with, passed through the checks of a CSV
@@ -209,9 +241,10 @@ def checked_data(d, digest=None):
     return data
 
 
-def read_fit(cls, d, where):
-    """The `FitResult` (cls) of a fit.json mapping d; ValueError naming `where` (a
-    file) for one that is not complete or not consistent."""
+def read_fit(kinds, d, where):
+    """The fit of a fit.json mapping d, of the class kinds[d["method"]] ({method:
+    class}); ValueError naming `where` (a file) for one that is not complete or not
+    consistent, or of a method not in `kinds`."""
     from .._inference.objective import OBJECTIVES, layout_for
 
     try:
@@ -226,19 +259,22 @@ def read_fit(cls, d, where):
         if [bool(v) for v in layout.free] != d["vary"]:
             raise ValueError(f"its fitted parameters {d['vary']} are not those its data and fixed values give "
                              f"({[bool(v) for v in layout.free]})")
+        if d["method"] not in kinds:
+            raise ValueError(f"it holds a {d['method']!r} fit, not one of {sorted(kinds)}")
+        kind = kinds[d["method"]]
         arr = checked_arrays(d, layout, data).__getitem__
-        res = cls(
-            method=d["method"], objective=d["objective"], layout=layout, data=data, values=arr("values"),
-            stderr=arr("stderr"), covariance=arr("covariance"), correlation=arr("correlation"),
-            loss=_float(d["loss"]),
-            n_points=int(d["n_points"]), n_params=int(d["n_params"]), reduced_chi2=_float(d["reduced_chi2"]),
-            aic=_float(d["aic"]), bic=_float(d["bic"]), converged=bool(d["converged"]),
-            identified=bool(d["identified"]),
+        flat = dict(
+            values=arr("values"), stderr=arr("stderr"), covariance=arr("covariance"), correlation=arr("correlation"),
+            loss=_float(d["loss"]), n_points=int(d["n_points"]), n_params=int(d["n_params"]),
+            reduced_chi2=_float(d["reduced_chi2"]), aic=_float(d["aic"]), bic=_float(d["bic"]),
+            identified=bool(d["identified"]), converged=bool(d["converged"]),
             iterations=dict(d["iterations_by_stage"]), grad_norm=_float(d["grad_norm"]),
-            residuals=arr("residuals"), predicted=arr("predicted"), predicted_stderr=arr("predicted_stderr"),
-            warnings=tuple(d["warnings"]), excluded=tuple((e["row"], e["reason"]) for e in d["excluded"]),
-            extra={k: np.asarray(v) for k, v in d["extra"].items()},
-        )
+            residuals=arr("residuals"), predicted=arr("predicted"), predicted_stderr=arr("predicted_stderr"))
+        extra = d["extra"]
+        more = {} if kind.method == "joint" else {"chi": ChiPoints(
+            np.asarray(extra["nu"], float), np.asarray(extra["chi"], float), np.asarray(extra["chi_group"], int))}
+        res = kind(objective=d["objective"], layout=layout, data=data, **records(flat), **more,
+                   warnings=tuple(d["warnings"]), excluded=tuple((e["row"], e["reason"]) for e in d["excluded"]))
         res._caches["profiles"].update(_read_intervals(d.get("intervals", []), res))
         return res
     except (ValueError, LookupError, TypeError, AttributeError, DataError) as e:

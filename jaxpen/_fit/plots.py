@@ -388,10 +388,8 @@ def _fig5(problem, joint, stepwise, titles):
         gi = np.asarray(problem.data.group)[rows]
         points.append(("per drop (joint fit's $K_v$, $K_z(0)$)", problem.nu[rows][inside], chi[inside], gi[inside],
                        True))
-    if stepwise is not None and "chi" in stepwise.extra:
-        ex = stepwise.extra
-        points.append(("per drop (stepwise)", np.asarray(ex["nu"]), np.asarray(ex["chi"]),
-                       np.asarray(ex["chi_group"]), False))
+    if stepwise is not None and stepwise.method == "stepwise":
+        points.append(("per drop (stepwise)", *stepwise.chi, False))
     for label, nu, chi, gi, filled in points:
         for k, g in enumerate(problem.layout.groups):
             m = gi == k

@@ -11,6 +11,7 @@ from .._inference.optimize import minimize
 from .._inference.stats import information, statistics
 from .._runtime import cache as _cache
 from .._si.api import penetration
+from .records import ChiPoints
 
 
 @jax.jit
@@ -58,7 +59,7 @@ def stepwise(problem, layout, *, search="auto", progress=False):
     root solve of the depth, at the measured ratio times the model's reference;
     (3) C by least squares of chi = C nu through the origin. Its loss is evaluated
     on the problem's objective, so it compares with the joint fit's. layout: the
-    problem's, with the fixed parameters. Returns the `FitResult` fields as a dict."""
+    problem's, with the fixed parameters. Returns the fields of a `StepwiseFit` and its records, as a dict."""
     if problem.law.name != "linear":
         raise ValueError("the stepwise procedure is the paper's, for the linear spin law only")
     if not problem.has_ref.any():
@@ -105,5 +106,5 @@ def stepwise(problem, layout, *, search="auto", progress=False):
                 converged=ok, identified=st1["identified"] and rows.size > 1, iterations=its, grad_norm=gnorm,
                 reduced_chi2=loss / max(n - k, 1), residuals=r, predicted=predicted,
                 predicted_stderr=np.full(n, np.nan), warnings=notes, excluded=excluded,
-                extra={"nu": nu, "chi": chi, "chi_group": gidx[rows]},
+                chi=ChiPoints(nu, chi, gidx[rows]),
                 **information(loss, n, k, problem.weighted))

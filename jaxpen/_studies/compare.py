@@ -9,8 +9,8 @@ import numpy as np
 
 from .._data.dataset import configuration_keys
 from .._files.io import atomic_open
+from .._fit.fitting import DataLike, as_dataset, fit_problem
 from .._fit.predict import spin_values
-from .._fit.result import DataLike, as_dataset, fit_problem
 from .._inference.objective import Evaluator, prepare, shared_law
 from .._physics.precision import check_x64
 from .._physics.scaling import impact_speed

@@ -14,7 +14,10 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from . import model, priors  # noqa: E402
-from ._data.dataset import EXAMPLE_FIXED, DataError, Dataset, load_csv, load_example  # noqa: E402
+from ._data.csvfile import load_csv  # noqa: E402
+from ._data.drops import Dataset  # noqa: E402
+from ._data.example import EXAMPLE_FIXED, load_example  # noqa: E402
+from ._data.values import DataError  # noqa: E402
 from ._fit.posterior import Posterior  # noqa: E402
 from ._fit.predict import Prediction  # noqa: E402
 from ._fit.result import FitResult, Param, fit, fit_stepwise  # noqa: E402

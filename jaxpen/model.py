@@ -7,7 +7,8 @@ Everything here is in the dimensionless variables of the paper (z~ = z / L,
 t~ = t / T) unless a docstring says SI; `jaxpen.penetration` is the SI front end.
 """
 
-from ._data.dataset import UnitWarning, example_path
+from ._data.drops import UnitWarning
+from ._data.example import example_path
 from ._fit.bootstrap import Bootstrap
 from ._fit.posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
 from ._inference.diagnostics import ess, ess_tail, rhat

@@ -11,15 +11,10 @@ import warnings
 import numpy as np
 import pytest
 
-from jaxpen._data.dataset import (
-    DataError,
-    Dataset,
-    UnitWarning,
-    configuration_keys,
-    load_csv,
-    load_example,
-    write_predictions,
-)
+from jaxpen._data.csvfile import load_csv, write_predictions
+from jaxpen._data.drops import Dataset, UnitWarning, configuration_keys
+from jaxpen._data.example import load_example
+from jaxpen._data.values import DataError
 
 SHIPPED = os.path.join(os.path.dirname(__file__), "..", "data", "spinning_sphere_reconstructed.csv")
 HEADER = "d,rho,rho_g,phi,h,omega,delta"

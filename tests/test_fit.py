@@ -426,7 +426,7 @@ def test_a_failed_write_leaves_the_previous_file_intact(noisy, tmp_path, monkeyp
 
 
 def test_cli_interrupted_mid_write_keeps_complete_files(noisy, tmp_path, capsys, monkeypatch):
-    import jaxpen._data.dataset
+    import jaxpen._files.io
     from jaxpen._cli.main import main
 
     path, _ = noisy
@@ -443,7 +443,7 @@ def test_cli_interrupted_mid_write_keeps_complete_files(noisy, tmp_path, capsys,
             if self.rows > 3:
                 raise KeyboardInterrupt
 
-    monkeypatch.setattr(jaxpen._data.dataset.csv, "writer", Interrupting)
+    monkeypatch.setattr(jaxpen._files.io.csv, "writer", Interrupting)
     capsys.readouterr()
     assert main(["fit", str(path), "--out", str(out), "--no-figures", "--objective", "ratios"]) == 130
     err = capsys.readouterr().err

@@ -1,5 +1,5 @@
 """Plausibility warnings: values valid as numbers but outside the plausible SI
-ranges (jaxpen._data.dataset.PLAUSIBLE) warn naming the column, the rows and the unit that
+ranges (jaxpen._data.plausible.PLAUSIBLE) warn naming the column, the rows and the unit that
 fixes the whole column; the warnings stay on the Dataset, in fit.json and in the
 FitResult of a fit.
 
@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import jaxpen
-from jaxpen._data.dataset import PLAUSIBLE, Dataset, UnitWarning, load_csv
-from jaxpen._data.plausible import _rpm_like, round_in_rpm
+from jaxpen._data.csvfile import load_csv
+from jaxpen._data.drops import Dataset, UnitWarning
+from jaxpen._data.plausible import PLAUSIBLE, _rpm_like, round_in_rpm
 
 RPM = 60 / (2 * math.pi)  # rad/s -> rpm
 

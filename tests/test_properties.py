@@ -510,7 +510,7 @@ def _nu(c):
         return np.where(c["h"] > 0, np.abs(c["omega"]) * c["d"] / np.sqrt(2 * c["g"] * c["h"]), 0.0)
 
 
-# The plausible SI ranges (docs: jaxpen._data.dataset.PLAUSIBLE), written out: (column a
+# The plausible SI ranges (docs: jaxpen._data.plausible.PLAUSIBLE), written out: (column a
 # warning names, columns the quantity reads, quantity, lo, hi).
 PLAUSIBLE = [
     ("d", ("d",), lambda c: c["d"], 2e-4, 0.5),
@@ -922,7 +922,7 @@ def csv_like_text(draw):
 @example(text="d,h\r1,2\r")
 @given(text=csv_like_text())
 def test_plain_splitting_reads_what_the_csv_module_reads(text):
-    from jaxpen._data.dataset import _plain_columns
+    from jaxpen._data.csvfile import _plain_columns
 
     got = _plain_columns(text)
     event("split plainly" if got is not None else "left to the csv module")

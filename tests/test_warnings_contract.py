@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 import jaxpen
-from jaxpen._data.dataset import Dataset
+from jaxpen._data.drops import Dataset
 from jaxpen._studies.compare import tied
 
 RPM = 60 / (2 * math.pi)  # rpm in 1 rad/s

@@ -121,7 +121,7 @@ def _fit_into(a, out):
     the figures are drawn; returns the figures' paths."""
     import jaxpen
 
-    from .._data.dataset import write_predictions
+    from .._data.csvfile import write_predictions
 
     clock = [time.monotonic()]
     timing = {}

@@ -43,10 +43,11 @@ def law_params(law, flags, spinning, what, fallback=None, alternative=""):
 
 def _warn_implausible_flags(a):
     """Warn (UnitWarning) of a one-drop flag outside the plausible SI ranges of
-    `jaxpen._data.dataset.PLAUSIBLE`, naming the flag."""
+    `jaxpen._data.plausible.PLAUSIBLE`, naming the flag."""
     import numpy as np
 
-    from .._data.dataset import UnitWarning, plausibility
+    from .._data.drops import UnitWarning
+    from .._data.plausible import plausibility
 
     cols = {k: np.array([float(getattr(a, k))]) for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
     for c, _, text in plausibility({**cols, "delta": None, "sigma": None}, 1):
@@ -76,7 +77,7 @@ def _predict(res, data, unit_warnings=True):
     """res.predict(data) with its extrapolation warning returned (Prediction.warnings)
     rather than shown twice; any other warning (a unit warning, unless not
     `unit_warnings`) is shown."""
-    from .._data.dataset import UnitWarning
+    from .._data.drops import UnitWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -134,7 +135,7 @@ def _predict_csv(a):
 
     import jaxpen
 
-    from .._data.dataset import write_predictions
+    from .._data.csvfile import write_predictions
 
     given = [f"--{k.replace('_', '-')}" for k in ("d", "rho", "rho_g", "phi", "h", "Kv", "Kz0", "C", "chi_max",
                                                   "tau", "spin_law", "method", "group") if getattr(a, k) is not None]

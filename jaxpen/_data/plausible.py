@@ -6,8 +6,8 @@ unit (mm, cm, g/cm^3, rpm).
 with the reason for each range; `UNITS` the units a column may have been given in
 by mistake; `plausibility` judges the columns of a data set on them, on two
 columns given in each other's place, and on spins written in rpm, and words the
-warning of each implausible column (the CSV reader, `jaxpen._data.dataset`, warns it as a
-`UnitWarning` and keeps it in `Dataset.warnings`). `DELTA_D_PUBLISHED` and
+warning of each implausible column (`load_csv` and `Dataset.from_columns` warn it as
+a `UnitWarning` and keep it in `Dataset.warnings`). `DELTA_D_PUBLISHED` and
 `V_CALIBRATED` bound the drops the model was made for; `validity` words the
 warnings of a design (`jaxpen.design_height`, `design_spin`) far beyond them.
 

@@ -1,7 +1,8 @@
 """The checks of a data set's values, one by one and a whole column at once, and
 the error that names where a value failed (file or columns, row, column).
 
-numpy and the check table only: the CSV reader (`_data.dataset`) words its messages here.
+numpy and the check table only: the CSV reader and `Dataset.from_columns` (`_data.csvfile`, `_data.drops`) word
+their messages here.
 """
 
 import math

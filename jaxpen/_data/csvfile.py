@@ -1,0 +1,179 @@
+"""CSV files of drops: `load_csv` reads and checks one into a `Dataset`,
+`write_predictions` writes a Dataset back with predicted columns appended.
+
+numpy and the standard library only: loading a file never imports a solver.
+"""
+
+import csv
+import io
+from os import PathLike
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .._files.io import read_bounded, write_csv
+from .drops import Dataset, _check_header, _dataset, _required
+from .values import DataError, _where
+
+if TYPE_CHECKING:  # the annotation only: a loaded file imports no solver code
+    from .._physics.spin import SpinLaw
+
+
+def _read_text(path):
+    """The text of the file at path (UTF-8, a byte-order mark dropped)."""
+    try:
+        raw = read_bounded(path)
+    except (OSError, ValueError) as e:  # ValueError: not a regular file, or over the input limit
+        why = f"cannot read file ({e.strerror or e})" if isinstance(e, OSError) else str(e)
+        raise DataError(f"{_where(path)}: {why}") from None
+    try:
+        text = raw.decode("utf-8-sig")  # -sig: spreadsheet exports often start with a byte-order mark
+    except UnicodeDecodeError as e:
+        pos = e.start + (3 if raw.startswith(b"\xef\xbb\xbf") else 0)  # -sig counts after the mark
+        head = raw[:pos]
+        line = head.replace(b"\r\n", b"\n").replace(b"\r", b"\n").count(b"\n") + 1  # CR, LF or CRLF ends
+        line_start = max(head.rfind(b"\n"), head.rfind(b"\r")) + 1
+        raise DataError(f"{_where(path, f'line {line}')}: byte {raw[pos]:#04x} (byte "
+                        f"{pos - line_start + 1} of the line) is not UTF-8; save the file as UTF-8") from None
+    return text
+
+
+def _plain_columns(text):
+    """(header fields, [each column's fields' text]) of a CSV text whose fields the
+    csv module would read as plain splitting does, row i of the columns on line
+    i + 2 (blank rows included, which the csv path skips): no quote or NUL
+    character, lines ended by LF or CRLF, each with the header's number of commas,
+    and a data row. None otherwise. Checked on the bytes with numpy (linear, and
+    fast at 10^6 rows): the commas and line ends in order, every line's end
+    follows k commas."""
+    if '"' in text or "\0" in text:
+        return None
+    if "\r" in text:
+        text = text.replace("\r\n", "\n")
+        if "\r" in text:
+            return None
+    text = text[:-1] if text.endswith("\n") else text
+    b = np.frombuffer(text.encode("utf-8"), np.uint8)  # ',' and LF never occur inside a multi-byte character
+    seps = b[np.flatnonzero((b == 44) | (b == 10))]
+    ends = np.flatnonzero(seps == 10)  # line j ends at the (j + 1)(k + 1)-th separator
+    n, k = ends.size + 1, int(ends[0]) if ends.size else 0
+    if k == 0 or seps.size != n * (k + 1) - 1 or np.any(ends != np.arange(1, n) * (k + 1) - 1):
+        return None
+    head, _, body = text.partition("\n")
+    flat = body.replace("\n", ",").split(",")
+    return head.split(","), [flat[j::k + 1] for j in range(k + 1)]
+
+
+def _csv_rows(path, text):
+    """Header and (line number, fields) of each non-blank data row of a CSV text."""
+    # strict: a quote that opens a field and is never closed is an error, not a
+    # field that silently swallows every later row
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    start = 1
+    try:
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise DataError(f"{_where(path)}: empty file (no header row)") from None
+        rows, start = [], reader.line_num + 1
+        for fields in reader:
+            if any(s.strip() for s in fields):
+                rows.append((start, fields))
+            start = reader.line_num + 1  # a quoted field may span lines
+    except csv.Error as e:
+        hint = ": a quote opened in this row is never closed" if "end of data" in str(e) else ""
+        raise DataError(f"{_where(path, f'line {start}')}: not readable as CSV ({e}){hint}") from None
+    return header, rows
+
+
+def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear", measured: bool = True) -> Dataset:
+    """Load and validate a drop data set; returns a `Dataset`.
+
+    Raises `DataError` (file, line, column in the message) for a missing or
+    unreadable file, an empty file or a header without rows, missing required or
+    duplicate columns, a row of the wrong length, a value that is empty, not a
+    number or not finite, a value out of range (d, rho, rho_g, delta, sigma, g > 0;
+    h >= 0; 0 < phi < 1), an empty group label, and a drop with h = 0 and omega != 0
+    (nu = omega d / sqrt(2 g h) undefined, so no spin law applies). The file is read
+    comma-delimited; a missing column's message shows the header read, and says
+    when another delimiter (;, tab, |, space) splits it into the required names
+    and which names carry a unit ("d[m]", "d (m)", "d_m"; values are SI).
+
+    Warns `UnitWarning` at most once per column for values valid but outside the
+    plausible SI ranges of `PLAUSIBLE` (d 0.2 mm to 0.5 m; rho, rho_g 50 to 25000
+    kg/m^3; phi 0.3 to 0.74; h up to 10 m; delta 10 um to 1 m and 0.01 to 20 d;
+    sigma 1e-4 to 1 delta; rim speed |omega| d / 2 up to 30 m/s; nu up to 30),
+    naming the file, the first such row, the column, how many rows, and the units
+    (cm, mm, g/cm^3, rpm) under which the whole column would be plausible, e.g.
+    "data.csv, line 5, column 'h': 100 (21 of 103 rows above 10 m; plausible: h
+    from 0 to 10 m); the whole column is plausible in cm or mm: give h in m", or the
+    column it looks swapped with (one warning for both). Spins that are all round
+    rad/s values written in rpm (19.0986 for 2 rad/s) warn too (`_data.plausible`). The
+    messages are kept in `Dataset.warnings`, first in those of a fit of the data.
+
+    measured: if False (for prediction), the ``delta`` column is optional; its
+    entry in ``columns`` is then None when absent.
+
+    spin_law: the law the data will be fitted with, a name or `SpinLaw`; only its
+    existence is checked here. Whether |chi(nu)| < 1 holds depends on the law's
+    parameters, so that is checked where they are known (prediction and fitting).
+    """
+    path = str(path)
+    if spin_law is not None and not hasattr(spin_law, "chi"):
+        from .._physics.spin import SPIN_LAWS  # deferred: the name check is the only use
+
+        if spin_law not in SPIN_LAWS:
+            raise ValueError(f"unknown spin_law {spin_law!r}; choose one of {sorted(SPIN_LAWS)}")
+
+    text = _read_text(path)
+    plain = _plain_columns(text)
+    if plain is not None:  # one row per line from line 2 on
+        try:
+            header = _file_header(path, plain[0], measured)
+            columns = dict(zip(header, plain[1], strict=True))
+            return _dataset(path, header, columns, range(2, len(plain[1][0]) + 2), "line", columns)
+        except DataError:
+            pass  # read again by the csv module: it skips blank rows, and the message is its reading's
+    header, rows = _csv_rows(path, text)
+    header = _file_header(path, header, measured)
+    if not rows:
+        raise DataError(f"{_where(path)}: header but no data rows")
+    for line, fields in rows:
+        if len(fields) != len(header):
+            raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has {len(header)}")
+    columns = {c: list(col) for c, col in zip(header, zip(*(f for _, f in rows)), strict=True)}
+    return _dataset(path, header, columns, [line for line, _ in rows], "line", columns)
+
+
+def _file_header(path, header, measured):
+    """A file's header row, checked (`_check_header`)."""
+    if not any(s.strip() for s in header):
+        raise DataError(f"{_where(path, 'line 1')}: empty header row")
+    return _check_header(path, "line 1", header, _required(measured), delimiter=",")
+
+
+def write_predictions(path, ds, predicted, residual, extra_columns=None):
+    """Write `ds` to CSV at `path` with predictions appended.
+
+    Every row of `ds` in its order with all its columns in header order, values as
+    read (text), then ``delta_pred`` [m] and ``residual`` (as given, e.g. delta -
+    delta_pred [m]; None: no residual column, as for drops without a measured
+    depth), then each of `extra_columns` (name -> array of length ds.n, e.g.
+    ``delta_stderr`` [m]), in the dict's order. Raises ValueError for a new column
+    already in `ds` or of the wrong length.
+    """
+    new = {"delta_pred": predicted, **({} if residual is None else {"residual": residual}), **(extra_columns or {})}
+    for name, v in new.items():
+        if name in ds.header:
+            raise ValueError(f"write_predictions: column {name!r} is already in {ds.path}")
+        if np.shape(v) != (ds.n,):
+            raise ValueError(f"write_predictions: {name!r} has shape {np.shape(v)}, expected ({ds.n},)")
+    new = {k: np.asarray(v, dtype=np.float64) for k, v in new.items()}
+    text = ds.text
+    if text is None:  # built by hand: write the parsed values
+        text = {c: [repr(float(x)) for x in ds.columns[c]] for c in ds.header if ds.columns.get(c) is not None}
+        text.update(ds.extra)
+        if "group" in ds.header:
+            text["group"] = [str(s) for s in ds.group]
+    write_csv(path, list(ds.header) + list(new),
+              ([text[c][i] for c in ds.header] + [v[i] for v in new.values()] for i in range(ds.n)))

@@ -6,6 +6,7 @@ numpy and the standard library only: loading a file never imports a solver.
 
 import csv
 import io
+from collections.abc import Mapping
 from os import PathLike
 from typing import TYPE_CHECKING
 
@@ -15,7 +16,9 @@ from .._files.io import read_bounded, write_csv
 from .drops import Dataset, _check_header, _dataset, _required
 from .values import DataError, _where
 
-if TYPE_CHECKING:  # the annotation only: a loaded file imports no solver code
+if TYPE_CHECKING:  # the annotations only: a loaded file imports no solver code, nor numpy.typing
+    from numpy.typing import ArrayLike
+
     from .._physics.spin import SpinLaw
 
 
@@ -87,36 +90,60 @@ def _csv_rows(path, text):
 
 
 def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear", measured: bool = True) -> Dataset:
-    """Load and validate a drop data set; returns a `Dataset`.
+    """Load and validate a drop data set from a CSV file.
 
-    Raises `DataError` (file, line, column in the message) for a missing or
-    unreadable file, an empty file or a header without rows, missing required or
-    duplicate columns, a row of the wrong length, a value that is empty, not a
-    number or not finite, a value out of range (d, rho, rho_g, delta, sigma, g > 0;
-    h >= 0; 0 < phi < 1), an empty group label, and a drop with h = 0 and omega != 0
-    (nu = omega d / sqrt(2 g h) undefined, so no spin law applies). The file is read
-    comma-delimited; a missing column's message shows the header read, and says
-    when another delimiter (;, tab, |, space) splits it into the required names
-    and which names carry a unit ("d[m]", "d (m)", "d_m"; values are SI).
+    One row per drop, SI units, a header row; the file is read as UTF-8 (a
+    byte-order mark dropped), comma-delimited, and blank rows are skipped. Required
+    columns: ``d`` sphere diameter [m], ``rho`` sphere density [kg/m^3], ``rho_g``
+    grain density [kg/m^3], ``phi`` packing fraction (dimensionless), ``h`` drop
+    height [m], ``omega`` spin relative to the bed [rad/s] and ``delta`` measured
+    final depth [m]. Optional: ``group`` (text label, default "all"), ``sigma``
+    (depth uncertainty [m]; absent means equal weights) and ``g`` (gravity [m/s^2],
+    default 9.81). Any other column is kept as text and written back by
+    `write_predictions`. `Dataset.from_columns` takes the same columns in memory.
 
-    Warns `UnitWarning` at most once per column for values valid but outside the
-    plausible SI ranges of `PLAUSIBLE` (d 0.2 mm to 0.5 m; rho, rho_g 50 to 25000
-    kg/m^3; phi 0.3 to 0.74; h up to 10 m; delta 10 um to 1 m and 0.01 to 20 d;
-    sigma 1e-4 to 1 delta; rim speed |omega| d / 2 up to 30 m/s; nu up to 30),
-    naming the file, the first such row, the column, how many rows, and the units
-    (cm, mm, g/cm^3, rpm) under which the whole column would be plausible, e.g.
-    "data.csv, line 5, column 'h': 100 (21 of 103 rows above 10 m; plausible: h
-    from 0 to 10 m); the whole column is plausible in cm or mm: give h in m", or the
-    column it looks swapped with (one warning for both). Spins that are all round
-    rad/s values written in rpm (19.0986 for 2 rad/s) warn too (`_data.plausible`). The
-    messages are kept in `Dataset.warnings`, first in those of a fit of the data.
+    Args:
+        path: the CSV file.
+        spin_law: the law the data will be fitted with, a name or `SpinLaw`; only
+            its existence is checked here (None: not at all). Whether
+            |chi(nu)| < 1 holds depends on the law's parameters, so that is checked
+            where they are known (prediction and fitting).
+        measured: if False (for prediction), the ``delta`` column is optional; its
+            entry in `Dataset.columns` is then None when absent.
 
-    measured: if False (for prediction), the ``delta`` column is optional; its
-    entry in ``columns`` is then None when absent.
+    Returns:
+        The validated `Dataset`; its `lines` are the file lines of the rows
+            (header = line 1).
 
-    spin_law: the law the data will be fitted with, a name or `SpinLaw`; only its
-    existence is checked here. Whether |chi(nu)| < 1 holds depends on the law's
-    parameters, so that is checked where they are known (prediction and fitting).
+    Raises:
+        DataError: naming the file and, where it applies, the line and the column,
+            e.g. ``data.csv, line 3, column 'h': -0.0688 is not >= 0``, for a
+            missing or unreadable file, a file that is not UTF-8 or not readable as
+            CSV (a quote never closed), an empty file or a header without rows,
+            missing required or duplicate columns, a row of the wrong length, a
+            value that is empty, not a number or not finite, a value out of range
+            (d, rho, rho_g, delta, sigma, g > 0; h >= 0; 0 < phi < 1), an empty
+            group label, and a drop with h = 0 and omega != 0
+            (nu = omega d / sqrt(2 g h) undefined, so no spin law applies). A missing
+            column's message shows the header read, and says when another delimiter
+            (;, tab, |, space) splits it into the required names and which names
+            carry a unit ("d[m]", "d (m)", "d_m"; values are SI).
+        ValueError: for an unknown spin_law name.
+
+    Warns:
+        UnitWarning: at most once per column, for values valid but outside the
+            plausible SI ranges of `PLAUSIBLE` (d 0.2 mm to 0.5 m; rho, rho_g 50 to
+            25000 kg/m^3; phi 0.3 to 0.74; h up to 10 m; delta 10 um to 1 m and 0.01
+            to 20 d; sigma 1e-4 to 1 delta; rim speed |omega| d / 2 up to 30 m/s; nu
+            up to 30), naming the file, the first such row, the column, how many
+            rows, and the units (cm, mm, g/cm^3, rpm) under which the whole column
+            would be plausible, e.g. ``data.csv, line 5, column 'h': 100 (21 of 103
+            rows above 10 m; plausible: h from 0 to 10 m); the whole column is
+            plausible in cm or mm: give h in m``, or the column it looks swapped
+            with (one warning for both). Spins that are all round rad/s values
+            written in rpm (19.0986 for 2 rad/s) warn too (`_data.plausible`). The
+            messages are kept in `Dataset.warnings`, first in those of a fit of the
+            data.
     """
     path = str(path)
     if spin_law is not None and not hasattr(spin_law, "chi"):
@@ -152,15 +179,29 @@ def _file_header(path, header, measured):
     return _check_header(path, "line 1", header, _required(measured), delimiter=",")
 
 
-def write_predictions(path, ds, predicted, residual, extra_columns=None):
+def write_predictions(path: str | PathLike, ds: Dataset, predicted: "ArrayLike", residual: "ArrayLike | None",
+                      extra_columns: "Mapping[str, ArrayLike] | None" = None) -> None:
     """Write `ds` to CSV at `path` with predictions appended.
 
     Every row of `ds` in its order with all its columns in header order, values as
-    read (text), then ``delta_pred`` [m] and ``residual`` (as given, e.g. delta -
-    delta_pred [m]; None: no residual column, as for drops without a measured
-    depth), then each of `extra_columns` (name -> array of length ds.n, e.g.
-    ``delta_stderr`` [m]), in the dict's order. Raises ValueError for a new column
-    already in `ds` or of the wrong length.
+    read (text; the parsed values for a Dataset built from columns or by hand), then
+    ``delta_pred`` and ``residual``, then each of `extra_columns`, in the dict's
+    order. The file is written atomically.
+
+    Args:
+        path: the CSV file to write.
+        ds: the `Dataset`.
+        predicted: the predicted final depth [m] of each row, shape (ds.n,): the
+            ``delta_pred`` column.
+        residual: the ``residual`` column as given, shape (ds.n,), e.g.
+            delta - delta_pred [m]; None: no residual column, as for drops without a
+            measured depth.
+        extra_columns: name -> array of length ds.n, e.g. ``delta_stderr`` [m];
+            None: none.
+
+    Raises:
+        ValueError: for a new column already in `ds` or of the wrong length.
+        OSError: when the file cannot be written.
     """
     new = {"delta_pred": predicted, **({} if residual is None else {"residual": residual}), **(extra_columns or {})}
     for name, v in new.items():

@@ -7,12 +7,16 @@ numpy and the standard library only: a data set never imports a solver.
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._files.io import header_help
 from .plausible import SI_UNITS, plausibility
 from .values import DataError, _checked_rows, _parsed, _show, _stripped_labels, _where, checked_columns
+
+if TYPE_CHECKING:  # the annotation only: numpy.typing is not loaded at import
+    from numpy.typing import ArrayLike
 
 REQUIRED = ("d", "rho", "rho_g", "phi", "h", "omega", "delta")
 OPTIONAL_NUMERIC = ("sigma", "g")
@@ -21,11 +25,14 @@ DEFAULT_GROUP = "all"
 
 
 class UnitWarning(UserWarning):
-    """Values outside the plausible SI ranges of `PLAUSIBLE`: most likely given in
-    another unit (mm, cm, g/cm^3, rpm), which the message names when one fixes the
-    whole column, or in another column's place, which it names when exchanging the
-    two makes both plausible. The messages are also kept on the `Dataset` (`warnings`) and in
-    the `FitResult` of a fit of it."""
+    """Values of a data set valid but outside the plausible SI ranges of `PLAUSIBLE`.
+
+    Such values were most likely given in another unit (mm, cm, g/cm^3, rpm), which
+    the message names when one fixes the whole column, or in another column's place,
+    which it names when exchanging the two makes both plausible. `load_csv` and
+    `Dataset.from_columns` warn it; the messages are also kept on the `Dataset`
+    (`warnings`) and in the `FitResult` of a fit of it.
+    """
 
 
 def _required(measured):
@@ -34,21 +41,34 @@ def _required(measured):
 
 @dataclass(frozen=True)
 class Dataset:
-    """A validated data set (see module docstring for columns and units).
+    """A validated data set: one row per drop, float64 columns in SI units.
 
-    path: file it came from, or the name given to `from_columns`. columns: float64
-    arrays ``d, rho, rho_g, phi, h, omega, delta, g`` and ``sigma`` (None when there
-    is no sigma column; ``delta`` None when absent and not required). group: str
-    array of labels. extra: non-standard columns as text, in header order.
-    header: column names in file (or mapping) order. lines: the number naming each
-    row in messages: its file line (header = line 1) for a file, its index (from 0)
-    in the columns given to `from_columns`; `row_label` gives it in words. text:
-    every column as read (text), so rows can be written back unchanged; None for a
-    Dataset built from columns or by hand. row_kind: "line" or "index", which of the
-    two `lines` holds. warnings: the `UnitWarning` messages of its values outside
-    the plausible SI ranges (`PLAUSIBLE`), as they were warned when it was read;
-    `fit` and `fit_stepwise` carry them into `FitResult.warnings`. A subset keeps
-    those of the data it came from.
+    `load_csv` builds one from a file and `from_columns` from columns in memory, with
+    the same checks. It is frozen and its arrays are read-only; `subset` takes rows,
+    keeping their labels and the warnings. Below, n is the number of drops (`n`).
+
+    Attributes:
+        path: the file it came from, or the name given to `from_columns`.
+        columns: {name: float64 array (n,)}: ``d`` sphere diameter [m], ``rho``
+            sphere density [kg/m^3], ``rho_g`` grain density [kg/m^3], ``phi``
+            packing fraction (dimensionless), ``h`` drop height [m], ``omega`` spin
+            relative to the bed [rad/s], ``delta`` measured final depth [m] (None
+            when absent and not required), ``g`` gravity [m/s^2] (9.81 without a
+            ``g`` column) and ``sigma`` depth uncertainty [m] (None when there is no
+            sigma column: equal weights).
+        group: str array (n,) of the group labels ("all" without a ``group`` column).
+        extra: {name: list of str}: the non-standard columns as text, in header order.
+        header: the column names in file (or mapping) order.
+        lines: int array (n,), the number naming each row in messages: its file line
+            (header = line 1) for a file, its index (from 0) in the columns given to
+            `from_columns`; `row_label` gives it in words.
+        text: {name: list of str}: every column as read (text), so rows can be
+            written back unchanged; None for a Dataset built from columns or by hand.
+        row_kind: "line" or "index", which of the two `lines` holds.
+        warnings: the `UnitWarning` messages of its values outside the plausible SI
+            ranges (`PLAUSIBLE`), as they were warned when it was read; `fit` and
+            `fit_stepwise` carry them into `FitResult.warnings`. A subset keeps those
+            of the data it came from.
     """
 
     path: str
@@ -63,22 +83,41 @@ class Dataset:
 
     @classmethod
     def from_columns(cls, mapping: Mapping, *, name: str = "<columns>", measured: bool = True) -> "Dataset":
-        """A validated Dataset from in-memory columns, with the checks of `load_csv`.
+        """A validated Dataset from columns in memory, with the checks of `load_csv`.
 
-        mapping: column name -> 1-d array-like with one value per drop, columns and
-        SI units as in the module docstring (a dict of lists or numpy arrays; a pandas
-        DataFrame works through its ``keys()`` and ``[name]``). Rows keep their order
-        and none is dropped. Numeric values may be ints, floats or numpy integer and
-        float scalars; text is parsed as a CSV field is (so numbers held as text
-        work); a boolean is refused rather than read as 0 or 1. ``group`` labels must
-        be text; any other column is kept as text (``str`` of each value).
+        Rows keep their order and none is dropped. Numeric values may be ints, floats
+        or numpy integer and float scalars; text is parsed as a CSV field is (so
+        numbers held as text work); a boolean is refused rather than read as 0 or 1.
+        ``group`` labels must be text; any other column is kept as text (``str`` of
+        each value).
 
-        name: what messages call the data. measured: as for `load_csv`.
+        Args:
+            mapping: column name -> 1-d array-like with one value per drop (a dict of
+                lists or numpy arrays; a pandas DataFrame works through its
+                ``keys()`` and ``[name]``), the columns and SI units of `load_csv`:
+                d [m], rho [kg/m^3], rho_g [kg/m^3], phi (dimensionless), h [m],
+                omega [rad/s], delta [m]; optional group (text), sigma [m] and
+                g [m/s^2].
+            name: what messages call the data.
+            measured: as for `load_csv`: if False (for prediction), the ``delta``
+                column is optional.
 
-        Raises `DataError` naming `name`, the row index (from 0) and the column, e.g.
-        "<columns>, index 3, column 'h': -0.1 is not >= 0", for what `load_csv`
-        refuses and for columns of unequal length or not 1-d. `text` is None (so
-        `write_predictions` writes the parsed values) and `lines` holds the indices.
+        Returns:
+            The validated `Dataset`. Its `text` is None (so `write_predictions`
+                writes the parsed values) and its `lines` hold the row indices
+                (from 0).
+
+        Raises:
+            TypeError: when mapping is not a mapping of column name -> values (it
+                has no ``keys()``).
+            DataError: naming `name`, the row index (from 0) and the column, e.g.
+                ``<columns>, index 3, column 'h': -0.1 is not >= 0``, for what
+                `load_csv` refuses, a column name that is not text, columns of
+                unequal length or not 1-d, and empty columns.
+
+        Warns:
+            UnitWarning: for values valid but outside the plausible SI ranges, as
+                `load_csv` warns them.
         """
         if not callable(getattr(mapping, "keys", None)):
             raise TypeError(f"from_columns: expected a mapping of column name -> values, got {type(mapping).__name__}")
@@ -106,18 +145,44 @@ class Dataset:
                         numbers=_numeric_arrays(mapping, keys, header))
 
     @property
-    def n(self):
-        """Number of drops (rows)."""
+    def n(self) -> int:
+        """Number of drops (rows), an int."""
         return int(self.lines.shape[0])
 
-    def row_label(self, i):
-        """How messages name row i (0-based position in this Dataset): "line N" (its
-        file line) for a file, "index N" (its index in the columns given to
-        `from_columns`) otherwise. A subset keeps the labels of the original rows."""
+    def row_label(self, i: int) -> str:
+        """How messages name row i of this Dataset, e.g. "line 5" or "index 3".
+
+        "line N" (its file line, header = line 1) for a file, "index N" (its index in
+        the columns given to `from_columns`) otherwise. A subset keeps the labels of
+        the original rows.
+
+        Args:
+            i: the row's 0-based position in this Dataset.
+
+        Returns:
+            The label, a str: `row_kind` and the row's number in `lines`.
+
+        Raises:
+            IndexError: for a position outside the rows.
+        """
         return f"{self.row_kind} {self.lines[i]}"
 
-    def subset(self, mask):
-        """The rows selected by a boolean mask or an index array, order kept."""
+    def subset(self, mask: "ArrayLike") -> "Dataset":
+        """The rows selected by a boolean mask or an index array, order kept.
+
+        Every column, the group labels, the extra and text columns and the row labels
+        (`lines`) are taken; `path`, `header`, `row_kind` and `warnings` are kept.
+
+        Args:
+            mask: a boolean array (n,), or an array of 0-based row positions.
+
+        Returns:
+            A new `Dataset` of the selected rows: in their order for a mask, in
+                the order of the positions for an index array.
+
+        Raises:
+            IndexError: for a mask of another length or a position outside the rows.
+        """
         idx = np.arange(self.n)[np.asarray(mask)]
 
         def take(v):
@@ -136,16 +201,34 @@ class Dataset:
             text=None if self.text is None else {k: pick(v) for k, v in self.text.items()},
         )
 
-    def to_dict(self):
-        """The Dataset as JSON types (for fit.json); `from_dict` reads it back."""
+    def to_dict(self) -> dict:
+        """The Dataset as JSON types (for fit.json); `from_dict` reads it back.
+
+        Returns:
+            A dict of the attributes: ``path``, ``header``, ``row_kind``,
+                ``warnings``, ``lines``, ``group``, ``extra``, ``text`` and
+                ``columns``, arrays as lists (a numeric column's values in SI units,
+                or None).
+        """
         return {"path": self.path, "header": list(self.header), "row_kind": self.row_kind,
                 "warnings": list(self.warnings),
                 "lines": self.lines.tolist(), "group": self.group.tolist(), "extra": self.extra, "text": self.text,
                 "columns": {k: None if v is None else v.tolist() for k, v in self.columns.items()}}
 
     @classmethod
-    def from_dict(cls, d):
-        """The Dataset `to_dict` wrote (one written before `warnings` existed has none)."""
+    def from_dict(cls, d: Mapping) -> "Dataset":
+        """The Dataset that `to_dict` wrote.
+
+        Args:
+            d: a dict as `to_dict` returns it (read from fit.json); without a
+                ``warnings`` entry the Dataset has no warnings.
+
+        Returns:
+            The `Dataset`, its arrays read-only.
+
+        Raises:
+            KeyError: for a missing entry other than ``warnings``.
+        """
 
         def col(v):
             return None if v is None else _frozen(np.asarray(v, dtype=np.float64))
@@ -239,11 +322,19 @@ def _dataset(source, header, cols, labels, row_kind, text, numbers=None):
     )
 
 
-def configuration_keys(ds):
-    """Integer id per row, equal for rows of one configuration: the same (d, rho,
-    rho_g, phi, h, group), floats compared after rounding to 12 significant digits
-    (so values that differ only by float noise match). Ids count from 0 in order of
-    first appearance. omega (and delta) may differ within a configuration."""
+def configuration_keys(ds: Dataset) -> np.ndarray:
+    """Integer id per row, equal for rows of one configuration.
+
+    A configuration is the same (d, rho, rho_g, phi, h, group), floats compared after
+    rounding to 12 significant digits (so values that differ only by float noise
+    match). omega (and delta) may differ within a configuration.
+
+    Args:
+        ds: the `Dataset`.
+
+    Returns:
+        int array (ds.n,): the ids, counting from 0 in order of first appearance.
+    """
     # per distinct value, not per row: 10^5 rows x 6 formatted strings take seconds
     key = np.unique(np.asarray(ds.group, dtype=str), return_inverse=True)[1].ravel()
     for k in ("d", "rho", "rho_g", "phi", "h"):

@@ -16,9 +16,11 @@ from .checks import QUANTITIES
 class DataError(ValueError):
     """A data set that cannot be used (a `ValueError`), raised at its first problem.
 
-    The message names the file (or the name given to `Dataset.from_columns`) and,
-    where it applies, the row (file line, header = line 1, or column index) and the
-    column, e.g. ``bad.csv, line 3, column 'h': -0.0688 is not >= 0``.
+    Raised by `load_csv` and `Dataset.from_columns`, and by what takes a data set's
+    file or columns (a fit, a prediction). The message names the file (or the name
+    given to `Dataset.from_columns`) and, where it applies, the row (file line,
+    header = line 1, or column index) and the column, e.g.
+    ``bad.csv, line 3, column 'h': -0.0688 is not >= 0``.
     """
 
 

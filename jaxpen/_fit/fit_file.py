@@ -26,7 +26,8 @@ import warnings
 
 import numpy as np
 
-from .._data.dataset import DataError, Dataset
+from .._data.drops import Dataset
+from .._data.values import DataError
 from .._files.io import check_header, json_safe
 from .._inference.params import PER_GROUP, Layout
 from .records import ChiPoints, records

@@ -6,7 +6,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .._data.dataset import Dataset, load_csv
+from .._data.csvfile import load_csv
+from .._data.drops import Dataset
 from .._inference.objective import prepare
 from .._inference.optimize import minimize
 from .._inference.params import Layout

@@ -32,7 +32,7 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from .._data.dataset import configuration_keys
+from .._data.drops import configuration_keys
 from .._files.style import STYLE, keep_layout, legend, math_name, math_values, panel_label, plain_log_ticks
 from .._files.style import color as _color
 from .._files.style import marker as _marker

@@ -15,7 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._data.checks import at_index, finish, how_many
-from .._data.dataset import DataError, Dataset
+from .._data.drops import Dataset
+from .._data.values import DataError
 from .._inference.objective import depth_and_jacobian
 from .._inference.stats import delta_method
 from .._physics.scaling import length_scale, spin_ratio
@@ -53,7 +54,7 @@ def inputs(result, data):
     """(x: the drop inputs, arrays of one shape; gidx: group index of each drop;
     the Dataset the drops came from, or None). Concrete columns are validated as
     a data file is; traced ones are not (a bad drop raises at run time)."""
-    from .._data.dataset import load_csv
+    from .._data.csvfile import load_csv
 
     labels, ds = None, None
     if data is None:

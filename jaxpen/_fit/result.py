@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from .._data.dataset import Dataset
+from .._data.drops import Dataset
 from .._files.io import READERS, atomic_open, json_safe, read_json
 from .._inference.objective import prepare
 from .._inference.params import Layout

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._data.dataset import Dataset, configuration_keys
+from .._data.drops import Dataset, configuration_keys
 from .._physics.scaling import spin_ratio
 from .._physics.spin import SPIN_LAWS, SpinLaw, get_spin_law
 from .._runtime import cache as _cache

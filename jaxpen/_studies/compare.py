@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._data.dataset import configuration_keys
+from .._data.drops import configuration_keys
 from .._files.io import atomic_open
 from .._fit.fitting import DataLike, as_dataset, fit_problem
 from .._fit.predict import spin_values

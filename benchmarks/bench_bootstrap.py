@@ -1,5 +1,5 @@
 """Benchmark: B parametric-bootstrap refits as one vmapped computation
-(`FitResult.bootstrap`, the `jaxpen fit --bootstrap B` path) against a loop of full
+(`JointFit.bootstrap`, the `jaxpen fit --bootstrap B` path) against a loop of full
 `jaxpen.fit` calls on the same resampled data sets, as a user would loop over
 resampled files.
 

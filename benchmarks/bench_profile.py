@@ -1,7 +1,7 @@
 """Time of the profile-likelihood intervals of a fit, after compiling.
 
 Fits the shipped data set with the linear law (4 free parameters) and with the
-saturating law (5), then times `FitResult.conf_interval()` (every free parameter's
+saturating law (5), then times `JointFit.conf_interval()` (every free parameter's
 95 % profile interval) twice per fit, the first time after the fit itself has
 compiled the kernel the profiles reuse, and prints the seconds, the number of
 refits (profile points) and the intervals beside value +- 1.96 stderr.

@@ -1,4 +1,4 @@
-"""Benchmark: the posterior sampler (`FitResult.sample`: NUTS from blackjax, window
+"""Benchmark: the posterior sampler (`JointFit.sample`: NUTS from blackjax, window
 adaptation with a dense mass matrix, vmapped chains in one jitted program) against
 emcee's affine-invariant ensemble on the same log density, at equal effective samples.
 
@@ -221,7 +221,7 @@ def main():
     say(f"data: {fit.data.n} drops, fixed {jaxpen.EXAMPLE_FIXED}; sampled (K = {K}): {', '.join(lp.names)}")
 
     # ---- NUTS ----------------------------------------------------------------------
-    say(f"\n== NUTS (FitResult.sample): {a.chains} chains x {a.draws} draws after {a.warmup} warm-up steps ==")
+    say(f"\n== NUTS (JointFit.sample): {a.chains} chains x {a.draws} draws after {a.warmup} warm-up steps ==")
     first = nuts_run(fit, a, a.seed)
     say(f"first call, with compiling (seed {a.seed}): {first['seconds']:7.2f} s  ({first['clock'].note()})")
     timed = []

@@ -1,4 +1,4 @@
-"""Calibration of jaxpen's posterior sampler (`FitResult.sample`, run here in
+"""Calibration of jaxpen's posterior sampler (`JointFit.sample`, run here in
 batches by `jaxpen.model.sample_fits`): two simulation studies.
 
 1. Simulation-based calibration (SBC; Talts et al. 2018, arXiv 1804.06788) on a
@@ -442,7 +442,7 @@ def main():
     ap.add_argument("--draws", type=int, default=250, help="draws per chain after warm-up")
     ap.add_argument("--warmup", type=int, default=400)
     ap.add_argument("--target-accept", type=float, default=0.95,
-                    help="the warm-up's target acceptance rate (default 0.95, FitResult.sample's)")
+                    help="the warm-up's target acceptance rate (default 0.95, JointFit.sample's)")
     ap.add_argument("--quick", action="store_true", help="one batch of each study as a smoke check; nothing written")
     a = ap.parse_args()
     if a.chains * a.draws < 2 * L_DRAWS:

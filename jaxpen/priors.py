@@ -1,4 +1,4 @@
-"""Priors for `FitResult.sample`: a mapping from parameter name to one of these
+"""Priors for `JointFit.sample`: a mapping from parameter name to one of these
 distributions, on the parameter's natural scale, or with internal=True on the
 fit's internal one (log Kv, log Kz0, the logit of a bounded parameter's place in
 its range, log tau, log noise). Unnamed parameters keep `default_priors`.

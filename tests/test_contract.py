@@ -220,9 +220,9 @@ def _entry_points(res):
         "predicted_stderr": lambda: jaxpen.predicted_stderr(res, drop | dict(h=0.1, omega=0.0, group="A")),
         "FitResult.predict": lambda: res.predict(),
         "FitResult.model": lambda: res.model(**drop, h=0.1, omega=0.0, group="A"),
-        "FitResult.profile": lambda: res.profile("C"),
-        "FitResult.bootstrap": lambda: res.bootstrap(8),
-        "FitResult.sample": lambda: res.sample(draws=4, warmup=4, chains=1),
+        "JointFit.profile": lambda: res.profile("C"),
+        "JointFit.bootstrap": lambda: res.bootstrap(8),
+        "JointFit.sample": lambda: res.sample(draws=4, warmup=4, chains=1),
         "model.ode_depth_tilde": lambda: jaxpen.model.ode_depth_tilde(0.5, 0.4, 7.0),
         "model.exact_depth_tilde": lambda: jaxpen.model.exact_depth_tilde(0.5, 0.4, 7.0),
     }

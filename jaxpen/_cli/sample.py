@@ -1,5 +1,5 @@
 """The command line's `jaxpen sample`: the joint fit that `jaxpen fit` makes, then its
-posterior by NUTS (`FitResult.sample`), with priors given as
+posterior by NUTS (`JointFit.sample`), with priors given as
 --prior NAME=KIND:A,B[:internal]."""
 
 import sys

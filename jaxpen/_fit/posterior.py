@@ -75,7 +75,7 @@ class LogPosterior(NamedTuple):
 
 
 def log_posterior(fit, priors=None):
-    """The `LogPosterior` that `FitResult.sample` samples (the same likelihood and
+    """The `LogPosterior` that `JointFit.sample` samples (the same likelihood and
     priors), to use with another sampler."""
     check_x64("jaxpen.log_posterior")
     if fit.method != "joint":
@@ -107,7 +107,7 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000,
     """The posteriors of joint fits of one design (the same parameters, fixed
     values, objective and number of drops: replicas of a simulation study), run
     as one compiled, vmapped batch of len(fits) x chains chains. Returns a list of
-    `Posterior` (see `FitResult.sample` for the arguments; seed seeds the batch)."""
+    `Posterior` (see `JointFit.sample` for the arguments; seed seeds the batch)."""
     check_x64("jaxpen.sample_fits")
     _check_counts(draws, chains, warmup, target_accept)
     fits = list(fits)
@@ -185,7 +185,7 @@ def _depths(values, x, gidx, law, decay, n_groups, method):
 
 @dataclass(frozen=True, eq=False)
 class Posterior:
-    """The posterior of a fit's parameters by NUTS (`FitResult.sample`).
+    """The posterior of a fit's parameters by NUTS (`JointFit.sample`).
 
     Attributes:
         fit: the `FitResult` it started from.

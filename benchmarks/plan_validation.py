@@ -7,14 +7,14 @@ omega from 0 to 10 rad/s, bed rho_g = 2500, phi = 0.6):
     paper    the seven Fig. 4 configurations (sphere, h) of the shipped data, each
              with omega at 5 evenly spread values from 0 to 10 rad/s;
     random   sphere, h and omega uniform within the limits (seed 0);
-    plan-D   jaxpen.plan, criterion "D";
-    plan-C   jaxpen.plan, criterion "C" (keep = 2).
+    plan-D   jaxpen.plan, criterion DOptimal();
+    plan-C   jaxpen.plan, criterion COptimal("C", keep=2).
 Each is simulated R times, refitted with jaxpen.fit, and its RMS error compared with
 the paper-like design's and with the stderr jaxpen.predicted_stderr gives.
 
 Part 2, law discrimination: data from the saturating law (C = 0.08, chi_max = 0.5),
 fitted with the linear and the saturating law; AIC(linear) - AIC(saturating) over
-R_disc replicas, at growing n, for the planned (criterion "discriminate") and the
+R_disc replicas, at growing n, for the planned (criterion TOptimal("linear")) and the
 paper-like designs. Reports the smallest n at which the median difference exceeds 10.
 
     python benchmarks/plan_validation.py [--R 200] [--R-disc 30] [--out FILE]
@@ -32,6 +32,7 @@ import jaxpen
 SPHERES = [(0.02, 14920.0), (0.03, 7710.0), (0.08, 1150.0)]
 BED = (2500.0, 0.6)
 H, OMEGA = (0.002, 0.412), (0.0, 10.0)
+LIMITS = jaxpen.Limits(spheres=SPHERES, bed=BED, h=H, omega=OMEGA)
 FIG4 = [(0.02, 14920.0, 0.057), (0.02, 14920.0, 0.412), (0.03, 7710.0, 0.002), (0.03, 7710.0, 0.045),
         (0.03, 7710.0, 0.391), (0.08, 1150.0, 0.003), (0.08, 1150.0, 0.008)]
 NOISE = 0.02
@@ -86,10 +87,8 @@ def part1(R, rng):
     designs = {
         "paper": paper_design(35),
         "random": random_design(35),
-        "plan-D": jaxpen.plan(LINEAR, 35, spheres=SPHERES, bed=BED, h=H, omega=OMEGA, noise=NOISE,
-                              criterion="D").columns,
-        "plan-C": jaxpen.plan(LINEAR, 35, spheres=SPHERES, bed=BED, h=H, omega=OMEGA, noise=NOISE,
-                              criterion="C", keep=2.0).columns,
+        "plan-D": jaxpen.plan(LINEAR, 35, LIMITS, noise=NOISE, criterion=jaxpen.DOptimal()).columns,
+        "plan-C": jaxpen.plan(LINEAR, 35, LIMITS, noise=NOISE, criterion=jaxpen.COptimal("C", keep=2.0)).columns,
     }
     truth = start_of(LINEAR)
     rows = {}
@@ -113,8 +112,8 @@ def part2(R, rng, n_plan, n_paper):
     for kind, ns in (("plan", n_plan), ("paper", n_paper)):
         for n in ns:
             if kind == "plan":
-                p = jaxpen.plan(SATURATING, n, spin_law="saturating", spheres=SPHERES, bed=BED, h=H, omega=OMEGA,
-                                noise=NOISE, criterion="discriminate", against="linear")
+                p = jaxpen.plan(SATURATING, n, LIMITS, spin_law="saturating", noise=NOISE,
+                                criterion=jaxpen.TOptimal("linear"))
                 cols, stat = p.columns, p.discrimination
             else:
                 cols, stat = paper_design(n), None

@@ -23,7 +23,10 @@ from ._physics.spin import SPIN_LAWS, SpinLaw  # noqa: E402
 from ._si.api import Penetration, penetration, penetration_depth  # noqa: E402
 from ._si.design import Design, design_height, design_spin  # noqa: E402
 from ._studies.compare import Comparison, compare  # noqa: E402
-from ._studies.plan import Plan, plan, predicted_stderr  # noqa: E402
+from ._studies.criteria import AOptimal, COptimal, DOptimal, TOptimal  # noqa: E402
+from ._studies.limits import Limits  # noqa: E402
+from ._studies.plan import plan, predicted_stderr  # noqa: E402
+from ._studies.plan_result import Plan  # noqa: E402
 
 try:
     __version__ = _metadata.version(__name__)
@@ -34,7 +37,8 @@ __all__ = [
     "__version__", "model", "priors",
     "penetration", "penetration_depth", "Penetration",
     "fit", "fit_stepwise", "FitResult", "Param", "Prediction", "Posterior",
-    "compare", "Comparison", "plan", "Plan", "predicted_stderr",
+    "compare", "Comparison", "plan", "Plan", "Limits", "predicted_stderr",
+    "DOptimal", "AOptimal", "COptimal", "TOptimal",
     "design_height", "design_spin", "Design",
     "load_csv", "load_example", "EXAMPLE_FIXED", "Dataset", "DataError", "PrecisionError",
     "SPIN_LAWS", "SpinLaw",

@@ -182,10 +182,10 @@ def test_plan_needs_the_spin_range_and_passes_extrapolate(capsys, monkeypatch):
         main(PLAN)
     assert "--omega-range" in capsys.readouterr().err
     seen = []
-    monkeypatch.setattr(jaxpen, "plan", lambda *a, **kw: seen.append(kw) or _Plan())
+    monkeypatch.setattr(jaxpen, "plan", lambda *a, **kw: seen.append((a[2], kw)) or _Plan())
     assert main(PLAN + ["--omega-range", "0,0"]) == 0
     assert main(PLAN + ["--omega-range", "0,20", "--extrapolate"]) == 0
-    assert [(kw["omega"], kw["extrapolate"]) for kw in seen] == [((0.0, 0.0), False), ((0.0, 20.0), True)]
+    assert [(limits.omega, kw["extrapolate"]) for limits, kw in seen] == [((0.0, 0.0), False), ((0.0, 20.0), True)]
 
 
 # ---- jaxpen fit and compare ----------------------------------------------------------

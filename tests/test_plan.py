@@ -5,6 +5,8 @@ rival law, the plan CSV fitted back, errors for bad limits, the command line, an
 small simulation of the predicted errors."""
 
 import csv
+import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,10 +15,11 @@ from scipy.special import lambertw, polygamma
 
 import jaxpen
 from jaxpen._cli.main import main
+from jaxpen._studies.criteria import _Information
 
 SPHERES = [(0.02, 14920.0), (0.08, 1150.0)]
 BED = (2500.0, 0.6)
-LIMITS = dict(spheres=SPHERES, bed=BED, h=(0.002, 0.412), omega=(0.0, 10.0), grid=(8, 5))
+LIMITS = jaxpen.Limits(spheres=SPHERES, bed=BED, h=(0.002, 0.412), omega=(0.0, 10.0), grid=(8, 5))
 TRUTH = {"Kv": 0.39, "Kz0": 7.2, "C": 0.08}
 NOISE = 0.02
 
@@ -59,7 +62,7 @@ def oracle_stderr(cols, noise=NOISE, p=(0.39, 7.2, 0.08)):
 
 @pytest.fixture(scope="module")
 def d_plan():
-    return jaxpen.plan(TRUTH, 30, noise=NOISE, criterion="D", **LIMITS)
+    return jaxpen.plan(TRUTH, 30, LIMITS, noise=NOISE, criterion=jaxpen.DOptimal())
 
 
 def test_predicted_stderr_matches_finite_differences_of_the_closed_form():
@@ -88,28 +91,29 @@ def test_d_optimal_plan_meets_the_equivalence_theorem(d_plan):
 
 
 def test_one_parameter_plan_shrinks_it_and_keeps_the_others(d_plan):
-    p = jaxpen.plan(TRUTH, 30, noise=NOISE, criterion="C", keep=1.5, **LIMITS)
+    p = jaxpen.plan(TRUTH, 30, LIMITS, noise=NOISE, criterion=jaxpen.COptimal("C", keep=1.5))
     se_c, se_d = oracle_stderr(p.columns), oracle_stderr(d_plan.columns)
     assert se_c[2] < 0.95 * se_d[2]
     assert np.all(se_c[:2] <= 1.5 * se_d[:2] * (1 + 1e-9))
     np.testing.assert_allclose(p.stderr_after, se_c, rtol=1e-6)
-    a = jaxpen.plan(TRUTH, 30, noise=NOISE, criterion="A", **LIMITS)
+    a = jaxpen.plan(TRUTH, 30, LIMITS, noise=NOISE, criterion=jaxpen.AOptimal())
     rel = lambda se: np.sum((se / np.array([0.39, 7.2, 0.08])) ** 2)
     assert rel(oracle_stderr(a.columns)) <= rel(se_d) * (1 + 1e-9)
 
 
 def test_plan_from_a_fit_holds_its_information(noisy_fit):
     res = noisy_fit
-    kw = dict(group="A", criterion="C", spheres=[(0.025, 8160.0)], h=(0.005, 1.0), omega=(0.0, 60.0), grid=(6, 4))
-    inside = jaxpen.plan(res, 6, **kw)  # by default within the data's range in (H~0, nu)
+    limits = jaxpen.Limits(spheres=[(0.025, 8160.0)], h=(0.005, 1.0), omega=(0.0, 60.0), grid=(6, 4))
+    kw = dict(group="A", criterion=jaxpen.COptimal("C"))
+    inside = jaxpen.plan(res, 6, limits, **kw)  # by default within the data's range in (H~0, nu)
     assert not inside.drops["extrapolated"].any()
     assert not res.predict({**{k: inside.drops[k] for k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")},
                             "group": "A"}).extrapolated.any()
     with pytest.warns(UserWarning, match="planned drops lie outside the fitted data's range"):
-        p = jaxpen.plan(res, 6, extrapolate=True, **kw)  # nu up to 4, the data's reach 0.36
+        p = jaxpen.plan(res, 6, limits, extrapolate=True, **kw)  # nu up to 4, the data's reach 0.36
     assert p.drops["extrapolated"].any() and "extrapolated" in p.report()
     assert p.names == res.names and p.group == "A"
-    assert p.limits["bed"] == (2500.0, 0.6)  # the group's bed, from the data
+    assert p.limits.bed == (2500.0, 0.6) and limits.bed is None  # the group's bed, from the data
     np.testing.assert_allclose(p.stderr_before, res.stderr, rtol=1e-5)
     assert np.all(p.stderr_after <= p.stderr_before * (1 + 1e-12))
     assert p.stderr_after[res.names.index("C")] < 0.95 * p.stderr_before[res.names.index("C")]
@@ -121,14 +125,14 @@ def test_plan_from_a_fit_holds_its_information(noisy_fit):
     rel = res.data.columns["sigma"] / res.data.columns["delta"]
     assert p.noise == pytest.approx(np.median(rel) * np.sqrt(res.reduced_chi2))
     with pytest.raises(ValueError, match=r"groups \['A', 'B'\]; say which bed"):
-        jaxpen.plan(res, 4, spheres=[(0.025, 8160.0)], h=(0.005, 1.0), omega=(0.0, 10.0))
+        jaxpen.plan(res, 4, jaxpen.Limits(spheres=[(0.025, 8160.0)], h=(0.005, 1.0), omega=(0.0, 10.0)))
 
 
 @pytest.fixture(scope="module")
 def disc_plan():
     truth = {**TRUTH, "chi_max": 0.4}
-    return truth, jaxpen.plan(truth, 8, spin_law="saturating", noise=NOISE, criterion="discriminate",
-                              against="linear", **LIMITS)
+    return truth, jaxpen.plan(truth, 8, LIMITS, spin_law="saturating", noise=NOISE,
+                              criterion=jaxpen.TOptimal("linear"))
 
 
 @pytest.mark.slow  # a plan and a fit of the saturating law of their own; the D, A and C criteria stay fast
@@ -153,7 +157,7 @@ def test_discrimination_statistic_is_the_rival_laws_best_fit(disc_plan):
 
 
 def test_plan_csv_is_filled_in_and_fitted(tmp_path):
-    p = jaxpen.plan(TRUTH, 8, noise=NOISE, criterion="D", **LIMITS)
+    p = jaxpen.plan(TRUTH, 8, LIMITS, noise=NOISE)
     p.to_csv(tmp_path / "plan.csv")
     rows = list(csv.DictReader(open(tmp_path / "plan.csv")))
     assert len(rows) == 8 and "delta" not in rows[0]
@@ -177,33 +181,59 @@ def test_plan_csv_is_filled_in_and_fitted(tmp_path):
 
 
 def test_validity_is_a_hard_constraint():
-    limits = {**LIMITS, "omega": (0.0, 60.0)}
-    p = jaxpen.plan(TRUTH, 10, noise=NOISE, criterion="C", chi_margin=0.5, **limits)
+    limits = replace(LIMITS, omega=(0.0, 60.0), chi_margin=0.5)
+    p = jaxpen.plan(TRUTH, 10, limits, noise=NOISE, criterion=jaxpen.COptimal("C"))
     assert p.n_valid < p.n_candidates
     assert np.all(np.abs(0.08 * p.drops["nu"]) <= 0.5) and np.all(np.abs(p.drops["chi"]) <= 0.5)
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"n": 0}, "n must be an integer >= 1"),
-    ({"n": 2.5}, "n must be an integer >= 1"),
     ({"h": (0.4, 0.01)}, r"h = \(0.4, 0.01\) is an empty range"),
     ({"h": (0.0, 0.1)}, r"h = \(0, 0.1\) must be > 0"),
     ({"omega": (-1.0, 10.0)}, "must be >= 0"),
-    ({"omega": (2000.0, 3000.0)}, r"no valid drop within the limits: \|chi\(nu\)\| > 0.9"),
     ({"spheres": []}, "spheres is empty"),
     ({"spheres": [(0.02, -1.0)]}, "must have d > 0 and rho > 0"),
     ({"bed": (2500.0, 1.2)}, "0 < phi < 1"),
-    ({"criterion": "E"}, "criterion 'E' must be one of"),
-    ({"criterion": "discriminate"}, "needs against="),
-    ({"criterion": "discriminate", "against": "linear"}, "is the law planned for"),
-    ({"noise": None}, "give noise="),
-    ({"knowledge": {"Kv": 0.39, "C": 0.08}}, r"needs values of \['Kv', 'Kz0', 'C'\]"),
-    ({"keep": 0.5}, "keep = 0.5 must be >= 1"),
+    ({"chi_margin": 1.0}, r"chi_margin = 1.0 must be in \(0, 1\)"),
+    ({"grid": (8, 0)}, "must be two counts >= 1"),
+    ({"g": -9.81}, "must be a positive acceleration"),
 ])
 def test_bad_limits_are_refused_by_name(change, message):
-    kw = {"knowledge": TRUTH, "n": 5, "noise": NOISE, **LIMITS, **change}
     with pytest.raises(ValueError, match=message):
-        jaxpen.plan(kw.pop("knowledge"), kw.pop("n"), **kw)
+        replace(LIMITS, **change)
+
+
+@pytest.mark.parametrize("change, error, message", [
+    ({"n": 0}, ValueError, "n must be an integer >= 1"),
+    ({"n": 2.5}, ValueError, "n must be an integer >= 1"),
+    ({"limits": replace(LIMITS, omega=(2000.0, 3000.0))}, ValueError,
+     r"no valid drop within the limits: \|chi\(nu\)\| > 0.9"),
+    ({"limits": dict(spheres=SPHERES, bed=BED, h=(0.002, 0.412), omega=(0.0, 10.0))}, TypeError,
+     "limits must be a jaxpen.Limits"),
+    ({"criterion": "D"}, TypeError, r"criterion must be DOptimal\(\), AOptimal\(\), COptimal\(parameter\) or "
+                                    r"TOptimal\(against\), got 'D'"),
+    ({"criterion": jaxpen.COptimal("E")}, ValueError,
+     r"COptimal\('E'\) names no parameter planned for; choose one of \['Kv\[plan\]', 'Kz0\[plan\]', 'C'\]"),
+    ({"criterion": jaxpen.TOptimal("linear")}, ValueError, "against = 'linear' is the law planned for"),
+    ({"noise": None}, ValueError, "give noise="),
+    ({"knowledge": {"Kv": 0.39, "C": 0.08}}, ValueError, r"needs values of \['Kv', 'Kz0', 'C'\]"),
+])
+def test_bad_plans_are_refused_by_name(change, error, message):
+    kw = {"knowledge": TRUTH, "n": 5, "limits": LIMITS, "noise": NOISE, **change}
+    with pytest.raises(error, match=message):
+        jaxpen.plan(kw.pop("knowledge"), kw.pop("n"), kw.pop("limits"), **kw)
+
+
+@pytest.mark.parametrize("make, error, message", [
+    (lambda: jaxpen.COptimal("C", keep=0.5), ValueError, "COptimal: keep = 0.5 must be >= 1"),
+    (lambda: jaxpen.COptimal("C", keep="two"), ValueError, "must be a number >= 1"),
+    (lambda: jaxpen.COptimal(""), ValueError, "parameter is empty"),
+    (lambda: jaxpen.COptimal(2), TypeError, "must be a parameter name"),
+    (lambda: jaxpen.TOptimal("quadratic"), ValueError, "unknown spin_law 'quadratic'"),
+])
+def test_bad_criteria_are_refused_when_made(make, error, message):
+    with pytest.raises(error, match=message):
+        make()
 
 
 def test_cli_plan_writes_csv_report_and_figure(tmp_path, capsys):
@@ -217,6 +247,88 @@ def test_cli_plan_writes_csv_report_and_figure(tmp_path, capsys):
     assert "empty range" in capsys.readouterr().err and not (tmp_path / "q").exists()
     assert main(args[:-2] + ["--sphere", "0.02", "--out", str(tmp_path / "q")]) == 2
     assert "--sphere expects d,rho" in capsys.readouterr().err
+
+
+def inverse(F):
+    """F^-1, or inf everywhere for a singular F (a design that cannot determine every parameter)."""
+    return np.linalg.inv(F) if np.linalg.matrix_rank(F) == len(F) else np.full(F.shape, np.inf)
+
+
+def brute_force(F0, U, n, value, feasible=lambda F: True):
+    """The least value(F) over every multiset of n rows of U (repeats allowed) whose F is feasible."""
+    designs = itertools.combinations_with_replacement(range(len(U)), n)
+    return min(value(F) for F in (F0 + U[list(c)].T @ U[list(c)] for c in designs) if feasible(F))
+
+
+def criteria_against_enumeration(seed, keep=1.2, k=1):
+    """One random problem (4 drops from 7 candidates, P = 3; with prior information F0
+    for an even seed): checks D and C, and says whether A and C found the optimum."""
+    rng = np.random.default_rng(seed)
+    U = rng.normal(size=(7, 3)) * rng.uniform(0.3, 3.0, size=3)
+    F0 = np.zeros((3, 3)) if seed % 2 else (lambda R: R.T @ R)(0.5 * rng.normal(size=(2, 3)))
+    info = _Information(F0=F0, U=U, n=4, planned=("a", "b", "c"))
+
+    def F(design):
+        return F0 + U[design].T @ U[design]
+
+    def d_value(F):
+        return -np.linalg.slogdet(F)[1]
+
+    def a_value(F):
+        return np.trace(inverse(F))
+
+    d = jaxpen.DOptimal()._choose(info)[0]
+    assert d_value(F(d)) == pytest.approx(brute_force(F0, U, 4, d_value), rel=1e-9)
+    a = jaxpen.AOptimal()._choose(info)[0]
+    a_hit = a_value(F(a)) == pytest.approx(brute_force(F0, U, 4, a_value), rel=1e-9)
+    # C: least variance of parameter k, the others' within keep x their value under the D-optimal design
+    # (the one found above: it is D-optimal, and where two designs tie for D their variances differ)
+    limit = keep**2 * np.diag(inverse(F(d)))
+
+    def feasible(F):
+        return all(inverse(F)[j, j] <= limit[j] for j in range(3) if j != k)
+
+    c = jaxpen.COptimal("b", keep=keep)._choose(info)[0]
+    assert feasible(F(c)) and inverse(F(c))[k, k] <= inverse(F(d))[k, k]  # the search starts at d
+    c_hit = inverse(F(c))[k, k] == pytest.approx(brute_force(F0, U, 4, lambda F: inverse(F)[k, k], feasible),
+                                                 rel=1e-9)
+    return a_hit, c_hit
+
+
+def test_criteria_find_the_optimum_of_a_small_information_matrix_by_enumeration():
+    """D, A and C on 40 random problems against an enumeration of every design. The
+    exchange search is local, so A and C may stop short of the optimum on a few (here
+    A on 2, C on 3); D finds it on all."""
+    hits = np.array([criteria_against_enumeration(seed) for seed in range(40)])
+    assert np.all(hits.sum(axis=0) >= 36), hits.sum(axis=0)
+
+
+def test_cli_maps_its_flags_to_a_criterion(monkeypatch, capsys):
+    class StandIn:
+        def save(self, out, figure=True):
+            return []
+
+    seen = []
+    monkeypatch.setattr(jaxpen, "plan", lambda *a, **kw: seen.append(kw["criterion"]) or StandIn())
+    args = ["plan", "--n", "3", "--values", "Kv=0.39,Kz0=7.2,C=0.08", "--noise", "0.02", "--sphere", "0.02,14920",
+            "--bed", "2500,0.6", "--h-range", "0.01,0.4", "--omega-range", "0,10"]
+    for flags, want in [([], jaxpen.DOptimal()), (["--criterion", "A"], jaxpen.AOptimal()),
+                        (["--criterion", "C"], jaxpen.COptimal("C", keep=2.0)),
+                        (["--criterion", "Kv", "--keep", "1.5"], jaxpen.COptimal("Kv", keep=1.5)),
+                        (["--criterion", "discriminate", "--against", "saturating"], jaxpen.TOptimal("saturating"))]:
+        seen.clear()
+        assert main(args + flags) == 0 and seen == [want]
+    for flags, message in [
+        (["--against", "saturating"], "--against applies to --criterion discriminate only, not --criterion D"),
+        (["--criterion", "A", "--keep", "1.5"], "--keep applies to a one-parameter criterion"),
+        (["--criterion", "discriminate"], "--criterion discriminate needs --against"),
+        (["--criterion", "discriminate", "--against", "linear"], "is the law planned for"),
+        (["--criterion", "discriminate", "--against", "cubic"], "unknown spin_law 'cubic'"),
+        (["--criterion", "C", "--keep", "0.5"], "keep = 0.5 must be >= 1"),
+    ]:
+        monkeypatch.undo()
+        assert main(args + flags) == 2
+        assert message in capsys.readouterr().err
 
 
 REPLICAS = 64

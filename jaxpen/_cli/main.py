@@ -177,6 +177,26 @@ def _pairs(flag, text, names):
     return vals
 
 
+def _criterion(a):
+    """The plan criterion of --criterion D, A, discriminate (needs --against) or a
+    parameter's name (takes --keep); ValueError for a flag the criterion does not use."""
+    import jaxpen
+
+    name = a.criterion
+    if a.against is not None and name != "discriminate":
+        raise ValueError(f"plan: --against applies to --criterion discriminate only, not --criterion {name}")
+    if a.keep is not None and name in ("D", "A", "discriminate"):
+        raise ValueError(f"plan: --keep applies to a one-parameter criterion (e.g. --criterion C), "
+                         f"not --criterion {name}")
+    if name == "discriminate":
+        if a.against is None:
+            raise ValueError("plan: --criterion discriminate needs --against, the rival spin law")
+        return jaxpen.TOptimal(a.against)
+    if name in ("D", "A"):
+        return jaxpen.DOptimal() if name == "D" else jaxpen.AOptimal()
+    return jaxpen.COptimal(name, **({} if a.keep is None else {"keep": a.keep}))
+
+
 def _plan(a):
     import jaxpen
 
@@ -187,13 +207,13 @@ def _plan(a):
         knowledge = jaxpen.FitResult.from_json(a.params)
     else:
         knowledge = _parse_fixed(a.values.split(","), "--values", "Kv=0.39,Kz0=7.2,C=0.08")
-    spheres = [_pairs("--sphere", s, ("d", "rho")) for s in a.sphere]
-    p = jaxpen.plan(knowledge, a.n, spheres=spheres, h=_pairs("--h-range", a.h_range, ("min", "max")),
-                    omega=_pairs("--omega-range", a.omega_range, ("min", "max")),
-                    bed=_pairs("--bed", a.bed, ("rho_g", "phi")) if a.bed else None, criterion=a.criterion,
-                    against=a.against, noise=a.noise, group=a.group, spin_law=a.spin_law, keep=a.keep,
-                    chi_margin=a.chi_margin, grid=_pairs("--grid", a.grid, ("heights", "spins")), g=a.g,
-                    extrapolate=a.extrapolate)
+    limits = jaxpen.Limits(spheres=[_pairs("--sphere", s, ("d", "rho")) for s in a.sphere],
+                           h=_pairs("--h-range", a.h_range, ("min", "max")),
+                           omega=_pairs("--omega-range", a.omega_range, ("min", "max")),
+                           bed=_pairs("--bed", a.bed, ("rho_g", "phi")) if a.bed else None,
+                           chi_margin=a.chi_margin, grid=_pairs("--grid", a.grid, ("heights", "spins")), g=a.g)
+    p = jaxpen.plan(knowledge, a.n, limits, criterion=_criterion(a), noise=a.noise, group=a.group,
+                    spin_law=a.spin_law, extrapolate=a.extrapolate)
     written = p.save(a.out, figure=not a.no_figures)
     print(p)
     print("\nwrote " + ", ".join(map(str, written)) + "; add a delta column of measured depths [m] to plan.csv "
@@ -335,7 +355,7 @@ def _add_plan_parser(sub):
     pl.add_argument("--criterion", default="D",
                     help="D (default), A, a parameter name such as C, or discriminate (with --against)")
     pl.add_argument("--against", help="the rival spin law for --criterion discriminate")
-    pl.add_argument("--keep", type=float, default=2.0,
+    pl.add_argument("--keep", type=float,
                     help="one-parameter criterion: others' stderr within KEEP x their D-optimal value (default 2)")
     pl.add_argument("--chi-margin", type=float, default=0.9, help="valid drops have |chi(nu)| <= this (default 0.9)")
     pl.add_argument("--grid", default="16,11", metavar="NH,NW", help="candidate heights, spins per sphere")

@@ -1,5 +1,5 @@
 """The Fisher information of planned drops, and the choice of drops from it
-(the machinery of `jaxpen.plan`; see `_studies.plan` for the criteria).
+(the machinery of `jaxpen.plan`; see `_studies.criteria` for the criteria).
 
 Parameters are counted relatively (d log p), so every quantity is free of units.
 """
@@ -61,24 +61,22 @@ def _update(Ainv, U):
     return np.diag(Ainv)[None, :] - V**2 / (1.0 + q)[:, None], np.log1p(q)
 
 
-def _scores(kind, Ainv, U, limit):
-    """Score (lower is better) of adding each candidate to the information A."""
-    diag, logq = _update(Ainv, U)
-    if kind == "D":
-        return -logq
-    if kind == "A":
-        return diag.sum(axis=1)
-    return np.where(np.any(diag > limit, axis=1), np.inf, diag[:, kind])
+def _scores(score, Ainv, U):
+    """Score (lower is better) of adding each candidate to the information A: the
+    criterion's `score(diag, logq)` of the updated diag (A + u u^T)^-1 (M, P) and
+    log det ratio (M,)."""
+    return score(*_update(Ainv, U))
 
 
-def select(kind, F0, U, n, start=None, limit=None):
-    """Indices (n,) into U's rows: greedy (unless `start`), then exchange passes."""
+def select(score, F0, U, n, start=None):
+    """Indices (n,) into U's rows that minimise the criterion `score` (see
+    `_scores`): greedy (unless `start`), then exchange passes."""
     ridge = _RIDGE * np.eye(F0.shape[0])
     F = F0.copy()
     design = list(start) if start is not None else []
     if start is None:
         for _ in range(n):
-            j = int(np.argmin(_scores(kind, np.linalg.inv(F + ridge), U, limit)))
+            j = int(np.argmin(_scores(score, np.linalg.inv(F + ridge), U)))
             design.append(j)
             F += np.outer(U[j], U[j])
     else:
@@ -87,7 +85,7 @@ def select(kind, F0, U, n, start=None, limit=None):
         swapped = False
         for i in range(n):
             Fm = F - np.outer(U[design[i]], U[design[i]])
-            s = _scores(kind, np.linalg.inv(Fm + ridge), U, limit)
+            s = _scores(score, np.linalg.inv(Fm + ridge), U)
             j = int(np.argmin(s))
             if s[j] < s[design[i]] - 1e-10 * abs(s[design[i]]):
                 design[i], F, swapped = j, Fm + np.outer(U[j], U[j]), True

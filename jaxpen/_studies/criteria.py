@@ -58,55 +58,57 @@ class _Information:
     noise: float = math.nan
 
 
+class _Criterion:
+    """What every criterion does: say itself (`_label` for a legend, `_describe`
+    for `Plan.report`), fit itself to the plan's parameters and law (`_resolve`:
+    the criterion to use, or ValueError) and choose the drops (`_choose`: indices
+    into the candidates and the discrimination statistic, NaN but for T). An
+    information criterion gives its `_score(diag, logq)` of each candidate (lower
+    is better), from the updated diag (F + u u^T)^-1 (M, P) and the log det gain
+    (M,)."""
+
+    _label = ""
+    _words = ""
+
+    def _describe(self, spin_law):
+        return self._words
+
+    def _resolve(self, planned, group, law):
+        return self
+
+    def _choose(self, info):
+        return select(self._score, info.F0, info.U, info.n), math.nan
+
+
 @dataclass(frozen=True)
-class DOptimal:
+class DOptimal(_Criterion):
     """D-optimal drops: maximise log det F, the information matrix of the parameters
     in relative units (d log p), so the joint confidence region is smallest. The
     default criterion of `jaxpen.plan`."""
 
-    label = "D"
-
-    def describe(self, spin_law: str) -> str:
-        """The criterion in words, for `Plan.report` (a str)."""
-        return "D-optimal (max log det F)"
-
-    def _resolve(self, planned, group, law):
-        return self
+    _label = "D"
+    _words = "D-optimal (max log det F)"
 
     @staticmethod
     def _score(diag, logq):
-        """Lower is better: minus the log det gain of each candidate."""
         return -logq
-
-    def _choose(self, info):
-        return select(self._score, info.F0, info.U, info.n), math.nan
 
 
 @dataclass(frozen=True)
-class AOptimal:
+class AOptimal(_Criterion):
     """A-optimal drops: minimise trace F^-1, the sum of the parameters' squared
     relative standard errors (F in relative units, d log p)."""
 
-    label = "A"
-
-    def describe(self, spin_law: str) -> str:
-        """The criterion in words, for `Plan.report` (a str)."""
-        return "A-optimal (min sum of squared relative errors)"
-
-    def _resolve(self, planned, group, law):
-        return self
+    _label = "A"
+    _words = "A-optimal (min sum of squared relative errors)"
 
     @staticmethod
     def _score(diag, logq):
-        """Lower is better: the trace of the updated inverse information."""
         return diag.sum(axis=1)
-
-    def _choose(self, info):
-        return select(self._score, info.F0, info.U, info.n), math.nan
 
 
 @dataclass(frozen=True)
-class COptimal:
+class COptimal(_Criterion):
     """C-optimal drops for one parameter: minimise its variance, every other
     parameter's standard error staying within `keep` times its value under the
     D-optimal plan of the same size (which is where the search starts).
@@ -140,12 +142,10 @@ class COptimal:
         object.__setattr__(self, "keep", keep)
 
     @property
-    def label(self) -> str:
-        """The parameter's name."""
+    def _label(self):
         return self.parameter
 
-    def describe(self, spin_law: str) -> str:
-        """The criterion in words, for `Plan.report` (a str)."""
+    def _describe(self, spin_law):
         return f"min variance of {self.parameter} (others within {self.keep}x D-optimal)"
 
     def _resolve(self, planned, group, law):
@@ -169,7 +169,7 @@ class COptimal:
 
 
 @dataclass(frozen=True)
-class TOptimal:
+class TOptimal(_Criterion):
     """T-optimal drops (Atkinson & Fedorov 1975): tell the spin law planned for from
     a rival law. Maximise the noise-weighted squared difference between the planned
     law's log depths and the best fit of the rival law to them, which is the
@@ -189,10 +189,9 @@ class TOptimal:
     def __post_init__(self):
         object.__setattr__(self, "against", get_spin_law(self.against).name)
 
-    label = "discriminate"
+    _label = "discriminate"
 
-    def describe(self, spin_law: str) -> str:
-        """The criterion in words, for `Plan.report` (a str)."""
+    def _describe(self, spin_law):
         return f"discriminate {spin_law} from {self.against}"
 
     def _resolve(self, planned, group, law):

@@ -2,7 +2,10 @@
 report, figure and files."""
 
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,6 +16,9 @@ from .._si.api import penetration
 from .criteria import AOptimal, COptimal, DOptimal, TOptimal
 from .fisher import COLUMNS
 from .limits import Limits
+
+if TYPE_CHECKING:
+    import matplotlib.figure
 
 
 @dataclass(frozen=True)
@@ -76,7 +82,7 @@ class Plan:
         pass them to `jaxpen.fit`, or pass them to `jaxpen.predicted_stderr`."""
         return {k: self.drops[k] for k in COLUMNS}
 
-    def to_csv(self, path) -> None:
+    def to_csv(self, path: "str | os.PathLike") -> None:
         """Write the drops in the data format without delta, plus the model's depth
         delta_pred [m] and nu [1] as information; fill in a delta column and fit it.
 
@@ -99,7 +105,7 @@ class Plan:
         Returns:
             The report, lines joined by newlines (also `str(plan)`).
         """
-        crit = self.criterion.describe(self.spin_law)
+        crit = self.criterion._describe(self.spin_law)
         out = [f"jaxpen plan: {self.n} drops in group {self.group!r}, criterion {crit}",
                f"spin law {self.spin_law}{' with spin decay' if self.decay else ''}; relative noise of a new "
                f"depth {100 * self.noise:.3g} %; {self.n_valid} of {self.n_candidates} candidates valid", ""]
@@ -124,7 +130,7 @@ class Plan:
     def __str__(self):
         return self.report()
 
-    def figure(self, titles: bool = False):
+    def figure(self, titles: bool = False) -> "matplotlib.figure.Figure":
         """The chosen drops in the (H~0, nu) plane over the valid candidates and the
         data already taken in the same group.
 
@@ -169,11 +175,11 @@ class Plan:
             ax.set_xlabel(r"total distance $\tilde H_0 = \tilde h + \tilde\delta_0$")
             ax.set_ylabel(r"spin parameter $\nu = \omega d / v_i$")
             if titles:
-                ax.set_title(f"{self.n} planned drops, criterion {self.criterion.label}")
-            legend(ax, ax.get_legend_handles_labels()[0], title=f"criterion {self.criterion.label}", title_fontsize=8)
+                ax.set_title(f"{self.n} planned drops, criterion {self.criterion._label}")
+            legend(ax, ax.get_legend_handles_labels()[0], title=f"criterion {self.criterion._label}", title_fontsize=8)
         return fig
 
-    def save(self, outdir, *, dpi: int = 200, figure: bool = True) -> list:
+    def save(self, outdir: "str | os.PathLike", *, dpi: int = 200, figure: bool = True) -> "list[Path]":
         """Write plan.csv (`to_csv`), plan.txt (`report`) and plan.png (`figure`).
 
         Args:
@@ -187,8 +193,6 @@ class Plan:
         Raises:
             OSError: a file cannot be written.
         """
-        from pathlib import Path
-
         from .._files.style import save
 
         out = Path(outdir)

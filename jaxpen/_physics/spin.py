@@ -69,7 +69,12 @@ LINEAR = SpinLaw("linear", ("C",), _linear, _linear_bounds, "law:linear")
 SATURATING = SpinLaw("saturating", ("C", "chi_max"), _saturating, _bounded, "law:saturating")
 RATIONAL = SpinLaw("rational", ("C", "chi_max"), _rational, _bounded, "law:rational")
 
-SPIN_LAWS = {law.name: law for law in (LINEAR, SATURATING, RATIONAL)}
+SPIN_LAWS: dict[str, SpinLaw] = {law.name: law for law in (LINEAR, SATURATING, RATIONAL)}
+"""The built-in spin laws chi(nu), {name: `SpinLaw`}: "linear" (chi = C nu, the
+paper's, valid for C |nu| < 1), "saturating" (chi_max (1 - exp(-C nu / chi_max)))
+and "rational" (C nu / (1 + C nu / chi_max)), both of slope C at nu = 0 and below
+chi_max < 1, so that Kz(nu) > 0 at every spin. A `spin_law` argument takes a name of this table
+or a `SpinLaw`."""
 
 
 def builtin_name(law):

@@ -123,11 +123,9 @@ def loguniform(lo, hi, *, internal=False):
     """Flat in log x on (lo, hi): a scale-free prior on a positive parameter.
 
     Args:
-        lo (float): lower end of the interval, > 0 (the parameter's unit;
-            dimensionless for the fitted parameters and the noise).
+        lo (float): lower end of the interval, > 0; otherwise as for `uniform`.
         hi (float): upper end of the interval, > lo.
-        internal (bool): if True, the density is of the fit's internal coordinate (see
-            `Prior`) rather than of the parameter itself (default False).
+        internal (bool): as for `uniform`.
 
     Returns:
         prior (Prior): the prior ("loguniform", lo, hi).

@@ -19,7 +19,7 @@ from ._physics.solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, 
 from ._physics.spin import get_spin_law, kz_of_nu
 from ._runtime.batching import map_replicas
 from ._si.api import MESSAGES
-from ._si.design import MESSAGES as DESIGN_MESSAGES
+from ._si.design_result import MESSAGES as DESIGN_MESSAGES
 
 __all__ = [
     "MESSAGES", "DESIGN_MESSAGES", "OBJECTIVES",

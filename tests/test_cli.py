@@ -108,7 +108,7 @@ def test_design_without_spin_needs_no_spin_law_parameters(capsys):
     assert "(Kz(nu) = 7.2; linear, C not needed at omega = 0)" in out
     h = 1e-3 * float(out.split("h     = ")[1].split(" mm")[0])
     assert h == pytest.approx(float(jaxpen.design_height(0.05, 0.025, 8160, 2500, 0.6, 0.0, Kv=0.39, Kz0=7.2,
-                                                         C=0.0)), rel=1e-6)
+                                                         C=0.0).value), rel=1e-6)
 
 
 # ---- jaxpen predict CSV ----------------------------------------------------------------

@@ -1,5 +1,6 @@
-"""Inverse design (jaxpen._si.design): round trips through penetration_depth, implicit
-gradients against finite differences, unreachable targets, and the CLI.
+"""Inverse design (jaxpen._si.design): round trips through penetration_depth, one
+return type against the closed-form inverse, implicit gradients against finite
+differences, unreachable targets, and the CLI.
 
 Compiles dominate the run time (~5 s per new shape, law or transformation), so the
 tests share a few shapes: scalars, (2, 3) for the height round trip, (3,) for the spin.
@@ -14,7 +15,9 @@ import pytest
 
 import jaxpen
 from jaxpen._cli.main import add_design_parser, design_main
-from jaxpen._si.design import MESSAGES, design_height, design_spin
+from jaxpen._si.design import design_height, design_spin
+
+MESSAGES = jaxpen.model.DESIGN_MESSAGES
 
 # The paper's 25 mm steel sphere on 1 mm glass beads, with its Kv, Kz0 and C.
 SPHERE = (0.025, 8160.0, 2500.0, 0.6)
@@ -62,14 +65,69 @@ def test_design_height_round_trip():
 ])
 def test_design_spin_round_trip(law, targets):
     kw = KW if law == "linear" else SAT
-    omega = np.asarray(design_spin(np.array(targets), *SPHERE, 0.1, **kw))
+    omega = np.asarray(design_spin(np.array(targets), *SPHERE, 0.1, **kw).value)
     assert np.all(omega > 0) and np.all(np.diff(omega) > 0)
     np.testing.assert_allclose(depth(0.1, omega, **kw), targets, rtol=1e-9, atol=0)
 
 
+def closed_form_height(target, Kv=0.39, Kz0=7.2):
+    """The drop height [m] of a depth target [m] without spin, inverting the
+    constant-coefficient law: u = v~^2 obeys du/dz~ = 2 (1 - Kv u - Kz z~), so
+    u(z~) = a + b z~ + (u0 - a) exp(-2 Kv z~) with a = 1/Kv + Kz/(2 Kv^2), b = -Kz/Kv,
+    and u(delta~) = 0 gives u0 = 2 h / L."""
+    L = float(jaxpen.model.length_scale(*SPHERE))
+    dt = np.asarray(target) / L
+    a, b = 1 / Kv + Kz0 / (2 * Kv**2), -Kz0 / Kv
+    return L * (a - (a + b * dt) * np.exp(2 * Kv * dt)) / 2
+
+
+def closed_form_spin(target, h, Kv=0.39, Kz0=7.2, C=0.08, g=9.81):
+    """The spin [rad/s] of a depth target [m] at height h [m], linear law: u(delta~) = 0
+    (see closed_form_height) is linear in Kz; then Kz = Kz0 (1 - C nu), nu = omega d / v_i."""
+    L = float(jaxpen.model.length_scale(*SPHERE))
+    dt, u0 = np.asarray(target) / L, 2 * h / L
+    E = np.exp(-2 * Kv * dt)
+    Kz = (u0 * E + (1 - E) / Kv) / (dt / Kv - (1 - E) / (2 * Kv**2))
+    return (1 - Kz / Kz0) / C * np.sqrt(2 * g * h) / SPHERE[0]
+
+
+@pytest.mark.parametrize("kind", ["height", "spin"])
+def test_one_return_type_for_every_check_and_under_jit(kind):
+    """A `Design` for check=True, check=False and under jax.jit, with the same
+    numbers, and its value the closed-form inverse of the law."""
+    if kind == "height":
+        design, fixed, targets = design_height, 0.0, np.array([0.03, 0.05, 0.12])
+        expected = closed_form_height(targets)
+    else:
+        design, fixed, targets = design_spin, 0.1, np.array([0.05, 0.08, 0.2])
+        expected = closed_form_spin(targets, fixed)
+    results = {
+        "check=True": design(targets, *SPHERE, fixed, **KW),
+        "check=False": design(targets, *SPHERE, fixed, check=False, **KW),
+        "jit": jax.jit(lambda t: design(t, *SPHERE, fixed, **KW))(targets),
+    }
+    first = results["check=True"]
+    for name, r in results.items():
+        assert type(r) is jaxpen.Design, name
+        assert jax.tree.structure(r._replace(warnings=())) == jax.tree.structure(first._replace(warnings=())), name
+        np.testing.assert_array_equal(np.asarray(r.status), 0, err_msg=name)
+        np.testing.assert_array_equal(np.asarray(r.n_roots), 1, err_msg=name)
+        np.testing.assert_allclose(np.asarray(r.value), expected, rtol=1e-8, atol=0, err_msg=name)
+        for field in ("value", "nu", "reach_lo", "reach_hi", "lo_at", "hi_at"):
+            np.testing.assert_allclose(np.asarray(getattr(r, field)), np.asarray(getattr(first, field)),
+                                       rtol=1e-12, atol=0, err_msg=f"{name}: {field}")
+    # check=False: a bad input is flagged, without value or range; its neighbours are designed
+    bad = design(np.array([targets[0], -1.0, targets[2]]), *SPHERE, fixed, check=False, **KW)
+    assert type(bad) is jaxpen.Design
+    assert MESSAGES[int(bad.status[1]) - 1].startswith("target (depth, m) must be finite and > 0")
+    for field in ("value", "nu", "reach_lo", "reach_hi", "lo_at", "hi_at"):
+        assert np.isnan(np.asarray(getattr(bad, field))[1]), field
+    np.testing.assert_array_equal(np.asarray(bad.value)[[0, 2]], np.asarray(first.value)[[0, 2]])
+
+
 def test_design_height_gradients():
     def h_of(target, Kz0, omega):
-        return design_height(target, *SPHERE, omega, Kv=0.39, Kz0=Kz0, C=0.08)
+        return design_height(target, *SPHERE, omega, Kv=0.39, Kz0=Kz0, C=0.08).value
 
     grad = jax.jit(jax.grad(h_of, argnums=(0, 1)))
     for omega, target in [(0.0, 0.04), (10.0, 0.04)]:
@@ -167,7 +225,7 @@ def test_cli_design(capsys, tmp_path):
                  "--C", "0.08"]) == 0
     out = capsys.readouterr().out
     h = 1e-3 * float(re.search(r"h     = ([0-9.e-]+) mm", out).group(1))
-    assert h == pytest.approx(float(design_height(0.04, *SPHERE, 10.0, **KW)), rel=1e-6)
+    assert h == pytest.approx(float(design_height(0.04, *SPHERE, 10.0, **KW).value), rel=1e-6)
     assert "relative error" in out and "not monotone" in out and "nu" in out
     # The same from a fit.json.
     fit = tmp_path / "fit.json"

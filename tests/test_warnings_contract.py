@@ -170,8 +170,8 @@ def test_a_design_far_outside_the_models_validity_says_so():
     r = quiet(jaxpen.design_spin, 1.0, *STEEL, 0.1, check=False, **KW)[0]
     assert r.warnings[0].startswith("design_spin: the designed depth 1000 mm is 40 sphere diameters (d = 25 mm), "
                                     "beyond 20 d"), r.warnings
-    h, msgs = quiet(jaxpen.design_height, np.array([0.05, 0.3]), *STEEL, 0.0, **KW)  # check=True: the value only
-    assert h[1] > 8.6  # sqrt(2 g h) > 13 m/s
+    r, msgs = quiet(jaxpen.design_height, np.array([0.05, 0.3]), *STEEL, 0.0, **KW)  # check=True: the designs only
+    assert r.value[1] > 8.6 and r.warnings == tuple(msgs)  # sqrt(2 g h) > 13 m/s
     (msg,) = msgs
     assert msg.startswith("design_height at index (1,): the designed drop hits at sqrt(2 g h) = ") and \
         "beyond 13 m/s, twice the top of the impact speeds the drag law was calibrated at (6.5 m/s) (1 of 2 " \
@@ -182,7 +182,7 @@ def test_a_design_inside_the_models_validity_is_silent():
     r, msgs = quiet(jaxpen.design_height, np.array([0.03, 0.05, 0.12]), *STEEL, 0.0, check=False, **KW)
     assert np.all(np.asarray(r.status) == 0) and float(np.max(r.reach_hi)) > 0.3  # up to 14 d at h = 100 m
     assert r.warnings == () and msgs == []
-    assert quiet(jaxpen.design_spin, 0.05, *STEEL, 0.1, **KW)[1] == []  # the value only: no range to judge
+    assert quiet(jaxpen.design_spin, 0.05, *STEEL, 0.1, **KW)[1] == []  # check=True judges the design, not the range
 
 
 # ---- errors under jax.jit ---------------------------------------------------------------
@@ -200,7 +200,7 @@ def test_a_bad_drop_under_jit_ends_with_the_check():
                                                           C=0.05).depth), -1.0)
     assert line.startswith("ValueError: ") and "h (drop height, m) must be finite and >= 0" in line, line
     # a design names the check and the drop's inputs
-    line = last_line(jax.jit(lambda t: jaxpen.design_height(t, *STEEL, 0.0, **KW)), 0.001)
+    line = last_line(jax.jit(lambda t: jaxpen.design_height(t, *STEEL, 0.0, **KW).value), 0.001)
     assert line.startswith("ValueError: design_height: target is shallower than the depth of the sphere laid on "
                            "the surface"), line
     assert line.endswith("C=0.08, Kv=0.39, Kz0=7.2, d=0.025, g=9.81, omega=0, phi=0.6, rho=8160, rho_g=2500, "

@@ -73,9 +73,11 @@ SPIN_LAWS = {law.name: law for law in (LINEAR, SATURATING, RATIONAL)}
 
 
 def builtin_name(law):
-    """The name of a built-in law (the registered object itself), else None: a law
-    of the user's is never taken for a built-in one of the same name."""
-    return law.name if SPIN_LAWS.get(law.name) is law else None
+    """The name of a built-in law, else None: a law of the user's is never taken for
+    a built-in one of the same name. A built-in law is the registered one or an equal
+    copy (the same functions): jax rebuilds a law it passes on as a pytree, as
+    `jax.custom_jvp` does with its nondiff arguments."""
+    return law.name if SPIN_LAWS.get(law.name) == law else None
 
 
 def get_spin_law(law):

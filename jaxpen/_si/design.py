@@ -3,14 +3,14 @@
 Both designs solve ``penetration_depth(...) = target`` for one unknown with the same
 ODE depth as `jaxpen.penetration_depth` (method="ode"), so predicting the designed
 drop gives the target back (to ~1e-11 relative; 1e-9 is guaranteed by the stopping
-rule). Each drop runs, as a pure function of scalars:
+rule). Each drop runs, as a pure function of scalars (`design_kernel`):
 
 1. a grid of depths over the whole admissible range of the unknown, in a variable
    that makes the depth smooth and the range finite (see `design_height` and
    `design_spin`), with no derivatives (`lax.stop_gradient`). It uses the
    closed-form depth (Lambert W0), which matches the ODE to ~1e-11, and the ODE only
    with spin decay (tau). It finds the reachable range, brackets the root, and
-   detects a depth that is not monotone;
+   detects a depth that is not monotone (`design_search`);
 2. where the grid has an interior minimum, zoom passes onto it, so that targets
    just above the true minimum (in a dip between grid points) are still found;
 3. `optimistix.root_find` with `optimistix.Bisection` on that bracket, with the
@@ -20,308 +20,38 @@ rule). Each drop runs, as a pure function of scalars:
    differentiating the bisection loop.
 
 Batches are broadcast numpy-style, vmapped, and jitted once per shape, like
-`penetration`. Unreachable targets raise `ValueError` (concrete inputs) stating
-the reachable range in mm, or a runtime error naming the check and the drop under
-jit/vmap/grad (`_runtime.batching.guard`); with ``check=False`` the `Design` result carries
-a ``status`` instead. Designs far outside the model's validity warn (see
+`penetration`. Both designs return a `Design` (`design_result`) for every
+``check``; ``check`` says what a drop that cannot be designed does: raise a
+`ValueError` (concrete inputs) stating the reachable range in mm, or a runtime
+error naming the check and the drop under jit/vmap/grad
+(`_runtime.batching.guard`); with ``check=False`` nothing raises and
+`Design.status` says why. Designs far outside the model's validity warn (see
 `design_height`), and a `Design` keeps the warnings.
 """
 
 import warnings
-from functools import partial
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from .._data.checks import BENIGN, POSITIVE, at_index, finish, how_many, invalid, requirement, value_at
-from .._data.plausible import fmt_h, fmt_len, validity
-from .._physics.exact import exact_depth_tilde
+from .._data.checks import finish
+from .._data.plausible import validity
 from .._physics.precision import check_x64
-from .._physics.scaling import impact_speed, length_scale, spin_ratio
 from .._physics.solve import Tolerances
-from .._physics.spin import SpinLaw, builtin_name, kz_of_nu, law_taking
-from .._runtime import batching as _runtime
+from .._physics.spin import SpinLaw, law_taking
 from .._runtime import cache as _cache
-from .._runtime.batching import bucket, is_traced, map_chunked, no_derivative, pad, traced_batch
-from .design_search import (
-    FSCALE,
-    H_FLOOR,
-    N_GRID_HEIGHT,
-    N_GRID_SPIN,
-    bisect,
-    drop,
-    grid_drop,
-    height_map,
-    search,
-    spin_map,
-)
+from .._runtime.batching import bucket, is_traced, pad
+from .design_kernel import evaluate, traced
+from .design_result import TRACED, Design, describe
 
-# The checked inputs, in the order of their status codes, and where a design
-# allows other values than `penetration` does: a spin design needs a drop (h > 0)
-# and a law through which spin acts (C > 0).
-_CHECKED = ("target", "d", "rho", "rho_g", "phi", "g", "Kv", "Kz0", "tau", "omega", "h", "C", "chi_max")
-_RULES = {"h": (POSITIVE, " for design_spin"), "C": (None, " (> 0 for design_spin)")}
-
-_PARAM_FINITE = "spin-law parameters must be finite"
-# Unreachable targets and failures; their texts are completed with numbers for
-# concrete inputs (`_describe`).
-H_SHALLOW_REST = ("target is shallower than the depth of the sphere laid on the surface (h = 0, omega = 0); "
-                  "no drop height reaches it")
-H_SHALLOW_SPIN = "target is shallower than any drop height reaches at this spin (the minimum over h of the depth)"
-H_DEEP = ("target is deeper than any drop height up to h = 100 m reaches (larger heights are outside the "
-          "model's validity)")
-H_SPIN_TOO_LARGE = ("omega is too large for the linear spin law: C nu < 1 needs h > (C omega d)^2 / (2 g), "
-                    "which is above h = 100 m")
-S_SHALLOW = "spin only deepens: target is shallower than the depth at omega = 0"
-S_DEEP_LINEAR = ("target is deeper than the linear spin law allows: the law is invalid beyond nu = 1/C "
-                 "(Kz <= 0, the sphere never stops), and is searched up to C nu = 1 - 1e-3")
-S_DEEP_BOUNDED = ("target is deeper than the spin law allows: as nu -> infinity, chi -> chi_max and "
-                  "Kz -> Kz0 (1 - chi_max)")
-S_DEEP_OTHER = "target is deeper than the spin law reaches for nu up to 1e6"
-NO_VALID = "no drop on the search grid stops (the ODE found no stopping point within its step budget)"
-NOT_CONVERGED = "the root find did not converge"
-MESSAGES = tuple(requirement(k, *_RULES.get(k, (None, ""))) for k in _CHECKED) + (
-    _PARAM_FINITE, H_SHALLOW_REST, H_SHALLOW_SPIN, H_DEEP, H_SPIN_TOO_LARGE,
-    S_SHALLOW, S_DEEP_LINEAR, S_DEEP_BOUNDED, S_DEEP_OTHER, NO_VALID, NOT_CONVERGED,
-)
-_CODE = {m: i + 1 for i, m in enumerate(MESSAGES)}  # status value of each message
-_RANGE_CODES = {_CODE[m] for m in (H_SHALLOW_REST, H_SHALLOW_SPIN, H_DEEP, S_SHALLOW, S_DEEP_LINEAR,
-                                   S_DEEP_BOUNDED, S_DEEP_OTHER)}
-
-
-class Design(NamedTuple):
-    """Result of `design_height` / `design_spin` with ``check=False`` (arrays of the
-    broadcast input shape).
-
-    value: the designed drop height h [m] or spin omega [rad/s] (NaN where status > 0);
-    nu: omega d / v_i of the designed drop [1];
-    reach_lo, reach_hi: the reachable depth range [m] (for the drop's fixed
-        arguments): lowest and highest depth over the search;
-    lo_at, hi_at: the height [m] or spin [rad/s] where reach_lo / reach_hi are found;
-    n_roots: how many solutions the search found (> 1: the depth is not monotone in
-        the unknown; value is the smallest, or the largest with root="largest");
-    status: 0 where designed, else 1 + the index of the reason in the
-        `DESIGN_MESSAGES` table;
-    warnings: designs outside the model's validity, and reachable depths far
-        beyond it (a tuple of str, also given through `warnings.warn`; empty
-        under a transformation).
-
-    value and nu are differentiable in every input (the implicit function
-    theorem at the root); reach_lo, reach_hi, lo_at and hi_at come from the
-    search's grid and have no derivative: NaN under differentiation.
-    """
-
-    value: jnp.ndarray
-    nu: jnp.ndarray
-    reach_lo: jnp.ndarray
-    reach_hi: jnp.ndarray
-    lo_at: jnp.ndarray
-    hi_at: jnp.ndarray
-    n_roots: jnp.ndarray
-    status: jnp.ndarray
-    warnings: tuple = ()
-
-
-# --------------------------------------------------------------------------- kernels
-
-
-def _input_status(x, kind, law):
-    """Status of the inputs of one drop (0: fine) and the inputs with bad ones replaced."""
-    status = jnp.zeros((), jnp.int32)
-    for code, key in reversed(list(enumerate(_CHECKED, 1))):
-        if key in x:
-            valid = POSITIVE if key == "C" and kind == "spin" else _RULES.get(key, (None,))[0]
-            status = jnp.where(invalid(key, x[key], jnp.isfinite, valid), code, status)
-    for key in law.params:
-        if key not in ("C", "chi_max"):
-            status = jnp.where((status == 0) & ~jnp.isfinite(x[key]), _CODE[_PARAM_FINITE], status)
-    bad = status > 0
-    # Parameters of other laws have no benign value: they keep their own (finite) values.
-    xs = {k: jnp.where(bad, BENIGN[k], v) if k in BENIGN else jnp.where(jnp.isfinite(v), v, 0.0)
-          for k, v in x.items()}
-    return status, xs
-
-
-def _assemble(status, x_ok, br, value, nu, at, x):
-    """Assemble a `Design` from the bracket, the root (value, nu) and the statuses;
-    at maps the search variable to the unknown. The reachable range and where it
-    lies come from the search's grid: their derivatives in the drop's inputs x are
-    NaN (`no_derivative`), not the 0 of the grid's stop_gradient."""
-    t = x_ok["target"]
-    nan = jnp.nan
-    status_ok = status == 0
-    v = jnp.where(status_ok, value, nan)
-    reach_ok = br["any_ok"]
-    return Design(
-        value=v,
-        nu=jnp.where(status_ok, nu, nan),
-        reach_lo=no_derivative(jnp.where(reach_ok, t * jnp.exp(br["f_min"]), nan), x),
-        reach_hi=no_derivative(jnp.where(reach_ok, t * jnp.exp(br["f_max"]), nan), x),
-        lo_at=no_derivative(jnp.where(reach_ok, at(br["s_min"]), nan), x),
-        hi_at=no_derivative(jnp.where(reach_ok, at(br["s_max"]), nan), x),
-        n_roots=jnp.where(status_ok, br["n_roots"], 0),
-        status=status,
-    )
-
-
-_TRACED = tuple(m + (" (call with concrete inputs, outside jit/vmap/grad, to see the reachable range)"
-                     if _CODE[m] in _RANGE_CODES else "") for m in MESSAGES)
-
-
-def _guard(a, status, guard, x, kind):
-    """a, made to raise at run time (`_runtime.batching.guard`, naming the check and the
-    drop's inputs x) where status > 0, if guard. It is put on values the
-    derivatives need (the root finder's arguments and its root), so the check
-    survives jax.grad under jit, which drops checks on unused primal outputs."""
-    if not guard:
-        return a
-    values = {k: v for k, v in x.items() if k != "largest"}
-    return _runtime.guard(status, _TRACED, values=values, where=f"design_{kind}: ")(a)
-
-
-def _unreachable_status(br, shallow, deep):
-    """Status for a target the search did not bracket (shallow, deep: codes)."""
-    return jnp.where(br["found"], 0,
-                     jnp.where(~br["any_ok"], _CODE[NO_VALID], jnp.where(br["f_min"] > 0, shallow, deep)))
-
-
-def _height_one(x, law, tol, guard):
-    """design_height for one drop (a dict of scalars)."""
-    status, xs = _input_status(x, "height", law)
-    sg = jax.lax.stop_gradient(xs)
-    base, b, s_max, room = height_map(sg, law)
-    status = jnp.where((status == 0) & ~room, _CODE[H_SPIN_TOO_LARGE], status)
-
-    def h_of(s):
-        return base + b * jnp.expm1(s)
-
-    def logratio(s):
-        depth, ok = grid_drop(sg, h_of(s), sg["omega"], law, tol)
-        return jnp.where(ok, jnp.log(depth / sg["target"]), jnp.nan), ok
-
-    br = search(jax.vmap(logratio), jnp.linspace(0.0, s_max, N_GRID_HEIGHT), sg["largest"] > 0)
-    shallow = jnp.where(sg["omega"] == 0, _CODE[H_SHALLOW_REST], _CODE[H_SHALLOW_SPIN])
-    status = jnp.where(status == 0, _unreachable_status(br, shallow, _CODE[H_DEEP]), status)
-
-    # Where there is nothing to solve, solve a benign problem instead (omega = 0,
-    # target = its exact depth at h = 0.1 m, bracket around it), so that every lane
-    # of a batch runs a well-posed root find and no NaN reaches a gradient.
-    good = status == 0
-    bx = {k: (BENIGN[k] if k in BENIGN else v) for k, v in xs.items()}
-    bx["omega"] = 0.0
-    L_b = length_scale(bx["d"], bx["rho"], bx["rho_g"], bx["phi"])
-    h_b = BENIGN["h"]
-    bx["target"] = L_b * exact_depth_tilde(2.0 * h_b / L_b, bx["Kv"], bx["Kz0"])
-    b_b = H_FLOOR * L_b
-    s_b = jnp.log1p(h_b / b_b)
-    xr = {k: jnp.where(good, v, bx[k]) for k, v in xs.items()}
-    base_r, b_r = jnp.where(good, base, 0.0), jnp.where(good, b, b_b)
-    lo, hi = jnp.where(good, br["lo"], s_b - 0.5), jnp.where(good, br["hi"], s_b + 0.5)
-    # The residual is oriented to be <= 0 at lo (Bisection with flip=False); the
-    # benign problem's depth grows with h.
-    sign = jnp.where(good, br["sign"], 1.0)
-
-    def residual(s, a):
-        xa, base_a, b_a, sign_a = a
-        depth, _ = drop(xa, base_a + b_a * jnp.expm1(s), xa["omega"], law, tol)
-        return sign_a * FSCALE * jnp.log(depth / xa["target"])
-
-    s_root, conv = bisect(residual, lo, hi, (xr, base_r, b_r, _guard(sign, status, guard, x, "height")))
-    status = jnp.where((status == 0) & ~conv, _CODE[NOT_CONVERGED], status)
-    s_root = _guard(s_root, status, guard, x, "height")
-    h = base_r + b_r * jnp.expm1(s_root)
-    nu = spin_ratio(xr["omega"], xr["d"], h, xr["g"])
-    return _assemble(status, sg, br, h, nu, h_of, x)
-
-
-def _spin_one(x, law, tol, guard):
-    """design_spin for one drop (a dict of scalars)."""
-    status, xs = _input_status(x, "spin", law)
-    sg = jax.lax.stop_gradient(xs)
-    nu_map, t_max = spin_map(law)
-
-    def sp(xx):
-        return {k: xx[k] for k in law.params}
-
-    def om_of(t):  # omega(t) = nu(t) v_i / d, from stop-gradient inputs: a fixed change of variable
-        return nu_map(t, sp(sg)) * impact_speed(sg["h"], sg["g"]) / sg["d"]
-
-    def logratio(t):
-        depth, ok = grid_drop(sg, sg["h"], om_of(t), law, tol)
-        return jnp.where(ok, jnp.log(depth / sg["target"]), jnp.nan), ok
-
-    br = search(jax.vmap(logratio), jnp.linspace(0.0, t_max, N_GRID_SPIN), sg["largest"] > 0)
-    deep = {"linear": S_DEEP_LINEAR, "saturating": S_DEEP_BOUNDED, "rational": S_DEEP_BOUNDED}.get(
-        builtin_name(law), S_DEEP_OTHER)
-    status = jnp.where(status == 0, _unreachable_status(br, _CODE[S_SHALLOW], _CODE[deep]), status)
-
-    # Benign stand-in where there is nothing to solve (see _height_one): t = 1.
-    good = status == 0
-    bx = {k: (BENIGN[k] if k in BENIGN else v) for k, v in xs.items()}
-    t_b = 1.0
-    nu_b = nu_map(t_b, sp(bx))
-    L_b = length_scale(bx["d"], bx["rho"], bx["rho_g"], bx["phi"])
-    bx["target"] = L_b * exact_depth_tilde(2.0 * bx["h"] / L_b, bx["Kv"], kz_of_nu(bx["Kz0"], nu_b, law, sp(bx)))
-    xr = {k: jnp.where(good, v, bx[k]) for k, v in xs.items()}
-    xr_sg = jax.lax.stop_gradient(xr)
-    scale_r = impact_speed(xr_sg["h"], xr_sg["g"]) / xr_sg["d"]  # omega = nu * scale
-    p_r = sp(xr_sg)
-    lo, hi = jnp.where(good, br["lo"], t_b - 0.5), jnp.where(good, br["hi"], t_b + 0.5)
-    sign = jnp.where(good, br["sign"], 1.0)  # the benign depth grows with spin
-
-    def residual(t, a):
-        xa, p_a, scale_a, sign_a = a
-        depth, _ = drop(xa, xa["h"], nu_map(t, p_a) * scale_a, law, tol)
-        return sign_a * FSCALE * jnp.log(depth / xa["target"])
-
-    t_root, conv = bisect(residual, lo, hi, (xr, p_r, scale_r, _guard(sign, status, guard, x, "spin")))
-    status = jnp.where((status == 0) & ~conv, _CODE[NOT_CONVERGED], status)
-    t_root = _guard(t_root, status, guard, x, "spin")
-    nu = nu_map(t_root, p_r)
-    return _assemble(status, sg, br, nu * scale_r, nu, om_of, x)
-
-
-def _evaluate_impl(x, kind, law, tol, guard):
-    """All drops of a flat batch (dict of 1-D arrays of one length; "largest": 1
-    where the largest root is wanted, else 0)."""
-    one = _height_one if kind == "height" else _spin_one
-    return map_chunked(partial(one, law=law, tol=tol, guard=guard), x)
-
-
-# traced input: derivatives from the jitted jvp (see _runtime.traced_batch)
-_evaluate, _traced = traced_batch(_evaluate_impl, ("kind", "law", "tol", "guard"))
-
-
-# --------------------------------------------------------------------------- public API
-
-
-def _describe(kind, code, i, s, r, named):
-    """The ValueError text of the first bad drop of a concrete result r (flat index
-    i of its status s), with the reachable range where the target is out of it."""
-    msg = MESSAGES[code - 1]
-
-    def get(a):
-        return value_at(a, i, s.shape)
-
-    if code in _RANGE_CODES:
-        def unit(v):
-            return f"h = {fmt_h(v)}" if kind == "height" else f"omega = {v:.6g} rad/s"
-
-        lo, hi = get(r.reach_lo), get(r.reach_hi)
-        # Bounded laws approach their deepest depth as omega -> infinity without reaching it.
-        hi_at = "the limit omega -> infinity" if code == _CODE[S_DEEP_BOUNDED] else f"at {unit(get(r.hi_at))}"
-        msg += (f": target {fmt_len(get(named['target']))}; reachable range {fmt_len(lo)} "
-                f"(at {unit(get(r.lo_at))}) to {fmt_len(hi)} ({hi_at})")
-        if kind == "height" and get(named["omega"]) != 0:
-            msg += f" for omega = {get(named['omega']):.6g} rad/s"
-    vals = ", ".join(f"{k}={get(v):.6g}" for k, v in named.items())
-    return f"design_{kind}: {msg}{at_index(s, i)} ({vals}){how_many(s, 'cannot be designed')}"
+__all__ = ["Design", "design_height", "design_spin"]
 
 
 def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, check, spin_params):
+    """The `Design` of kind "height" or "spin" for the arguments `named` and `fixed`
+    (by name; fixed: the one that is not the unknown), checked as `check` says."""
     law = law_taking(spin_law, spin_params)
     if root not in ("smallest", "largest"):
         raise ValueError(f"root must be 'smallest' or 'largest', got {root!r}")
@@ -331,29 +61,27 @@ def _run(kind, fixed, named, *, spin_law, tau, root, rtol, atol, max_steps, chec
     # Traced (under jit/vmap/grad): no ValueError can be raised, so the checks run
     # inside (`_runtime.batching.guard`), and no padding (an outer vmap would multiply it). Concrete:
     # numpy, so that no eager jax op compiles a program of its own.
-    traced = any(is_traced(v) for v in named.values())
-    xp = jnp if traced else np
+    is_tr = any(is_traced(v) for v in named.values())
+    xp = jnp if is_tr else np
     arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))
     shape = arrays[0].shape
     flat = {k: a.reshape(-1) for k, a in zip(named, arrays, strict=True)}
     n = flat["target"].shape[0]
     if n == 0:
         raise ValueError(f"design_{kind}: empty batch")
-    if not traced:
+    if not is_tr:
         flat = pad(flat, bucket(n))  # copies of the first drop
     flat["largest"] = xp.full(flat["target"].shape, float(root == "largest"))
     static = dict(kind=kind, law=law, tol=Tolerances(float(rtol), float(atol), int(max_steps)),
-                  guard=check and traced)
-    if traced:
-        r = jax.tree.map(lambda a: a[:n].reshape(shape), _traced(flat, **static))
-    else:
-        r = _cache.call("design", _evaluate, static, (flat,), lambda leaves: Design(*leaves))
-        r = jax.tree.map(lambda a: jax.device_put(np.asarray(a)[:n].reshape(shape)), r)
-    if not check:
-        return r if traced else _warned(r._replace(warnings=validity(kind, r, named)))
-    # traced: guarded inside the kernel already, on the values its derivatives need
-    r = finish(r, _TRACED, lambda code, i, s: _describe(kind, code, i, s, r, named))
-    return r.value if traced else _warned(r._replace(warnings=validity(kind, r, named, reach=False))).value
+                  guard=check and is_tr)
+    if is_tr:  # guarded inside the kernel, on the values its derivatives need; nothing judged
+        return jax.tree.map(lambda a: a[:n].reshape(shape), traced(flat, **static))
+    r = _cache.call("design", evaluate, static, (flat,), lambda leaves: Design(*leaves))
+    r = jax.tree.map(lambda a: jax.device_put(np.asarray(a)[:n].reshape(shape)), r)
+    if check:
+        r = finish(r, TRACED, lambda code, i, s: describe(kind, code, i, s, r, named))
+    # check=False: the caller reads the search's findings, so its reachable range is judged too
+    return _warned(r._replace(warnings=validity(kind, r, named, reach=not check)))
 
 
 def _warned(r):
@@ -368,33 +96,18 @@ def design_height(
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
     tau: ArrayLike | None = None, root: str = "largest", rtol: float = 1e-12, atol: float = 1e-12,
     max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
-) -> jax.Array | Design:
+) -> Design:
     """Drop height h [m] whose predicted depth (`penetration_depth`, method="ode")
     equals `target`, for a sphere spinning at `omega`.
 
     Every array argument broadcasts numpy-style (one compile per batch size, padded
-    to 8, 16, 32, ... drops), and the
-    result is differentiable (jax.grad / jax.jacfwd / jax.vmap / jax.jit) in every
-    argument by the implicit function theorem at the root.
-
-    Args:
-        target: the wanted depth delta [m], > 0.
-        d: sphere diameter [m].
-        rho: sphere density [kg/m^3].
-        rho_g: grain density [kg/m^3].
-        phi: packing fraction [1].
-        omega: spin [rad/s] (0 allowed).
-        Kv: as in `penetration`, and so are Kz0, g, spin_law, tau, the spin-law
-            parameters (``C``, ``chi_max``), rtol, atol and max_steps; the defaults
-            match `penetration_depth`'s, so predicting the designed drop with them
-            returns the target (to 1e-9 relative or better).
-        root: "largest" (default: the ordinary drop, on the branch that continues
-            the omega = 0 one) or "smallest": which height to return where several
-            give the target.
-        check: True raises on targets out of reach (below); False returns a `Design`
-            with ``status`` (and the reachable range) instead.
+    to 8, 16, 32, ... drops). The result is a `Design` whatever ``check`` is, a
+    pytree of arrays of the broadcast shape: ``design_height(...).value`` is the
+    height, differentiable (jax.grad / jax.jacfwd / jax.jacrev, under jax.jit and
+    jax.vmap) in every argument by the implicit function theorem at the root.
 
     The search. Heights run from the lowest admissible one to 100 m:
+
     - omega = 0: from h = 0, the sphere laid on the surface. The depth grows with h,
       so the reachable range is [depth at h = 0, depth at h = 100 m].
     - omega != 0: nu = omega d / sqrt(2 g h) grows without bound as h -> 0. With
@@ -406,6 +119,7 @@ def design_height(
       (a 25 mm steel sphere has a terminal speed of ~70 m/s in air, against
       sqrt(2 g h) = 44 m/s at 100 m), and impacts far above the ~6.5 m/s of the
       paper's experiments are not described by its drag law.
+
     The depth is evaluated on 64 points log-spaced in that range (in the distance to
     the singular height for the linear law). With spin it need not be monotone in h:
     from the singular end it falls while spin dominates, has a minimum, then rises
@@ -427,14 +141,59 @@ def design_height(
     reachable range's top lies beyond 20 d: it is the model's depth there, not a
     depth any bed is known to give. Under jit/vmap/grad nothing is judged.
 
-    Raises:
-        ValueError: (concrete inputs) naming the reachable range in mm when the
-            target is shallower than the depth at h = 0 (omega = 0) or than the
-            minimum over h (omega != 0), deeper than the depth at 100 m and at the
-            low end, or when the inputs are invalid. Under jit/vmap/grad a runtime
-            error instead, whose last line states the check and the drop's inputs.
+    Args:
+        target: the wanted final depth delta [m], > 0.
+        d: sphere diameter [m], > 0.
+        rho: sphere density [kg/m^3], > 0.
+        rho_g: grain (material) density [kg/m^3], > 0.
+        phi: packing fraction (dimensionless), in (0, 1).
+        omega: spin relative to the bed [rad/s] (0 allowed).
+        Kv: inertial drag coefficient (dimensionless), > 0, as in `penetration`.
+        Kz0: frictional coefficient Kz(0) (dimensionless), > 0.
+        g: gravity [m/s^2], > 0.
+        spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`), or a `SpinLaw`;
+            its parameters are keyword arguments (``**spin_params``).
+        tau: None (default) for constant spin; else the dimensionless torque stress
+            >= 0 of spin decay, as in `penetration`.
+        root: "largest" (default: the ordinary drop, on the branch that continues
+            the omega = 0 one) or "smallest": which height to return where several
+            give the target.
+        rtol: relative tolerance of the ODE's step controller (dimensionless).
+        atol: absolute tolerance of the ODE's step controller (dimensionless state).
+        max_steps: the ODE's step budget (a count). The defaults of rtol, atol and
+            max_steps match `penetration_depth`'s, so predicting the designed drop
+            with them returns the target (to 1e-9 relative or better).
+        check: True (default): a drop that cannot be designed (an invalid input, a
+            target out of reach, no convergence) raises (see Raises). False:
+            nothing raises; `Design.status` flags such drops, whose value and nu
+            are NaN, and the warnings judge the reachable range too.
+        **spin_params: the spin law's parameters (dimensionless), exactly those it
+            takes: linear: ``C`` >= 0; saturating and rational: ``C`` >= 0 and
+            ``chi_max`` in (0, 1].
+
     Returns:
-        h [m] (array of the broadcast shape), or a `Design` with check=False.
+        `Design` of the broadcast shape: `Design.value` the height h [m],
+        `Design.nu` its spin ratio, the reachable depth range [m]
+        (`Design.reach_lo`, `Design.reach_hi`) and the heights [m] where its ends
+        lie (`Design.lo_at`, `Design.hi_at`), `Design.n_roots`, `Design.status`
+        (0 everywhere with check=True) and `Design.warnings`.
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
+        ValueError: with check=True and concrete inputs, for the first drop that
+            cannot be designed, naming its index, its arguments and, for a target
+            out of reach, the reachable range in mm: a target shallower than the
+            depth at h = 0 (omega = 0) or than the minimum over h (omega != 0),
+            deeper than the depth at 100 m and at the low end, a spin too large
+            for the linear law below 100 m, or an invalid input. Whatever check
+            is: for an empty batch, a root other than "smallest" or "largest", or
+            an unknown spin_law name.
+        jax.errors.JaxRuntimeError: with check=True under jit/vmap/grad, in place
+            of that ValueError, at run time; the last line of its text is
+            "ValueError: " and the check, with the drop's inputs (jaxlib's fast
+            dispatch path raises it as a ValueError of the same text).
+        TypeError: when ``**spin_params`` misses a parameter of the spin law or
+            names one it does not take.
     """
     check_x64("jaxpen.design_height")
     return _run("height", dict(omega=omega), dict(target=target, d=d, rho=rho, rho_g=rho_g, phi=phi, g=g,
@@ -446,15 +205,16 @@ def design_height(
 def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike,
                 *, Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
                 tau: ArrayLike | None = None, root: str = "smallest", rtol: float = 1e-12, atol: float = 1e-12,
-                max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike) -> jax.Array | Design:
+                max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike) -> Design:
     """Spin omega >= 0 [rad/s] whose predicted depth (`penetration_depth`,
     method="ode") at drop height `h` > 0 [m] equals `target` [m].
 
-    Arguments as `design_height`, with the drop height h [m] given instead of omega.
-    Broadcasts, jits, vmaps and differentiates the same way.
+    Broadcasts, jits, vmaps and differentiates as `design_height`, and returns a
+    `Design` the same way whatever ``check`` is.
 
     The search variable maps onto the law's whole valid range of nu = omega d / v_i:
     t = -log(1 - chi / chi_sup) from 0 (no spin) to t_max:
+
     - linear (chi = C nu, valid only for C nu < 1, so chi_sup = 1): C nu = 1 - e^-t,
       up to C nu = 1 - 1e-3 (the depth diverges at nu = 1/C, beyond which the law is
       invalid; closer to it the depths are tens of metres and more, and the ODE
@@ -462,21 +222,63 @@ def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLik
     - saturating: nu = chi_max t / C, up to t = 40 (chi = chi_max to rounding);
     - rational: nu = (chi_max / C) (e^t - 1), up to t = 36 (chi = chi_max (1 - 2e-16));
     - any other registered law: nu = e^t - 1 up to nu = 1e6.
+
     The depth is evaluated on 32 points of t, the root bracketed (the smallest spin,
     or the largest with root="largest", should the depth not be monotone) and
     bisected. Designs far outside the model's validity warn as in `design_height`
     (the linear law's reachable range runs to C nu = 1 - 1e-3, metres deep).
 
-    Raises:
-        ValueError: (concrete inputs) naming the reachable range in mm: "spin only
-            deepens" for a target shallower than the depth at omega = 0; deeper than
-            the law allows (saturating laws: the depth at nu -> infinity, where Kz =
-            Kz0 (1 - chi_max); linear law: the depth at C nu = 1 - 1e-3, the law
-            being invalid beyond nu = 1/C); or invalid inputs (C must be > 0: without
-            it spin does nothing). Under jit/vmap/grad a runtime error instead (as
-            design_height).
+    Args:
+        target: the wanted final depth delta [m], > 0.
+        d: sphere diameter [m], > 0.
+        rho: sphere density [kg/m^3], > 0.
+        rho_g: grain (material) density [kg/m^3], > 0.
+        phi: packing fraction (dimensionless), in (0, 1).
+        h: drop height above the free surface [m], > 0 (a drop: spin acts through
+            nu = omega d / sqrt(2 g h)).
+        Kv: inertial drag coefficient (dimensionless), > 0, as in `penetration`.
+        Kz0: frictional coefficient Kz(0) (dimensionless), > 0.
+        g: gravity [m/s^2], > 0.
+        spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`), or a `SpinLaw`;
+            its parameters are keyword arguments (``**spin_params``).
+        tau: None (default) for constant spin; else the dimensionless torque stress
+            >= 0 of spin decay, as in `penetration`.
+        root: "smallest" (default) or "largest": which spin to return where
+            several give the target.
+        rtol: relative tolerance of the ODE's step controller (dimensionless).
+        atol: absolute tolerance of the ODE's step controller (dimensionless state).
+        max_steps: the ODE's step budget (a count); the defaults match
+            `penetration_depth`'s, as in `design_height`.
+        check: True (default): a drop that cannot be designed raises (see
+            Raises). False: nothing raises; `Design.status` flags such drops,
+            whose value and nu are NaN, and the warnings judge the reachable range
+            too.
+        **spin_params: the spin law's parameters (dimensionless), exactly those it
+            takes: linear: ``C`` > 0 (without it spin does nothing); saturating
+            and rational: ``C`` > 0 and ``chi_max`` in (0, 1].
+
     Returns:
-        omega [rad/s] (array of the broadcast shape), or a `Design` with check=False.
+        `Design` of the broadcast shape: `Design.value` the spin omega [rad/s],
+        `Design.nu` its spin ratio, the reachable depth range [m]
+        (`Design.reach_lo`, `Design.reach_hi`) and the spins [rad/s] where its
+        ends lie (`Design.lo_at`, `Design.hi_at`), `Design.n_roots`,
+        `Design.status` (0 everywhere with check=True) and `Design.warnings`.
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
+        ValueError: with check=True and concrete inputs, for the first drop that
+            cannot be designed, naming its index, its arguments and, for a target
+            out of reach, the reachable range in mm: "spin only deepens" for a
+            target shallower than the depth at omega = 0; deeper than the law
+            allows (saturating laws: the depth at nu -> infinity, where Kz = Kz0
+            (1 - chi_max); linear law: the depth at C nu = 1 - 1e-3, the law being
+            invalid beyond nu = 1/C); or an invalid input. Whatever check is: for
+            an empty batch, a root other than "smallest" or "largest", or an
+            unknown spin_law name.
+        jax.errors.JaxRuntimeError: with check=True under jit/vmap/grad, in place
+            of that ValueError, at run time (as `design_height`).
+        TypeError: when ``**spin_params`` misses a parameter of the spin law or
+            names one it does not take.
     """
     check_x64("jaxpen.design_spin")
     return _run("spin", dict(h=h), dict(target=target, d=d, rho=rho, rho_g=rho_g, phi=phi, g=g, Kv=Kv, Kz0=Kz0),

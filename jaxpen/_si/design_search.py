@@ -1,7 +1,7 @@
 """The search machinery of the inverse designs (`_si.design`): the depth on a grid of
 the search variable, the bracket of a root, its bisection, and the maps from the
 search variable to the unknown. Pure functions of scalars (one drop), vmapped by
-`_si.design`."""
+`_si.design_kernel`."""
 
 import math
 

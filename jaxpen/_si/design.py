@@ -153,8 +153,8 @@ def design_height(
         g: gravity [m/s^2], > 0.
         spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`), or a `SpinLaw`;
             its parameters are keyword arguments (``**spin_params``).
-        tau: None (default) for constant spin; else the dimensionless torque stress
-            >= 0 of spin decay, as in `penetration`.
+        tau: None (default) for constant spin; else the dimensionless torque
+            stress (>= 0) of spin decay, as in `penetration`.
         root: "largest" (default: the ordinary drop, on the branch that continues
             the omega = 0 one) or "smallest": which height to return where several
             give the target.
@@ -173,10 +173,10 @@ def design_height(
 
     Returns:
         `Design` of the broadcast shape: `Design.value` the height h [m],
-        `Design.nu` its spin ratio, the reachable depth range [m]
-        (`Design.reach_lo`, `Design.reach_hi`) and the heights [m] where its ends
-        lie (`Design.lo_at`, `Design.hi_at`), `Design.n_roots`, `Design.status`
-        (0 everywhere with check=True) and `Design.warnings`.
+            `Design.nu` its spin ratio, the reachable depth range [m]
+            (`Design.reach_lo`, `Design.reach_hi`) and the heights [m] where its
+            ends lie (`Design.lo_at`, `Design.hi_at`), `Design.n_roots`,
+            `Design.status` (0 everywhere with check=True) and `Design.warnings`.
 
     Raises:
         PrecisionError: when JAX's float64 mode is off.
@@ -229,24 +229,24 @@ def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLik
     (the linear law's reachable range runs to C nu = 1 - 1e-3, metres deep).
 
     Args:
-        target: the wanted final depth delta [m], > 0.
-        d: sphere diameter [m], > 0.
-        rho: sphere density [kg/m^3], > 0.
-        rho_g: grain (material) density [kg/m^3], > 0.
-        phi: packing fraction (dimensionless), in (0, 1).
+        target: the depth delta [m] to reach, > 0.
+        d: diameter of the sphere [m], > 0.
+        rho: density of the sphere [kg/m^3], > 0.
+        rho_g: density of the grains' material [kg/m^3], > 0.
+        phi: the bed's packing fraction (dimensionless), in (0, 1).
         h: drop height above the free surface [m], > 0 (a drop: spin acts through
             nu = omega d / sqrt(2 g h)).
-        Kv: inertial drag coefficient (dimensionless), > 0, as in `penetration`.
-        Kz0: frictional coefficient Kz(0) (dimensionless), > 0.
-        g: gravity [m/s^2], > 0.
-        spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`), or a `SpinLaw`;
-            its parameters are keyword arguments (``**spin_params``).
-        tau: None (default) for constant spin; else the dimensionless torque stress
-            >= 0 of spin decay, as in `penetration`.
+        Kv: the drag coefficient (dimensionless), > 0.
+        Kz0: the friction coefficient without spin, Kz(0) (dimensionless), > 0.
+        g: gravitational acceleration [m/s^2], > 0.
+        spin_law: the law chi(nu), by name (one of `jaxpen.SPIN_LAWS`) or as a
+            `SpinLaw`; its parameters go in ``**spin_params``.
+        tau: spin decay, as in `penetration`: None (default) keeps the spin
+            constant; a number is the dimensionless torque stress (>= 0).
         root: "smallest" (default) or "largest": which spin to return where
             several give the target.
-        rtol: relative tolerance of the ODE's step controller (dimensionless).
-        atol: absolute tolerance of the ODE's step controller (dimensionless state).
+        rtol: the ODE step controller's relative tolerance (dimensionless).
+        atol: the same controller's absolute tolerance (dimensionless state).
         max_steps: the ODE's step budget (a count); the defaults match
             `penetration_depth`'s, as in `design_height`.
         check: True (default): a drop that cannot be designed raises (see
@@ -259,13 +259,13 @@ def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLik
 
     Returns:
         `Design` of the broadcast shape: `Design.value` the spin omega [rad/s],
-        `Design.nu` its spin ratio, the reachable depth range [m]
-        (`Design.reach_lo`, `Design.reach_hi`) and the spins [rad/s] where its
-        ends lie (`Design.lo_at`, `Design.hi_at`), `Design.n_roots`,
-        `Design.status` (0 everywhere with check=True) and `Design.warnings`.
+            `Design.nu` its spin ratio, the reachable depth range [m]
+            (`Design.reach_lo`, `Design.reach_hi`) and the spins [rad/s] where its
+            ends lie (`Design.lo_at`, `Design.hi_at`), `Design.n_roots`,
+            `Design.status` (0 everywhere with check=True) and `Design.warnings`.
 
     Raises:
-        PrecisionError: when JAX's float64 mode is off.
+        PrecisionError: if float64 (JAX's x64 mode) is switched off.
         ValueError: with check=True and concrete inputs, for the first drop that
             cannot be designed, naming its index, its arguments and, for a target
             out of reach, the reachable range in mm: "spin only deepens" for a
@@ -277,8 +277,8 @@ def design_spin(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLik
             unknown spin_law name.
         jax.errors.JaxRuntimeError: with check=True under jit/vmap/grad, in place
             of that ValueError, at run time (as `design_height`).
-        TypeError: when ``**spin_params`` misses a parameter of the spin law or
-            names one it does not take.
+        TypeError: for ``**spin_params`` without a parameter the law takes, or
+            with one it does not.
     """
     check_x64("jaxpen.design_spin")
     return _run("spin", dict(h=h), dict(target=target, d=d, rho=rho, rho_g=rho_g, phi=phi, g=g, Kv=Kv, Kz0=Kz0),

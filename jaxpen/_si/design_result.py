@@ -28,7 +28,8 @@ class Design(NamedTuple):
         nu: spin ratio omega d / v_i of the designed drop, v_i = sqrt(2 g h)
             (dimensionless); NaN where status > 0.
         reach_lo: the shallowest depth [m] the search found over the unknown, for
-            the drop's other arguments; NaN where no drop of the search stops.
+            the drop's other arguments; NaN where an input is invalid or no drop
+            of the search stops.
         reach_hi: the deepest depth [m] the search found (for bounded spin laws
             the depth as omega -> infinity, to rounding); NaN as reach_lo.
         lo_at: where reach_lo lies: the height [m] or the spin [rad/s].

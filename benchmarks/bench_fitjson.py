@@ -41,7 +41,7 @@ def large(res, n, seed=0):
     data = jaxpen.Dataset.from_columns({**cols, "group": res.data.group[idx]}, name=f"{n} drops")
     per_drop = {k: np.asarray(getattr(res, k))[idx] for k in ("residuals", "predicted", "predicted_stderr")}
     per_drop["residuals"] = per_drop["residuals"] * noise
-    return dataclasses.replace(res, data=data, **per_drop)
+    return dataclasses.replace(res, data=data, per_drop=jaxpen.model.PerDrop(**per_drop))
 
 
 def as_lists(x):

@@ -299,7 +299,7 @@ def test_sample_refuses_an_unknown_prior_and_a_missing_blackjax(capsys, monkeypa
     import jaxpen._inference.sample
 
     monkeypatch.setattr(jaxpen._cli.main, "_joint_fit", lambda a, ds, fixed: noisy_fit)
-    monkeypatch.setattr(jaxpen.FitResult, "sample", lambda *a, **kw: pytest.fail("sampled"))
+    monkeypatch.setattr(jaxpen.JointFit, "sample", lambda *a, **kw: pytest.fail("sampled"))
     rc, out, err = run(capsys, "sample", "--prior", "Kq[A]=normal:1,2:internal", "--out", tmp_path / "p")
     assert rc == 2 and "jaxpen sample: error: priors: unknown or unfitted parameter 'Kq[A]'" in err
     assert "'Kv[A]'" in err and not (tmp_path / "p").exists()  # nothing written

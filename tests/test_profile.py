@@ -104,16 +104,13 @@ def test_a_weakly_determined_parameter_gets_an_open_end_at_its_bound():
     assert "*" in str(iv)
 
 
-def test_profile_needs_a_free_parameter_and_a_joint_fit(noisy_csv, noisy_fit):
+def test_profile_needs_a_free_parameter_and_a_valid_level(noisy_csv, noisy_fit):
     with pytest.raises(ValueError, match="not fitted"):
         jaxpen.fit(noisy_csv, fix={"C": 0.06}).profile("C")
     with pytest.raises(ValueError, match="unknown parameter"):
         noisy_fit.profile("Kv[nope]")
     with pytest.raises(ValueError, match="level"):
         noisy_fit.profile("C", level=1.5)
-    step = jaxpen.fit_stepwise(noisy_csv)
-    with pytest.raises(ValueError, match="joint fit"):
-        step.conf_interval()
     assert math.isfinite(noisy_fit.profile("C").figure().axes[0].get_ylim()[1])
 
 

@@ -206,7 +206,8 @@ def test_a_profile_below_the_fits_loss_refits_the_optimum(noisy_fit):
     problem = res.problem
     off_loss = Evaluator(problem, np.ones(problem.ds.n), res.layout.free).loss(res.layout.theta(values))
     assert off_loss > res.loss + 5.0  # 3 stderr: ~9 s^2 above it
-    off = dataclasses.replace(res, values=values, loss=off_loss)
+    off = dataclasses.replace(res, estimates=dataclasses.replace(res.estimates, values=values),
+                              statistics=dataclasses.replace(res.statistics, loss=off_loss))
     with pytest.warns(UserWarning, match="not at its optimum"):
         p = off.profile("C")
     (note,) = p.warnings

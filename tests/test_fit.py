@@ -133,7 +133,8 @@ def test_standard_errors_match_finite_difference_hessian(noisy):
 def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
     """L-BFGS stops on a relative loss change; the LM polish then reaches the
     quadratic convergence L-BFGS lacks: a far smaller gradient, few steps."""
-    from jaxpen._inference.optimize import _lbfgs, _levenberg_marquardt
+    from jaxpen._inference.levenberg_marquardt import levenberg_marquardt
+    from jaxpen._inference.optimize import _lbfgs
 
     _, res = noisy
     problem = res.problem
@@ -141,7 +142,7 @@ def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
     ev = Evaluator(problem, np.ones(problem.ds.n), free)
     theta, _ = _lbfgs(ev, theta0)
     g_lbfgs = np.linalg.norm(ev.grad(theta))
-    polished, steps, ok = _levenberg_marquardt(ev, theta)
+    polished, steps, ok = levenberg_marquardt(ev, theta)
     assert ok and steps <= 10
     assert np.linalg.norm(ev.grad(polished)) < 1e-3 * g_lbfgs
     # an independent optimiser from the L-BFGS point on the same residuals: scipy's

@@ -16,8 +16,9 @@ from scipy import stats
 
 import jaxpen
 from jaxpen._fit.profile import threshold
+from jaxpen._inference.levenberg_marquardt import GRAD_TOL, levenberg_marquardt
 from jaxpen._inference.objective import Evaluator
-from jaxpen._inference.optimize import GRAD_TOL, _lbfgs, _levenberg_marquardt
+from jaxpen._inference.optimize import _lbfgs
 from jaxpen._inference.special import chi2_cdf, f_1_sf
 from jaxpen._inference.stats import curvature_pvalue, noise_scale
 
@@ -140,7 +141,7 @@ def test_levenberg_marquardt_solves_a_linear_problem_to_numpys_least_squares():
     rng = np.random.default_rng(0)
     A, b = rng.standard_normal((7, 3)), rng.standard_normal(7)
     ev = _fake(3, r=lambda x: A @ x - b, J=lambda x: A)
-    x, _, ok = _levenberg_marquardt(ev, np.zeros(3))
+    x, _, ok = levenberg_marquardt(ev, np.zeros(3))
     assert ok
     np.testing.assert_allclose(x, np.linalg.lstsq(A, b, rcond=None)[0], rtol=1e-10)
 
@@ -151,7 +152,7 @@ def test_levenberg_marquardt_that_cannot_step_is_stuck_not_converged():
     gradient is far from 0: not converged, and the start is kept."""
     ev = _fake(1, r=lambda x: x - 1.0, J=lambda x: -np.ones((1, 1)))
     x0 = np.array([3.0])
-    x, _, ok = _levenberg_marquardt(ev, x0)
+    x, _, ok = levenberg_marquardt(ev, x0)
     assert not ok and np.array_equal(x, x0)
     assert np.linalg.norm(2.0 * (x0 - 1.0)) > GRAD_TOL * (1.0 + ev.loss(x0))
 
@@ -167,11 +168,78 @@ def test_levenberg_marquardt_below_the_losss_rounding_steps_only_where_the_gradi
     ev = _fake(1, r=lambda x: np.array([1.0, x[0] - c]), J=lambda x: np.array([[0.0], [1.0]]),
                grad=lambda x: start_grad if np.array_equal(x, x0) else factor * start_grad)
     assert ev.loss(x0) == 1.0
-    x, _, ok = _levenberg_marquardt(ev, x0)
+    x, _, ok = levenberg_marquardt(ev, x0)
     assert ok  # |grad| = 2e-8: stationary
     assert np.array_equal(x, x0) == (factor > 1.0)
     if factor < 1.0:
         assert abs(x[0] - c) < 1e-9
+
+
+def _decay_problem():
+    """Residuals of y = a exp(-b t) to noisy data, x = (a, b): (r(x), J(x), data)."""
+    t = np.linspace(0.0, 4.0, 12)
+    y = 2.0 * np.exp(-0.7 * t) + 0.01 * np.random.default_rng(1).standard_normal(t.size)
+
+    def r(x, xp=np):
+        return x[0] * xp.exp(-x[1] * t) - y
+
+    def J(x, xp=np):
+        e = xp.exp(-x[1] * t)
+        return xp.stack([e, -x[0] * t * e], axis=1)
+
+    return r, J
+
+
+def test_levenberg_marquardt_steps_alike_in_numpy_and_jax_to_scipys_optimum():
+    """The one step, run on the host (numpy) and scanned under jit (jax.numpy, as
+    the bootstrap runs it): the same path, step by step, and both at SciPy's
+    Levenberg-Marquardt optimum (MINPACK, an independent implementation)."""
+    import jax
+    import jax.numpy as jnp
+    from scipy.optimize import least_squares
+
+    from jaxpen._inference import levenberg_marquardt as lm
+
+    r, J = _decay_problem()
+    x0 = np.array([1.0, 0.2])
+
+    def evaluate(x, xp=np):
+        rx, Jx = r(x, xp), J(x, xp)
+        return rx, Jx, rx @ rx, 2.0 * (Jx.T @ rx)
+
+    host = [lm.start(x0, evaluate)]
+    for _ in range(12):
+        host.append(lm.step(host[-1], evaluate)[0])
+
+    @jax.jit
+    def scanned(x):
+        ev = lambda x: evaluate(x, jnp)
+        step = lambda state, _: (lm.step(state, ev, xp=jnp)[0],) * 2
+        return jax.lax.scan(step, lm.start(x, ev, jnp), None, length=12)[1]
+
+    path = np.asarray(scanned(jnp.asarray(x0)).x)
+    np.testing.assert_allclose(path, np.array([s.x for s in host[1:]]), rtol=1e-12, atol=0)
+    best = least_squares(r, x0, jac=J, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+    np.testing.assert_allclose(path[-1], best, rtol=1e-10)
+    x, _, ok = levenberg_marquardt(_fake(2, r=r, J=J), x0)
+    assert ok
+    np.testing.assert_allclose(x, best, rtol=1e-10)
+
+
+def test_levenberg_marquardt_holds_a_parameter_at_its_bound_where_the_optimum_lies_beyond():
+    """The optimum of x1 lies beyond |x| = THETA_MAX: x1 ends at the bound and x2 at
+    the optimum of the box, as SciPy's bounded least squares (trf) finds it."""
+    from scipy.optimize import least_squares
+
+    from jaxpen._inference.params import THETA_MAX
+
+    A = np.array([[1.0, 0.0], [0.01, 1.0], [0.3, 0.5]])
+    b = np.array([-50.0, 1.0, 2.0])
+    x, _, ok = levenberg_marquardt(_fake(2, r=lambda x: A @ x - b, J=lambda x: A), np.zeros(2))
+    box = least_squares(lambda x: A @ x - b, np.zeros(2), jac=lambda x: A, bounds=(-THETA_MAX, THETA_MAX),
+                        method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+    assert ok and x[0] == -THETA_MAX and box[0] == pytest.approx(-THETA_MAX, abs=1e-9)
+    np.testing.assert_allclose(x[1], box[1], rtol=1e-9)
 
 
 @pytest.mark.parametrize("case", ["uphill gradient", "infinite loss"])

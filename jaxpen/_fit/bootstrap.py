@@ -10,8 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._inference import levenberg_marquardt as lm
+from .._inference.levenberg_marquardt import GRAD_TOL
 from .._inference.objective import _kernel
-from .._inference.optimize import GRAD_TOL, lm_damping, lm_predicted, lm_solve
 from .._inference.stats import at_edge, noise_scale
 from .._runtime.batching import CHUNK, pad
 
@@ -67,43 +68,29 @@ LOSS_ACCURACY = 1e-12
 
 
 def _refit(theta0, data, sample, law, n_groups, decay, cols, n_iter):
-    """Levenberg-Marquardt (the fit's own step and damping, `_inference.optimize.lm_solve`,
-    `lm_damping`) from theta0 (the full-data optimum) on one resampled data set
-    `sample` (weights, log_meas, log_ref), over the free columns `cols` (a static
-    tuple), with a fixed number of steps so that resamples run vmapped. Each step
-    costs one kernel call: the trial point's residuals and Jacobian are kept if
-    the loss falls. Without a line search a step is capped at 1 in theta (log
-    parameters), and a column a resample leaves at 0 gets an absolute damping.
-    Returns (theta, the gradient of the loss in the free columns, whether the
-    Gauss-Newton step from theta would lower the loss by less than its accuracy)."""
+    """Levenberg-Marquardt (the fit's own step, `_inference.levenberg_marquardt.step`)
+    from theta0 (the full-data optimum) on one resampled data set `sample`
+    (weights, log_meas, log_ref), over the free columns `cols` (a static tuple),
+    with a fixed number of steps so that resamples run vmapped. Each step costs one
+    kernel call: the trial point's residuals and Jacobian are kept if it is taken.
+    Without a line search a step is capped at 1 in theta (log parameters), and a
+    column a resample leaves at 0 gets an absolute damping. Returns (theta, the
+    gradient of the loss in the free columns, whether the Gauss-Newton step from
+    theta would lower the loss by less than its accuracy)."""
     weights, log_meas, log_ref = sample
     data = data._replace(log_meas=log_meas, log_ref=log_ref)
     cols = jnp.asarray(cols)
 
-    def evaluate(theta):
-        r, J, _, _, _ = _kernel(theta, data, weights, law, n_groups, decay)
-        return r, J[:, cols], jnp.sum(r**2)
+    def evaluate(x):
+        r, J, _, _, _ = _kernel(theta0.at[cols].set(x), data, weights, law, n_groups, decay)
+        J = J[:, cols]
+        return r, J, jnp.sum(r**2), 2.0 * (J.T @ r)
 
-    def step(carry, _):
-        theta, r, J, f, lam, growth = carry
-        A, g = J.T @ J, J.T @ r
-        delta = lm_solve(A, g, lam, floor=1e-12 * jnp.trace(A), xp=jnp)
-        delta = delta / jnp.maximum(1.0, jnp.linalg.norm(delta))
-        predicted = lm_predicted(A, g, delta)[1]
-        trial = theta.at[cols].add(delta)
-        r_t, J_t, f_t = evaluate(trial)
-        better = jnp.isfinite(f_t) & (f_t < f)
-        gain_ratio = jnp.where(predicted > 0, (f - f_t) / jnp.where(predicted > 0, predicted, 1.0), 1.0)
-        lam, growth = lm_damping(lam, growth, better, gain_ratio, xp=jnp)
-        keep = lambda new, old: jnp.where(better, new, old)
-        return (keep(trial, theta), keep(r_t, r), keep(J_t, J), keep(f_t, f), lam, growth), None
-
-    r, J, f = evaluate(theta0)
-    init = (theta0, r, J, f, jnp.asarray(1e-3), jnp.asarray(2.0))
-    (theta, r, J, f, _, _), _ = jax.lax.scan(step, init, None, length=n_iter)
-    A, g = J.T @ J, J.T @ r
-    gain = lm_predicted(A, g, lm_solve(A, g, 1e-12, floor=1e-12 * jnp.trace(A), xp=jnp))[0]
-    return theta, 2.0 * g, gain <= LOSS_ACCURACY * f
+    step = lambda state, _: (lm.step(state, evaluate, floor=1e-12, max_step=1.0, xp=jnp)[0], None)
+    state, _ = jax.lax.scan(step, lm.start(theta0[cols], evaluate, jnp), None, length=n_iter)
+    A, g = state.J.T @ state.J, state.J.T @ state.r
+    gain = lm.predicted(A, g, lm.solve(A, g, 1e-12, floor=1e-12, xp=jnp))[0]
+    return theta0.at[cols].set(state.x), state.grad, gain <= LOSS_ACCURACY * state.f
 
 
 _STATIC = ("law", "n_groups", "decay", "cols", "n_iter")

@@ -35,8 +35,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._inference.levenberg_marquardt import levenberg_marquardt
 from .._inference.objective import Evaluator
-from .._inference.optimize import _levenberg_marquardt, minimize
+from .._inference.optimize import minimize
 from .._inference.params import THETA_MAX
 from .._inference.special import chi2_1_ppf, f_1_ppf
 from .._inference.stats import at_edge, noise_scale, statistics
@@ -221,7 +222,7 @@ def _walk(result, name, level):
             theta = start + move * (tj - start[j])
             theta[j] = tj
             theta = layout.inside(np.clip(theta, -THETA_MAX, THETA_MAX), keep=j)  # others free to leave a bound
-            theta, _, ok = _levenberg_marquardt(ev, theta)
+            theta, _, ok = levenberg_marquardt(ev, theta)
             rise = ev.loss(theta) - result.loss
             if best is None or rise < best[1]:
                 best = (theta, rise, ok)

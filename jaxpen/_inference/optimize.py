@@ -1,5 +1,6 @@
 """The optimiser: optax L-BFGS from generic starting values, then a
-Levenberg-Marquardt polish, both on the one compiled forward-mode kernel."""
+Levenberg-Marquardt polish (`levenberg_marquardt`), both on the one compiled
+forward-mode kernel."""
 
 import time
 from functools import cache
@@ -8,6 +9,7 @@ import jax
 import numpy as np
 
 from .._runtime import cache as _cache
+from .levenberg_marquardt import GRAD_TOL, levenberg_marquardt
 from .objective import Evaluator
 from .params import THETA_MAX
 
@@ -81,94 +83,6 @@ def _line_search(ev, theta, f, direction, slope):
         step *= 0.5
 
 
-_ROUNDING = 1e-14  # relative rounding of a loss summed over ~100 drops, with margin
-GRAD_TOL = 1e-6  # converged: |grad loss| <= GRAD_TOL (1 + loss)
-
-
-def lm_solve(A, g, lam, floor=1e-300, xp=np):
-    """The Levenberg-Marquardt step for the Gauss-Newton matrix A = J^T J and
-    g = J^T r (half the gradient), with Marquardt's diagonal scaling: diag(A),
-    at least `floor` (a column the data leave at 0). numpy or jax (xp)."""
-    D = xp.diag(xp.maximum(xp.diag(A), floor))
-    return xp.linalg.solve(A + lam * D, -g)
-
-
-def lm_predicted(A, g, delta):
-    """(linear part, whole) of the decrease of the loss that the Gauss-Newton
-    model predicts for the step delta: -(2 g . delta + delta A delta)."""
-    linear = -2.0 * (g @ delta)
-    return linear, linear - delta @ A @ delta
-
-
-def lm_damping(lam, growth, accepted, gain_ratio, xp=np):
-    """Nielsen's update of the damping lam and its growth factor: after an
-    accepted step, from the gain ratio (actual / predicted decrease of the loss):
-    at most /4, for a good model (a poor one keeps or raises lam); after a
-    rejected one, lam * growth, and growth doubled. Lowering lam by a fixed factor
-    at every accepted step overshoots: the next trial is rejected, two kernel
-    calls a step in compare's decay fits.
-    """
-    down = xp.maximum(lam * xp.maximum(0.25, 1.0 - (2.0 * gain_ratio - 1.0) ** 3), 1e-12)
-    return xp.where(accepted, down, lam * growth), xp.where(accepted, 2.0, 2.0 * growth)
-
-
-def _levenberg_marquardt(ev, theta0, *, max_iter=100, xtol=1e-12, ftol=1e-12):
-    """Levenberg-Marquardt on the forward-mode Jacobian (Marquardt's diagonal
-    scaling). Stops when a step is below xtol (relative to theta), or when two
-    accepted steps in a row lower the loss by less than ftol (relative): a
-    parameter running to the edge of its range (tau -> 0 is theta -> -inf) takes
-    full-size steps that no longer change the loss. Where no step can lower the
-    loss by more than its rounding, a step is taken if it lowers the norm of the
-    gradient, and LM stops when it does not. That stop, and a damping above 1e16
-    (no step lowers the loss), count as converged only where the gradient passes
-    the test of `minimize` (|grad loss| <= GRAD_TOL (1 + loss), over the
-    parameters not held at |theta| = THETA_MAX): else LM is stuck, not converged.
-    Returns (theta, iterations, converged)."""
-    free = ev.free
-    theta = np.array(theta0, float)
-    lam, growth = 1e-3, 2.0
-    flat = 0
-    for it in range(1, max_iter + 1):
-        e = ev(theta)
-        r, J = e.r, e.J
-        f = float(r @ r)
-        # A parameter clipped at |theta| = THETA_MAX whose descent direction points
-        # further out is held for the step (an active bound): its column is ~0
-        # there (tau = e^-40), and solving for it as well made the other steps
-        # overshoot, one rejected trial in two and no convergence in 100 steps.
-        t, grad = theta[free], J.T @ r
-        act = ~(((t <= -THETA_MAX) & (grad > 0)) | ((t >= THETA_MAX) & (grad < 0)))
-        A, g = J[:, act].T @ J[:, act], grad[act]
-        while True:
-            delta = np.zeros(t.size)
-            delta[act] = lm_solve(A, g, lam)
-            trial = theta.copy()
-            trial[free] = np.clip(trial[free] + delta, -THETA_MAX, THETA_MAX)
-            # Below the loss's rounding the loss cannot judge a step (the damping
-            # then rose in vain, a kernel call each time): there the gradient
-            # judges it (the kernel returns both).
-            linear, predicted = (float(v) for v in lm_predicted(A, g, delta[act]))
-            unresolved = linear <= _ROUNDING * f
-            f_new = ev.loss(trial)
-            if f_new < f or lam > 1e16 or unresolved:
-                break
-            lam, growth = (float(v) for v in lm_damping(lam, growth, False, 1.0))
-        small = np.linalg.norm(delta) <= xtol * (np.linalg.norm(theta[free]) + xtol)
-        gnorm = 2.0 * np.linalg.norm(g)  # |grad loss| at theta (g = J^T r is half of it)
-        if f_new < f or (unresolved and np.linalg.norm(ev.grad(trial)[act]) < gnorm):
-            gain_ratio = (f - f_new) / predicted if predicted > 0 else 1.0
-            theta = trial
-            lam, growth = (float(v) for v in lm_damping(lam, growth, True, gain_ratio))
-            flat = flat + 1 if f - f_new <= ftol * f else 0
-        elif unresolved or lam > 1e16:  # neither the loss nor the gradient falls: the optimum, to rounding, or stuck
-            return theta, it, bool(gnorm <= GRAD_TOL * (1.0 + f))
-        if lam > 1e16:  # a step taken at a damping that large is no sign of convergence
-            return theta, it, bool(np.linalg.norm(ev.grad(theta)[act]) <= GRAD_TOL * (1.0 + f_new))
-        if small or flat >= 2:
-            return theta, it, True
-    return theta, max_iter, False
-
-
 SEARCHES = ("auto", "exact", "ode")
 
 
@@ -198,7 +112,7 @@ def minimize(problem, theta0, rows, free, *, lbfgs=True, search="auto", progress
     # flag flipped with the last bits of the kernel's rounding).
     n_lm = 0
     for _ in range(2):
-        theta, n, ok = _levenberg_marquardt(ev, theta)
+        theta, n, ok = levenberg_marquardt(ev, theta)
         n_lm += n
         gnorm = float(np.linalg.norm(ev.grad(theta)))
         ok = ok and gnorm <= GRAD_TOL * (1.0 + ev.loss(theta))

@@ -10,8 +10,9 @@ import warnings
 import numpy as np
 
 from .._data.dataset import Dataset, UnitWarning
+from .._inference.levenberg_marquardt import levenberg_marquardt
 from .._inference.objective import Evaluator, depth_and_jacobian, prepare
-from .._inference.optimize import _levenberg_marquardt, minimize
+from .._inference.optimize import minimize
 from .._inference.stats import MIX, _null_space
 
 COLUMNS = ("group", "d", "rho", "rho_g", "phi", "h", "omega", "g")
@@ -118,7 +119,7 @@ def discriminate(truth, fixed, against, decay, cols, log_true, var, n_old, n):
     for _ in range(n):
         # a few warm-started LM steps per added drop: the rival's fit moves little
         ev = Evaluator(problem, rows, free)
-        theta = _levenberg_marquardt(ev, theta, max_iter=_LM_STEPS)[0]
+        theta = levenberg_marquardt(ev, theta, max_iter=_LM_STEPS)[0]
         gap = (np.log(ev(theta).depth) - log_true)[n_old:] ** 2 / var[n_old:]
         j = int(np.argmax(gap))
         design.append(j)

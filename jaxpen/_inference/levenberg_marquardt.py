@@ -20,6 +20,12 @@ GRAD_TOL = 1e-6  # converged: |grad loss| <= GRAD_TOL (1 + loss)
 LAM_MAX = 1e16  # a damping above this: no step lowers the loss
 
 
+def branch(xp):
+    """where(condition, a, b) for a scalar condition: xp.where, traced; on the host
+    (numpy) Python's branch, the same value at no array call's cost."""
+    return xp.where if xp is not np else lambda c, a, b: a if c else b
+
+
 def solve(A, g, lam, floor=0.0, xp=np):
     """The Levenberg-Marquardt step for the Gauss-Newton matrix A = J^T J and
     g = J^T r (half the gradient), with Marquardt's diagonal scaling.
@@ -35,8 +41,8 @@ def solve(A, g, lam, floor=0.0, xp=np):
     Returns:
         (P,) the step, solving (A + lam diag(max(diag A, floor))) delta = -g.
     """
-    D = xp.diag(xp.maximum(xp.diag(A), xp.maximum(floor * xp.trace(A), 1e-300)))
-    return xp.linalg.solve(A + lam * D, -g)
+    least = xp.maximum(floor * xp.trace(A), 1e-300) if floor else 1e-300
+    return xp.linalg.solve(A + lam * xp.diag(xp.maximum(xp.diag(A), least)), -g)
 
 
 def predicted(A, g, delta):
@@ -71,8 +77,9 @@ def damping(lam, growth, accepted, gain_ratio, xp=np):
         model (a poor one keeps or raises it) and growth 2; after a rejected one,
         lam * growth, and growth doubled.
     """
+    where = branch(xp)
     down = xp.maximum(lam * xp.maximum(0.25, 1.0 - (2.0 * gain_ratio - 1.0) ** 3), 1e-12)
-    return xp.where(accepted, down, lam * growth), xp.where(accepted, 2.0, 2.0 * growth)
+    return where(accepted, down, lam * growth), where(accepted, 2.0, 2.0 * growth)
 
 
 class State(NamedTuple):
@@ -155,9 +162,10 @@ def step(state, evaluate, *, bound=np.inf, floor=0.0, max_step=np.inf, xp=np):
     r_t, J_t, f_t, grad_t = evaluate(trial)
     gnorm = 2.0 * xp.linalg.norm(ga)
     better = (xp.isfinite(f_t) & (f_t < f)) | (unresolved & (xp.linalg.norm(masked(grad_t)) < gnorm))
-    gain_ratio = xp.where(gain > 0, (f - f_t) / xp.where(gain > 0, gain, 1.0), 1.0)
+    where = branch(xp)
+    gain_ratio = where(gain > 0, (f - f_t) / where(gain > 0, gain, 1.0), 1.0)
     lam, growth = damping(lam, growth, better, gain_ratio, xp)
-    keep = lambda new, old: xp.where(better, new, old)
+    keep = lambda new, old: where(better, new, old)
     new = State(keep(trial, x), keep(r_t, r), keep(J_t, J), keep(f_t, f), keep(grad_t, grad), lam, growth)
     return new, Step(better, unresolved, delta, active, gnorm)
 

@@ -35,11 +35,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._inference.levenberg_marquardt import levenberg_marquardt
 from .._inference.objective import Evaluator
-from .._inference.optimize import _levenberg_marquardt, minimize
+from .._inference.optimize import minimize
 from .._inference.params import THETA_MAX
 from .._inference.special import chi2_1_ppf, f_1_ppf
 from .._inference.stats import at_edge, noise_scale, statistics
+from .records import records
 
 _GROWTH = 1.2  # the walk's steps in theta, in standard errors: 0.5, 1, ..., 3, then 20 % longer each
 
@@ -177,8 +179,8 @@ def _refit(result, theta):
     theta, its, gnorm, ok, ev = minimize(problem, theta, np.ones(problem.ds.n), layout.free, lbfgs=False)
     st = statistics(problem, ev, theta)
     st.pop("warnings")
-    better = dataclasses.replace(result, values=layout.natural(theta), converged=ok, iterations=its, grad_norm=gnorm,
-                                 **st)
+    better = dataclasses.replace(result, **records(dict(st, values=layout.natural(theta), converged=ok,
+                                                        iterations=its, grad_norm=gnorm)))
     better._caches["problem"] = problem  # the same prepared data
     return better
 
@@ -221,7 +223,7 @@ def _walk(result, name, level):
             theta = start + move * (tj - start[j])
             theta[j] = tj
             theta = layout.inside(np.clip(theta, -THETA_MAX, THETA_MAX), keep=j)  # others free to leave a bound
-            theta, _, ok = _levenberg_marquardt(ev, theta)
+            theta, _, ok = levenberg_marquardt(ev, theta)
             rise = ev.loss(theta) - result.loss
             if best is None or rise < best[1]:
                 best = (theta, rise, ok)

@@ -91,7 +91,8 @@ def closed_form_spin(target, h, Kv=0.39, Kz0=7.2, C=0.08, g=9.81):
     return (1 - Kz / Kz0) / C * np.sqrt(2 * g * h) / SPHERE[0]
 
 
-@pytest.mark.parametrize("kind", ["height", "spin"])
+# the spin design compiles programs of its own: the slow tier (the fast tier keeps the height's)
+@pytest.mark.parametrize("kind", ["height", pytest.param("spin", marks=pytest.mark.slow)])
 def test_one_return_type_for_every_check_and_under_jit(kind):
     """A `Design` for check=True, check=False and under jax.jit, with the same
     numbers, and its value the closed-form inverse of the law."""
@@ -172,6 +173,7 @@ def test_bad_member_of_a_broadcast_batch_names_its_own_values():
         design_height(np.array([[0.05], [-1.0]]), d, *SPHERE[1:], 0.0, **KW)
 
 
+@pytest.mark.slow  # its own programs; the fast tier keeps the height's unreachable targets
 def test_design_spin_unreachable():
     d0 = float(depth(0.1, 0.0))
     with pytest.raises(ValueError, match="spin only deepens") as e:

@@ -82,6 +82,7 @@ def test_without_sigma_the_threshold_is_f_based(noisy_csv):
     assert _refit_loss(res, "C", p.interval.high) - res.loss == pytest.approx(p.threshold, rel=2e-3)
 
 
+@pytest.mark.slow  # a fit of its own (a bounded law); the fast tier keeps the intervals' oracle above
 def test_a_weakly_determined_parameter_gets_an_open_end_at_its_bound():
     """Saturating data with nu <= 1 and 3 % noise: chi_max is barely seen, and its
     profile stays below the threshold up to chi_max = 1, where the interval ends,

@@ -4,7 +4,12 @@
 import runpy
 from pathlib import Path
 
+import pytest
+
 import jaxpen
+
+# each script runs a whole analysis as a user runs it (10-15 s): the slow tier
+pytestmark = pytest.mark.slow
 
 FITS = Path(__file__).resolve().parent.parent / "fits"
 

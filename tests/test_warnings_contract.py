@@ -97,8 +97,14 @@ def test_swapped_phi_and_delta_are_named_before_anything_else():
     assert msg.startswith(f"swap.csv, index 0, column 'phi': {float(cols['phi'][0])!r} (20 of 20 rows below 0.3; "
                           "plausible: phi from 0.3 to 0.74); columns 'phi' and 'delta' look swapped"), msg
     assert sum("column '" in m for m in ds.warnings) == 1  # one warning for the two columns
-    res = fit(ds)
-    assert res.warnings[0] == msg  # before whatever the fit of misread data says of the spin law
+
+
+@pytest.mark.slow  # a fit of misread data; the fast tier checks that a fit carries the data's warnings first
+def test_the_swap_is_the_fits_first_warning():
+    cols = drops()
+    cols["phi"], cols["delta"] = cols["delta"], np.full(H.size, 0.6)
+    ds, (msg,) = quiet(Dataset.from_columns, cols, name="swap.csv")
+    assert fit(ds).warnings[0] == msg  # before whatever the fit of misread data says of the spin law
 
 
 # ---- compare: ties -------------------------------------------------------------------

@@ -109,7 +109,7 @@ def test_ratio_objective_is_the_papers_framing(noisy):
 def test_standard_errors_match_finite_difference_hessian(noisy):
     _, res = noisy
     problem = res.problem
-    theta = res.layout.theta(res.values)
+    theta = res.layout.to_internal(res.values)
     ev = Evaluator(problem, np.ones(problem.ds.n), np.ones(len(theta), bool))
     k, eps = len(theta), 1e-4
     H = np.empty((k, k))
@@ -167,7 +167,7 @@ def test_laws_sharing_one_kernel_give_the_static_laws_numbers(noisy):
 
     path, _ = noisy
     problem = prepare(jaxpen.load_csv(path), "saturating")
-    theta = problem.layout.theta([0.4, 0.7, 7.0, 26.0, 0.08, 0.6])
+    theta = problem.layout.to_internal([0.4, 0.7, 7.0, 26.0, 0.08, 0.6])
     ev = Evaluator(problem, np.ones(problem.ds.n), np.ones(len(theta), bool))(theta)
     assert ev.static["law"] is not problem.law  # the shared law
     r, J, J_logd, depth, _ = _kernel(jnp.asarray(theta), problem.data, jnp.ones(problem.ds.n), law=problem.law,

@@ -29,8 +29,8 @@ def _refit_loss(res, name, value):
     other free parameters (in the fit's internal scale) from the fit's optimum."""
     L, problem = res.layout, res.problem
     j = L.index(name)
-    theta = L.theta(res.values)
-    theta[j] = L.theta(np.where(np.arange(L.size) == j, value, res.values))[j]
+    theta = L.to_internal(res.values)
+    theta[j] = L.to_internal(np.where(np.arange(L.size) == j, value, res.values))[j]
     free = L.free.copy()
     free[j] = False
     ev = Evaluator(problem, np.ones(problem.ds.n), free)

@@ -48,7 +48,7 @@ def _stated(cols, factor):
 def _pvalue(res, s2=None):
     """The curvature score test's p-value of a fit (s2: its noise scale by default)."""
     problem, L = res.problem, res.layout
-    theta = L.theta(res.values)
+    theta = L.to_internal(res.values)
     e = Evaluator(problem, np.ones(problem.ds.n), L.free)(theta)
     s2 = noise_scale(res.loss, res.n_points, res.n_params, res.weighted) if s2 is None else s2
     return curvature_pvalue(problem, e, theta, L.free, res.n_points, s2)
@@ -272,7 +272,7 @@ def test_a_profile_below_the_fits_loss_refits_the_optimum(noisy_fit):
     values = res.values.copy()
     values[j] += 3 * res.stderr[j]
     problem = res.problem
-    off_loss = Evaluator(problem, np.ones(problem.ds.n), res.layout.free).loss(res.layout.theta(values))
+    off_loss = Evaluator(problem, np.ones(problem.ds.n), res.layout.free).loss(res.layout.to_internal(values))
     assert off_loss > res.loss + 5.0  # 3 stderr: ~9 s^2 above it
     off = dataclasses.replace(res, estimates=dataclasses.replace(res.estimates, values=values),
                               statistics=dataclasses.replace(res.statistics, loss=off_loss))

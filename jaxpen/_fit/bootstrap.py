@@ -159,7 +159,7 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, pas
     samples = tuple(np.asarray(a, float) for a in resample(problem, result, B, seed=seed, scheme=scheme))
     t0 = time.monotonic()
     layout = result.layout
-    theta0 = layout.inside(layout.theta(result.values))  # a refit that starts at a bound stays there
+    theta0 = layout.clamp(layout.to_internal(result.values))  # a refit that starts at a bound stays there
     static = dict(law=problem.law, n_groups=layout.n_groups, decay=layout.decay,
                   cols=tuple(np.flatnonzero(layout.free).tolist()), n_iter=n_iter)
     thetas = np.tile(theta0, (B, 1))
@@ -177,7 +177,7 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, pas
                                **static) for i, b in enumerate(todo)]
             out = tuple(np.stack([np.asarray(o[i]) for o in each]) for i in range(3))
         thetas[todo] = out[0]
-        values[todo] = layout.natural(out[0])
+        values[todo] = layout.to_natural(out[0])
         ok[todo] = _converged(layout, result.loss, *out, values[todo])
     nan = np.full(values.shape[1], np.nan)
     low, high = (np.percentile(values[ok], q, axis=0) if ok.any() else nan for q in (2.5, 97.5))

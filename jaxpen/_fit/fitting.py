@@ -48,7 +48,7 @@ def fit_problem(problem, *, start=None, fix=None, rows=None, lbfgs=True, search=
         notes.insert(0, "no drop spins: the spin law's parameters are not fitted")
     notes[:0] = problem.ds.warnings  # the data's own (implausible values), first
     res = JointFit(objective=problem.objective, layout=layout, data=problem.ds, warnings=tuple(notes),
-                   **records(dict(st, values=layout.natural(theta), converged=ok, iterations=its, grad_norm=gnorm)))
+                   **records(dict(st, values=layout.to_natural(theta), converged=ok, iterations=its, grad_norm=gnorm)))
     res._caches["problem"] = problem  # the data the fit ran on, prepared
     return res
 def _check_determined(problem, layout, n):

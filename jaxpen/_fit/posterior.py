@@ -50,8 +50,8 @@ def _target(fit, pri):
     """(Target, z at the fit (K,), sd of z (K,)) of a joint fit and its priors."""
     layout = fit.layout
     free = np.flatnonzero(layout.free)
-    theta = layout.inside(layout.theta(fit.values))
-    slope = layout.natural(theta, slope=True)[1]
+    theta = layout.clamp(layout.to_internal(fit.values))
+    slope = layout.to_natural(theta, slope=True)[1]
     dof = fit.n_points - fit.n_params
     noise = math.sqrt(fit.loss / dof) if dof > 0 and fit.loss > 0 else 1.0
     z = np.append(theta[free], math.log(noise))
@@ -93,9 +93,9 @@ def _all_natural(fit, z):
     """Every parameter's natural value (..., P) at internal draws z (..., K): the
     fixed ones the fit's."""
     layout = fit.layout
-    theta = np.broadcast_to(layout.theta(fit.values), z.shape[:-1] + (layout.size,)).copy()
+    theta = np.broadcast_to(layout.to_internal(fit.values), z.shape[:-1] + (layout.size,)).copy()
     theta[..., layout.free] = z[..., :-1]
-    return layout.natural(theta)
+    return layout.to_natural(theta)
 
 
 def _natural(fit, z):

@@ -179,7 +179,7 @@ def _refit(result, theta):
     theta, its, gnorm, ok, ev = minimize(problem, theta, np.ones(problem.ds.n), layout.free, lbfgs=False)
     st = statistics(problem, ev, theta)
     st.pop("warnings")
-    better = dataclasses.replace(result, **records(dict(st, values=layout.natural(theta), converged=ok,
+    better = dataclasses.replace(result, **records(dict(st, values=layout.to_natural(theta), converged=ok,
                                                         iterations=its, grad_norm=gnorm)))
     better._caches["problem"] = problem  # the same prepared data
     return better
@@ -199,8 +199,8 @@ def _walk(result, name, level):
     free = layout.free.copy()
     free[j] = False
     ev = Evaluator(problem, np.ones(problem.ds.n), free)
-    theta_hat = layout.theta(result.values)
-    slope = layout.natural(theta_hat, slope=True)[1]
+    theta_hat = layout.to_internal(result.values)
+    slope = layout.to_natural(theta_hat, slope=True)[1]
     with np.errstate(invalid="ignore", divide="ignore"):
         cov_t = result.covariance / np.outer(slope, slope)  # the covariance of theta
     var = cov_t[j, j] if np.isfinite(cov_t[j, j]) and cov_t[j, j] > 0 else math.nan
@@ -222,7 +222,7 @@ def _walk(result, name, level):
         for move in (shift, 0.0):
             theta = start + move * (tj - start[j])
             theta[j] = tj
-            theta = layout.inside(np.clip(theta, -THETA_MAX, THETA_MAX), keep=j)  # others free to leave a bound
+            theta = layout.clamp(np.clip(theta, -THETA_MAX, THETA_MAX), keep=j)  # others free to leave a bound
             theta, _, ok = levenberg_marquardt(ev, theta)
             rise = ev.loss(theta) - result.loss
             if best is None or rise < best[1]:
@@ -293,4 +293,4 @@ def _crossing(inside, crossed, thr):
 def _natural(layout, j, theta, tj):
     t = theta.copy()
     t[j] = tj
-    return float(layout.natural(t)[j])
+    return float(layout.to_natural(t)[j])

@@ -71,7 +71,7 @@ def stepwise(problem, layout, *, search="auto", progress=False):
     theta, its, gnorm, ok, ev1 = minimize(problem, layout.start(), still.astype(float), free, search=search,
                                           progress=progress)
     st1 = statistics(problem, ev1, theta)
-    Kv, Kz0, _ = layout.split(layout.natural(theta))
+    Kv, Kz0, _ = layout.split(layout.to_natural(theta))
 
     gidx = np.asarray(problem.data.group)
     rows, chi, inside = chi_per_drop(problem, Kv, Kz0, ev1.depth)
@@ -92,7 +92,7 @@ def stepwise(problem, layout, *, search="auto", progress=False):
     k = int(free.sum()) + 1
     C_max = float(layout.hi[0])
     if C < C_max:
-        e = Evaluator(problem, np.ones(n), np.ones(layout.size, bool))(layout.theta(values))
+        e = Evaluator(problem, np.ones(n), np.ones(layout.size, bool))(layout.to_internal(values))
         r, loss, predicted = e.r, float(e.r @ e.r), e.depth
     else:
         r = predicted = np.full(n, np.nan)

@@ -121,7 +121,7 @@ def statistics(problem, ev, theta):
     e = ev(theta)
     free = ev.free
     layout = problem.layout
-    dnat = layout.natural(theta, slope=True)[1][free]
+    dnat = layout.to_natural(theta, slope=True)[1][free]
     n, k = int(np.sum(ev.rows > 0)), int(free.sum())
     rss = float(e.r @ e.r)
     names = [nm for nm, f in zip(layout.names, free) if f]
@@ -156,7 +156,7 @@ def statistics(problem, ev, theta):
     if not problem.weighted and not np.isfinite(info["aic"]):
         notes.append("the residuals vanish (to the solver's precision): without a sigma column the likelihood, "
                      "and so AIC and BIC, are undefined")
-    values = layout.natural(theta)
+    values = layout.to_natural(theta)
     if "C" in layout.names and free[jC := layout.index("C")] and np.isfinite(se[jC]) and abs(values[jC]) < Z95 * se[jC]:
         notes.append(f"C = {values[jC]:.3g} +- {se[jC]:.2g} is not distinguishable from zero (its 95 % interval, "
                      f"C +- {Z95:.2f} stderr, contains 0): these data do not detect the effect of spin")
@@ -212,7 +212,7 @@ def at_edge(layout, theta):
 def bound_notes(problem, theta, free):
     """A warning for each free parameter pushed to the edge of its range."""
     layout = problem.layout
-    values = layout.natural(theta)
+    values = layout.to_natural(theta)
     notes = [f"{layout.names[j]} = {values[j]:.3g} runs off to {'zero' if theta[j] < 0 else 'infinity'}: the "
              "data push it out of any physical range (is a group's Kv and Kz0 separable with its drops?), so its "
              "standard error is undetermined" for j in np.flatnonzero(_runaway(layout, theta) & free)]

@@ -35,7 +35,7 @@ def _cv_error(result, folds, seed):
     held = np.empty(n)
     for f in range(folds):
         part = fit_problem(problem, start=start, fix=result.fixed, rows=(fold != f).astype(float), lbfgs=False)
-        r = Evaluator(problem, np.ones(n), np.ones(len(part.names), bool))(part.layout.theta(part.values)).r
+        r = Evaluator(problem, np.ones(n), np.ones(len(part.names), bool))(part.layout.to_internal(part.values)).r
         held[fold == f] = r[fold == f]
     return math.sqrt(np.mean(held[fold >= 0] ** 2))
 

@@ -36,6 +36,7 @@ def reach(message):
     return 1e-3 * float(m.group(1)), 1e-3 * float(m.group(2))
 
 
+@pytest.mark.slow  # its own batch shapes; the fast tier keeps the height's closed-form oracle below
 def test_design_height_round_trip():
     targets = np.array([0.03, 0.05, 0.12])
     omega = np.array([[0.0], [10.0]])

@@ -159,6 +159,7 @@ def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
     np.testing.assert_allclose(polished[free], sol.x, rtol=0, atol=1e-7)  # theta: log K, so 1e-7 relative
 
 
+@pytest.mark.slow  # compiles the shared-law kernel; the fast tier fits each law through its own
 def test_laws_sharing_one_kernel_give_the_static_laws_numbers(noisy):
     """The fit kernel takes the law as data for laws whose parameters are among
     C, chi_max (one compile for all of them): residuals and Jacobian equal those of

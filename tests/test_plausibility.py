@@ -253,7 +253,7 @@ def test_dataset_from_an_older_fit_json_has_no_warnings():
 
 # the slips whose poor fits take longest (5 to 20 s) are in the slow tier; the others
 # carry the same message through the same code
-SLOW_FITS = {"d in mm", "delta in mm", "rho in g/cm^3"}
+SLOW_FITS = {"d in mm", "delta in mm", "rho in g/cm^3", "h in cm"}
 
 
 @pytest.mark.parametrize("slip", [pytest.param(s, marks=pytest.mark.slow) if s in SLOW_FITS else s for s in SLIPS])

@@ -158,6 +158,7 @@ def test_no_nan_gradients_under_vmap_including_laid_sphere():
     assert abs(float(g[0][0]) / float(ge) - 1) < 1e-7
 
 
+@pytest.mark.slow  # a consistency check of the batch paths; the fast tier keeps their oracles
 def test_vmap_equals_python_loop_and_batch():
     h = np.array([0.01, 0.1, 0.5, 1.5])
     omega = np.array([0.0, 3.0, 6.0, 9.0])

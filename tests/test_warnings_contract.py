@@ -201,6 +201,7 @@ def last_line(fn, *args):
     return text.strip().splitlines()[-1]
 
 
+@pytest.mark.slow  # the fast tier checks bad input under jit and vmap in tests/test_api.py
 def test_a_bad_drop_under_jit_ends_with_the_check():
     line = last_line(jax.jit(lambda h: jaxpen.penetration(0.02, 7800.0, 2500.0, 0.6, h, 0.0, Kv=0.4, Kz0=7.0,
                                                           C=0.05).depth), -1.0)

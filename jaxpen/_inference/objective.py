@@ -36,7 +36,12 @@ from .._runtime.batching import SMALL, bucket, is_traced, pad, run_parallel, thr
 from .._si.api import penetration
 from .params import Layout, to_natural
 
-OBJECTIVES = ("depths", "ratios")
+OBJECTIVES: tuple[str, ...] = ("depths", "ratios")
+"""The objectives a fit takes (`jaxpen.fit`'s ``objective=``): "depths" (the
+default; one log-depth residual per drop, the exact likelihood of every delta0
+and delta/delta0 point) and "ratios" (spinning drops as delta/delta0 ratios to
+the omega = 0 drops of their configuration, treated as independent: the
+paper's framing). Any other value raises ValueError."""
 
 
 class FitData(NamedTuple):

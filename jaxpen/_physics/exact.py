@@ -65,8 +65,18 @@ _INV_E_HI = 0.36787944117144233  # float64 nearest to 1/e
 _INV_E_LO = -1.2428753672788363e-17  # 1/e - _INV_E_HI
 
 
-def lambertw0(x):
-    """Principal branch W0(x) for real x >= -1/e."""
+def lambertw0(x: ArrayLike) -> jax.Array:
+    """Principal branch W0(x) of the Lambert W function, for real x >= -1/e.
+
+    Accurate to full relative precision, near 0 (a Taylor series) and near the
+    branch point x = -1/e (from `one_plus_w0`) too; differentiable.
+
+    Args:
+        x: argument (dimensionless), >= -1/e.
+
+    Returns:
+        W0(x), of the shape of x; NaN where x < -1/e.
+    """
     x = jnp.asarray(x, dtype=float)
     # Near 0, p - 1 would lose relative precision: use the Taylor series there.
     series = x * (1.0 + x * (-1.0 + x * (1.5 + x * (-8.0 / 3.0 + x * 125.0 / 24.0))))
@@ -91,6 +101,9 @@ def exact_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike) -> jax.Array:
         Kz: frictional coefficient Kz(nu) (dimensionless, > 0).
     Returns:
         delta~, same broadcast shape.
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
     """
     check_x64("jaxpen.model.exact_depth_tilde")
     r = 2.0 * Kv / Kz

@@ -18,12 +18,21 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from .precision import check_x64
-from .spin import kz_of_nu
+from .spin import SpinLaw, kz_of_nu
 
 
 class Tolerances(NamedTuple):
-    """Solver settings: relative/absolute tolerance of the PID step controller and
-    the step budget."""
+    """Solver settings: the tolerances of the PID step controller and the step budget.
+
+    A static argument of the solves (hashable): one compiled program per setting.
+
+    Attributes:
+        rtol: relative tolerance of the step controller (dimensionless).
+        atol: absolute tolerance of the step controller, in the units of the
+            dimensionless state (z~, v~).
+        max_steps: the step budget, the most Runge-Kutta steps one solve tries (a
+            count); a drop that has not stopped by then reports ok = False.
+    """
 
     rtol: float = 1e-12
     atol: float = 1e-12
@@ -332,37 +341,93 @@ def ode_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike, *, tol: Toleran
         Kv: inertial drag coefficient (> 0).
         Kz: the spin-corrected frictional coefficient Kz(nu) (> 0).
         tol: `Tolerances` (static).
+
     Returns:
         (delta~, t~_stop, ok): final depth, stop time, and whether the stop event
-        was found within the step budget. Where ok is False the numbers are
-        meaningless and must be masked by the caller. delta~ and t~_stop carry
-        derivatives (d t~_stop / d u0 is NaN at u0 = 0, where it is infinite).
+            was found within the step budget. Where ok is False the numbers are
+            meaningless and must be masked by the caller. delta~ and t~_stop carry
+            derivatives (d t~_stop / d u0 is NaN at u0 = 0, where it is infinite).
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
     """
     return _depth(u0, jnp.stack([Kv, Kz]), CONSTANT, tol)
 
 
-def ode_decay_depth_tilde(u0, Kv, Kz0, nu0, rate, law, params, *, tol=DEFAULT_TOL):
+def ode_decay_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz0: ArrayLike, nu0: ArrayLike, rate: ArrayLike,
+                          law: SpinLaw, params: dict, *, tol: Tolerances = DEFAULT_TOL) -> tuple:
     """Solve Eq. 8 with spin decay for one drop (scalars, dimensionless).
 
-    nu decreases from nu0 at `rate` = d(-nu)/dt~ until it reaches 0; params: dict of
-    the `SpinLaw` law's parameters. Returns (delta~, t~_stop, ok) as
-    `ode_depth_tilde`."""
+    nu decreases from nu0 at `rate` = d(-nu)/dt~ until it reaches 0, where it
+    stays, and Kz follows it: Kz = Kz0 (1 - |chi(nu(t~))|).
+
+    Args:
+        u0: v~_i^2 = 2 h~, as for `ode_depth_tilde` (dimensionless, >= 0).
+        Kv: inertial drag coefficient (dimensionless, > 0).
+        Kz0: frictional coefficient Kz(0) without spin (dimensionless, > 0).
+        nu0: spin parameter at impact, omega d / v_i (dimensionless).
+        rate: d(-nu)/dt~, the rate at which nu falls per unit of t~ = t / T
+            (dimensionless, >= 0).
+        law: the `SpinLaw` chi(nu) (static).
+        params: dict of the law's parameters, {name: value} (dimensionless).
+        tol: `Tolerances` (static).
+
+    Returns:
+        (delta~, t~_stop, ok), as `ode_depth_tilde` returns them.
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
+        KeyError: when `params` lacks a parameter of the law.
+    """
     p = jnp.stack([Kv, Kz0, nu0, rate] + [params[k] for k in law.params])
     return _depth(u0, p, decay_model(law), tol)
 
 
-def ode_steps_tilde(u0, Kv, Kz, *, tol=DEFAULT_TOL):
-    """The steps the solver of `ode_depth_tilde` tries for one drop (accepted and
-    rejected; scalars, dimensionless inputs): the work a depth costs, for choosing
-    a tolerance. Returns (steps, ok) (int, bool)."""
+def ode_steps_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike, *, tol: Tolerances = DEFAULT_TOL) -> tuple:
+    """The steps the solver of `ode_depth_tilde` tries for one drop.
+
+    Accepted and rejected steps both count (scalars, dimensionless inputs): the
+    work a depth costs, for choosing a tolerance.
+
+    Args:
+        u0: v~_i^2 = 2 h~ (dimensionless, >= 0); this and the next three are the
+            arguments of `ode_depth_tilde`.
+        Kv: inertial drag coefficient (dimensionless, > 0).
+        Kz: the spin-corrected frictional coefficient Kz(nu) (dimensionless, > 0).
+        tol: `Tolerances` (static).
+
+    Returns:
+        (steps, ok): the Runge-Kutta steps tried (int) and whether the stop was
+            found within the step budget (bool).
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
+    """
     _, _, ok, steps, _ = _solve_to_stop(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol)
     return steps, ok
 
 
-def ode_trajectory_tilde(u0, Kv, Kz, *, n=200, tol=DEFAULT_TOL):
+def ode_trajectory_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike, *, n: int = 200,
+                         tol: Tolerances = DEFAULT_TOL) -> tuple:
     """Trajectory of Eq. 3 up to the stop, on `n` equally spaced times.
 
-    Returns (t~, z~, v~, ok), arrays of shape (n,) (ok is a scalar).
+    The times run from impact (t~ = 0) to the stop t~_stop, and z~(t), v~(t) come
+    from the solver's dense interpolant (Tsit5).
+
+    Args:
+        u0: impact speed squared, v~_i^2 = 2 h~ (dimensionless, >= 0).
+        Kv: drag coefficient of Eq. 3 (dimensionless, > 0); u0, Kv and Kz are
+            those of `ode_depth_tilde`.
+        Kz: frictional coefficient Kz(nu) (dimensionless, > 0).
+        n: the number of times (a Python int).
+        tol: `Tolerances` (static).
+
+    Returns:
+        (t~, z~, v~, ok): times, depths and speeds, in units of T, L and sqrt(g L),
+            arrays of shape (n,); ok (a scalar bool) as for `ode_depth_tilde`.
+
+    Raises:
+        PrecisionError: when JAX's float64 mode is off.
     """
     t_stop, _, ok, _, (sol, T) = _solve_to_stop(CONSTANT, jnp.sqrt(u0), jnp.stack([Kv, Kz]), tol, dense=True)
     ts = jnp.linspace(0.0, t_stop, n)

@@ -8,7 +8,9 @@ sees Kz(nu), so adding a law touches nothing else. A law is valid where
 from collections.abc import Callable
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 
 class SpinLaw(NamedTuple):
@@ -85,8 +87,19 @@ def builtin_name(law):
     return law.name if SPIN_LAWS.get(law.name) == law else None
 
 
-def get_spin_law(law):
-    """The `SpinLaw` for a name (or the law itself)."""
+def get_spin_law(law: str | SpinLaw) -> SpinLaw:
+    """The `SpinLaw` for a name (or the law itself).
+
+    Args:
+        law: the name of a built-in law (a key of `jaxpen.SPIN_LAWS`), or a
+            `SpinLaw`, which is returned as it is.
+
+    Returns:
+        The `SpinLaw`.
+
+    Raises:
+        ValueError: for a name that is not a built-in law's, naming the choices.
+    """
     if isinstance(law, SpinLaw):
         return law
     try:
@@ -106,7 +119,23 @@ def law_taking(law, params):
     return law
 
 
-def kz_of_nu(Kz0, nu, law, params):
-    """Kz(nu) = Kz0 (1 - |chi(|nu|)|) for a `SpinLaw` and its parameter dict: the
-    sense of rotation does not matter (the paper's absolute value)."""
+def kz_of_nu(Kz0: ArrayLike, nu: ArrayLike, law: SpinLaw, params: dict) -> jax.Array:
+    """Kz(nu) = Kz0 (1 - |chi(|nu|)|), the spin-corrected frictional coefficient.
+
+    The sense of rotation does not matter (the paper's absolute value).
+    Elementwise and differentiable, as the law's chi.
+
+    Args:
+        Kz0: frictional coefficient Kz(0) without spin (dimensionless).
+        nu: spin parameter omega d / v_i (dimensionless).
+        law: the `SpinLaw` chi(nu).
+        params: dict of the law's parameters, {name: value} (dimensionless).
+
+    Returns:
+        Kz(nu) (dimensionless), of the broadcast shape of Kz0, nu and the
+            parameters; <= 0 where |chi(nu)| >= 1 (no stopping point).
+
+    Raises:
+        KeyError: when `params` lacks a parameter the law's chi reads.
+    """
     return Kz0 * (1.0 - jnp.abs(law.chi(jnp.abs(nu), params)))

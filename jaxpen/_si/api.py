@@ -25,9 +25,18 @@ from .._runtime.xla import elemental
 _CHECKED = ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau", "C", "chi_max")
 NO_STOP = "the spin law needs |chi(nu)| < 1 (linear law: C |nu| < 1), else Kz(nu) <= 0 and the sphere never stops"
 NO_EVENT = "no stop (v = 0) found within the solver's step budget max_steps; raise max_steps or loosen rtol/atol"
-MESSAGES = tuple(
+MESSAGES: tuple[str, ...] = tuple(
     requirement(k, note=", and 0 when h = 0 (nu = omega d / v_i is undefined)" if k == "omega" else "")
     for k in _CHECKED) + (NO_STOP, NO_EVENT)
+"""The reasons a drop of `jaxpen.penetration` is invalid, by status code:
+`Penetration.status` s > 0 means ``MESSAGES[s - 1]``.
+
+First one requirement per checked input, in the order d, rho, rho_g, phi, h,
+omega, g, Kv, Kz0, tau, C, chi_max (e.g. "d (sphere diameter, m) must be finite
+and > 0"; omega must also be 0 where h = 0), then a spin law without stopping
+point (|chi(nu)| >= 1, so Kz(nu) <= 0) and no stop found within the solver's
+step budget max_steps. Each begins the text of the ValueError that
+``check=True`` raises for concrete inputs."""
 _CODE = {m: i + 1 for i, m in enumerate(MESSAGES)}  # status value of each message
 
 

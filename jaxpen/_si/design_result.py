@@ -83,10 +83,23 @@ S_DEEP_BOUNDED = ("target is deeper than the spin law allows: as nu -> infinity,
 S_DEEP_OTHER = "target is deeper than the spin law reaches for nu up to 1e6"
 NO_VALID = "no drop on the search grid stops (the ODE found no stopping point within its step budget)"
 NOT_CONVERGED = "the root find did not converge"
-MESSAGES = tuple(requirement(k, *RULES.get(k, (None, ""))) for k in CHECKED) + (
+MESSAGES: tuple[str, ...] = tuple(requirement(k, *RULES.get(k, (None, ""))) for k in CHECKED) + (
     PARAM_FINITE, H_SHALLOW_REST, H_SHALLOW_SPIN, H_DEEP, H_SPIN_TOO_LARGE,
     S_SHALLOW, S_DEEP_LINEAR, S_DEEP_BOUNDED, S_DEEP_OTHER, NO_VALID, NOT_CONVERGED,
 )
+"""The reasons a design of `jaxpen.design_height` or `jaxpen.design_spin` fails,
+by status code (`jaxpen.model.DESIGN_MESSAGES`): `Design.status` s > 0 means
+``DESIGN_MESSAGES[s - 1]``.
+
+First one requirement per checked input, in the order target, d, rho, rho_g,
+phi, g, Kv, Kz0, tau, omega, h, C, chi_max (a spin design needs h > 0 and
+C > 0), then non-finite spin-law parameters, the targets out of reach of a
+height design (shallower than any height reaches, deeper than h = 100 m
+reaches, or an omega too large for the linear law) and of a spin design
+(shallower than at omega = 0, deeper than the spin law allows), no drop of the
+search grid that stops, and a root find that did not converge. These texts begin the ValueError a design raises with
+``check=True`` and concrete inputs, which adds the reachable range [m] and
+the values of the first bad design."""
 CODE = {m: i + 1 for i, m in enumerate(MESSAGES)}  # status value of each message
 RANGE_CODES = {CODE[m] for m in (H_SHALLOW_REST, H_SHALLOW_SPIN, H_DEEP, S_SHALLOW, S_DEEP_LINEAR,
                                  S_DEEP_BOUNDED, S_DEEP_OTHER)}

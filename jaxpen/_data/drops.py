@@ -27,11 +27,14 @@ DEFAULT_GROUP = "all"
 class UnitWarning(UserWarning):
     """Values of a data set valid but outside the plausible SI ranges of `PLAUSIBLE`.
 
-    Such values were most likely given in another unit (mm, cm, g/cm^3, rpm), which
-    the message names when one fixes the whole column, or in another column's place,
+    Such values are most likely in another unit (mm, cm, g/cm^3, rpm), which the
+    message names when one fixes the whole column, or in another column's place,
     which it names when exchanging the two makes both plausible. `load_csv` and
-    `Dataset.from_columns` warn it; the messages are also kept on the `Dataset`
-    (`warnings`) and in the `FitResult` of a fit of it.
+    `Dataset.from_columns` warn it (through `warnings.warn`), once for each
+    implausible column: its message names the file or source, the first such row
+    and its value, the plausible range and the likely unit or exchange. The
+    messages are also kept on the `Dataset` (`warnings`) and in the `FitResult` of
+    a fit of it.
     """
 
 

@@ -120,11 +120,23 @@ def _refit_many(thetas, data, samples, static):
 class Bootstrap(NamedTuple):
     """Refits of B resampled data sets (`FitResult.bootstrap`).
 
-    names: parameter names (P,); values: (B, P) refitted natural parameters;
-    converged: (B,) bool; low, high: (P,) 2.5 and 97.5 percentiles of the
-    converged refits; sd: (P,) their standard deviation; scheme: the resampling;
-    seconds: wall time of the refits; fixed: names not refitted; warnings: what
-    the reader must know (more than 5 % of the refits not converged)."""
+    The intervals are over the converged refits alone; every parameter is on its
+    natural scale (dimensionless, as Kv and Kz0).
+
+    Attributes:
+        names (tuple[str, ...]): the P parameter names.
+        values (numpy.ndarray): (B, P) refitted natural parameters (NaN where a
+            refit gives none).
+        converged (numpy.ndarray): (B,) bool, whether each refit converged.
+        low (numpy.ndarray): (P,) 2.5 percentiles of the converged refits.
+        high (numpy.ndarray): (P,) 97.5 percentiles of the converged refits.
+        sd (numpy.ndarray): (P,) their standard deviation.
+        scheme (str): the resampling, "parametric", "bayesian" or "cases".
+        seconds (float): wall time of the refits [s].
+        fixed (tuple[str, ...]): the names not refitted.
+        warnings (tuple[str, ...]): what the reader must know (more than 5 % of the
+            refits not converged).
+    """
 
     names: tuple
     values: np.ndarray
@@ -138,10 +150,18 @@ class Bootstrap(NamedTuple):
     warnings: tuple = ()
 
     @property
-    def B(self):
+    def B(self) -> int:
+        """The number of resamples (converged or not)."""
         return int(self.values.shape[0])
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
+        """The bootstrap as fit.json keeps it: the percentiles and sd by name.
+
+        Returns:
+            d (dict): {"B", "scheme", "converged" (their number), "seconds" [s],
+                "percentile_2.5", "percentile_97.5", "sd" ({name: float}),
+                "warnings" (list of str)}.
+        """
         return {"B": self.B, "scheme": self.scheme, "converged": int(np.sum(self.converged)),
                 "seconds": self.seconds, "percentile_2.5": dict(zip(self.names, map(float, self.low))),
                 "percentile_97.5": dict(zip(self.names, map(float, self.high))),

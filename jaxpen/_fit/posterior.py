@@ -7,30 +7,33 @@ intervals, R-hat and ESS, posterior predictive depths of new drops, a corner and
 a trace figure, and posterior.json.
 """
 
+from __future__ import annotations
+
 import json
 import math
+import os
 import time
-import warnings
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import cached_property, partial
-from typing import NamedTuple
+from functools import cached_property
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._files.io import atomic_open, check_header, json_safe, read_document, read_json
+from .._files.io import atomic_open
 from .._inference import sample as _sample
 from .._inference.diagnostics import diagnose, hpd_interval
-from .._inference.objective import _model
-from .._inference.priors import Prior, as_arrays, resolve
+from .._inference.priors import as_arrays, resolve
 from .._physics.precision import check_x64
 from .._runtime import cache as _cache
-from .._runtime.batching import SMALL, bucket, is_traced, pad
-from .predict import extrapolated, inputs
+from .posterior_predict import PosteriorPrediction, _all_natural
 
-FORMAT = "jaxpen-posterior"
-VERSION = 1
+if TYPE_CHECKING:
+    from .._data.drops import Dataset
+    from .._inference.priors import Prior
+
 RHAT_MAX = 1.01  # R-hat at or above this, or ESS below ESS_MIN: a warning (Vehtari et al. 2021)
 ESS_MIN = 400
 
@@ -63,20 +66,47 @@ def _target(fit, pri):
 class LogPosterior(NamedTuple):
     """A fit's log posterior density, for a sampler of one's own.
 
-    fn: z (K,) -> log density (up to a constant; -inf where the model is invalid
-    or a prior is zero), a pure JAX function (jit, vmap, grad). names: the K
-    coordinates' parameters; z is their internal scale (theta, then log noise).
-    start: z at the fit (K,). to_natural: z (..., K) -> natural values (..., K)."""
+    The K coordinates z are the internal scale of the sampled parameters: theta
+    (log Kv, log Kz0, the logit of a bounded parameter's position in its range,
+    log tau) of the fit's free parameters, then log noise.
 
-    fn: object
+    Attributes:
+        fn (Callable): z (K,) -> log density (up to a constant; -inf where the
+            model is invalid or a prior is zero), a pure JAX function (jit, vmap,
+            grad).
+        names (tuple[str, ...]): the K coordinates' parameters, the fit's free
+            ones, then "noise".
+        start (numpy.ndarray): z at the fit (K,).
+        to_natural (Callable): z (..., K) -> natural values (..., K)
+            (dimensionless, as every sampled parameter).
+    """
+
+    fn: Callable
     names: tuple
     start: np.ndarray
-    to_natural: object
+    to_natural: Callable
 
 
-def log_posterior(fit, priors=None):
-    """The `LogPosterior` that `JointFit.sample` samples (the same likelihood and
-    priors), to use with another sampler."""
+def log_posterior(fit, priors: Mapping[str, Prior] | None = None) -> LogPosterior:
+    """The `LogPosterior` that `JointFit.sample` samples, to use with another sampler.
+
+    The same likelihood (the fit's objective and weights, with a free noise
+    scale) and the same priors.
+
+    Args:
+        fit (JointFit): a joint fit (the result of `jaxpen.fit`).
+        priors (Mapping[str, Prior] | None): as for `JointFit.sample`.
+
+    Returns:
+        log_posterior (LogPosterior): the density, its coordinates and the fit's
+            point in them.
+
+    Raises:
+        PrecisionError: where float64 has been switched off.
+        ValueError: when fit is not a joint fit, or a prior is refused (an
+            unknown or fixed parameter, not a `jaxpen.priors` distribution, or no
+            weight on the parameter's valid range).
+    """
     check_x64("jaxpen.log_posterior")
     if fit.method != "joint":
         raise ValueError("log_posterior: the posterior uses the joint fit's likelihood; pass the result of jaxpen.fit")
@@ -89,25 +119,39 @@ def log_posterior(fit, priors=None):
     return LogPosterior(fn, tuple(pri), z, lambda zz: _natural(fit, np.asarray(zz, float)))
 
 
-def _all_natural(fit, z):
-    """Every parameter's natural value (..., P) at internal draws z (..., K): the
-    fixed ones the fit's."""
-    layout = fit.layout
-    theta = np.broadcast_to(layout.theta(fit.values), z.shape[:-1] + (layout.size,)).copy()
-    theta[..., layout.free] = z[..., :-1]
-    return layout.natural(theta)
-
-
 def _natural(fit, z):
     """Natural values (..., K) of internal draws z (..., K) of a fit's posterior."""
     return np.concatenate([_all_natural(fit, z)[..., fit.layout.free], np.exp(z[..., -1:])], axis=-1)
 
 
-def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000, target_accept=TARGET_ACCEPT):
-    """The posteriors of joint fits of one design (the same parameters, fixed
-    values, objective and number of drops: replicas of a simulation study), run
-    as one compiled, vmapped batch of len(fits) x chains chains. Returns a list of
-    `Posterior` (see `JointFit.sample` for the arguments; seed seeds the batch)."""
+def sample_fits(fits, *, draws: int = 1000, chains: int = 4,
+                priors: Mapping[str, Prior] | None = None, seed: int = 0, warmup: int = 1000,
+                target_accept: float = TARGET_ACCEPT) -> list[Posterior]:
+    """The posteriors of joint fits of one design, by NUTS in one batch.
+
+    The fits share their parameters, fixed values, objective and number of drops
+    (replicas of a simulation study); their len(fits) x chains chains run as one
+    compiled, vmapped batch. Unlike `JointFit.sample`, it does not pass the
+    posteriors' warnings to `warnings.warn`: each `Posterior` keeps its own.
+
+    Args:
+        fits (Iterable[JointFit]): joint fits (results of `jaxpen.fit`), at least one.
+        draws (int): as for `JointFit.sample`.
+        chains (int): the number of chains per fit.
+        priors (Mapping[str, Prior] | None): as for `JointFit.sample`, for every fit.
+        seed (int): seeds the whole batch.
+        warmup (int): as for `JointFit.sample`.
+        target_accept (float): as for `JointFit.sample`.
+
+    Returns:
+        posteriors (list[Posterior]): one per fit, in order.
+
+    Raises:
+        PrecisionError: where float64 has been switched off.
+        ValueError: for no fits, a fit that is not a joint fit, fits of different
+            designs, a refused prior (as `log_posterior` raises it), or draws,
+            chains, warmup or target_accept out of range.
+    """
     check_x64("jaxpen.sample_fits")
     _check_counts(draws, chains, warmup, target_accept)
     fits = list(fits)
@@ -149,38 +193,6 @@ def sample_fits(fits, *, draws=1000, chains=4, priors=None, seed=0, warmup=1000,
                 "seconds": seconds / len(fits)}
         posteriors.append(Posterior(f, tuple(pri), pos, pri, info))
     return posteriors
-
-
-class PosteriorPrediction(NamedTuple):
-    """Posterior predictive depths of a batch of drops (arrays of the batch shape).
-
-    depth: posterior median of the model depth [m]; low, high: the equal-tailed
-    credible band of the model depth [m] at `level`; predictive_low,
-    predictive_high: the band of a new measurement [m] (the model and the noise);
-    status: 0 where every draw stops the drop, else 1 + the index of the first
-    failed check in `jaxpen.model.MESSAGES` (its depths are then NaN);
-    extrapolated: the drop lies outside the fitted data's range (as
-    `FitResult.predict`); level; warnings: what the reader must know."""
-
-    depth: np.ndarray
-    low: np.ndarray
-    high: np.ndarray
-    predictive_low: np.ndarray
-    predictive_high: np.ndarray
-    status: np.ndarray
-    extrapolated: np.ndarray
-    level: float
-    warnings: tuple = ()
-
-
-@partial(jax.jit, static_argnames=("law", "decay", "n_groups", "method"))
-def _depths(values, x, gidx, law, decay, n_groups, method):
-    """Model depths [m] and status (M, n) of drops x at each of M parameter vectors."""
-    def one(v):
-        out = _model(v[:n_groups], v[n_groups:2 * n_groups], v[2 * n_groups:], x, gidx, law, decay, method)
-        return out.depth, out.status
-
-    return jax.vmap(one)(values)
 
 
 @dataclass(frozen=True, eq=False)
@@ -306,7 +318,18 @@ class Posterior:
             raise ValueError(f"kind must be 'equal-tailed' or 'hpd', got {kind!r}")
         return float(lo), float(hi)
 
-    def median(self, name):
+    def median(self, name: str) -> float:
+        """The posterior median of `name`, over every chain's draws.
+
+        Args:
+            name (str): a sampled parameter (one of `names`).
+
+        Returns:
+            median (float): on the parameter's natural scale (dimensionless).
+
+        Raises:
+            ValueError: when name is not a sampled parameter.
+        """
         return float(np.median(self._flat(name)))
 
     def summary(self, level=0.95):
@@ -330,7 +353,8 @@ class Posterior:
 
     # ---- predictions ----------------------------------------------------------------
 
-    def predict(self, data=None, *, level=0.95, max_draws=1000, seed=0):
+    def predict(self, data: Dataset | str | os.PathLike | Mapping | None = None, *, level: float = 0.95,
+                max_draws: int = 1000, seed: int = 0) -> PosteriorPrediction:
         """Posterior predictive depths [m] of drops.
 
         The predictive band adds the noise: a residual of standard deviation noise
@@ -355,54 +379,9 @@ class Posterior:
             TypeError: when the columns are traced (under jit, vmap or grad).
             ValueError: for bad drops or groups, as `FitResult.predict` raises them.
         """
-        check_x64("jaxpen.Posterior.predict")
-        fit = self.fit
-        x, gidx, ds = inputs(fit, data)
-        if is_traced(x):
-            raise TypeError("Posterior.predict takes concrete columns (it summarises draws); for a "
-                            "differentiable prediction use FitResult.predict or FitResult.model")
-        shape = np.shape(gidx)
-        layout = fit.layout
-        flat_i = np.linspace(0, self.chains * self.draws - 1, min(max_draws, self.chains * self.draws)).astype(int)
-        z = self.internal.reshape(-1, self.internal.shape[-1])[flat_i]
-        values = _all_natural(fit, z)
-        n = int(np.prod(shape))
-        xs = pad({**{k: np.ravel(np.asarray(v, float)) for k, v in x.items()}, "group": np.ravel(gidx)},
-                 max(SMALL, bucket(n)))
-        gi = xs.pop("group")
-        depth, status = (np.asarray(a)[:, :n] for a in _depths(
-            jax.device_put(values), jax.device_put(xs), jax.device_put(gi), law=fit.problem.law, decay=layout.decay,
-            n_groups=layout.n_groups, method="ode" if layout.decay else "exact"))
-        bad = status != 0
-        first = np.where(bad.any(axis=0), status[np.argmax(bad, axis=0), np.arange(n)], 0)
-        log_d = np.log(np.where(bad, np.nan, depth))
-        rel = float(np.median(fit.problem.rel)) if fit.weighted else 1.0
-        noise = np.exp(z[:, -1])
-        eps = np.random.default_rng(seed).standard_normal(log_d.shape)
-        q = [(1 - level) / 2, 0.5, (1 + level) / 2]
-        with warnings.catch_warnings():  # all-NaN columns of drops that do not stop: NaN, said below
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, med, hi = np.exp(np.nanquantile(log_d, q, axis=0))
-            p_lo, _, p_hi = np.exp(np.nanquantile(log_d + noise[:, None] * rel * eps, q, axis=0))
-        cut = bad.any(axis=0)
-        notes = []
-        if cut.any():
-            from .._si.api import MESSAGES
+        from .posterior_predict import predict
 
-            codes = sorted(set(first[cut].tolist()))
-            notes.append(f"{int(cut.sum())} of {n} drops do not stop under some posterior draws "
-                         f"({'; '.join(MESSAGES[c - 1] for c in codes)}): their depths are NaN (status != 0)")
-            for arr in (lo, med, hi, p_lo, p_hi):
-                arr[cut] = np.nan
-        ext = np.asarray(extrapolated(fit, x, gidx))
-        if ext.any():
-            notes.append(f"{int(ext.sum())} of {ext.size} drops lie outside the fitted data's range in (H~0, nu) "
-                         "(extrapolated): the model is extrapolated there, and its band does not say whether "
-                         "the model still holds")
-        for note in notes:
-            warnings.warn(note, UserWarning, stacklevel=2)
-        r = lambda v: np.reshape(v, shape)
-        return PosteriorPrediction(r(med), r(lo), r(hi), r(p_lo), r(p_hi), r(first), ext, float(level), tuple(notes))
+        return predict(self, data, level=level, max_draws=max_draws, seed=seed)
 
     # ---- figures --------------------------------------------------------------------
 
@@ -432,20 +411,20 @@ class Posterior:
 
     # ---- posterior.json -----------------------------------------------------------------
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """posterior.json's layout: the fit, the priors, the draws (internal and
-        natural), the sampler's record, the diagnostics and the warnings."""
-        info = {k: np.asarray(v).tolist() for k, v in self.info.items()}
-        return json_safe({
-            "format": FORMAT, "version": VERSION, "names": list(self.names),
-            "priors": {n: p.to_dict() for n, p in self.priors.items()},
-            "internal": self.internal.tolist(), "samples": {n: v.tolist() for n, v in self.samples.items()},
-            "rhat": self.rhat, "ess": self.ess, "ess_tail": self.ess_tail, "info": info,
-            "warnings": list(self.warnings),
-            "fit": self.fit.to_dict(),
-        })
+        natural), the sampler's record, the diagnostics and the warnings.
 
-    def to_json(self, path):
+        Returns:
+            d (dict): a JSON-ready mapping ("format", "version", "names", "priors",
+                "internal", "samples", "rhat", "ess", "ess_tail", "info",
+                "warnings", "fit").
+        """
+        from .posterior_json import to_dict
+
+        return to_dict(self)
+
+    def to_json(self, path: str | os.PathLike) -> None:
         """Write posterior.json (`to_dict`) to `path` (atomically).
 
         Args:
@@ -455,27 +434,19 @@ class Posterior:
             json.dump(self.to_dict(), f)
 
     @classmethod
-    def from_json(cls, path):
+    def from_json(cls, path: str | os.PathLike) -> Posterior:
         """The `Posterior` a `to_json` file holds (its fit and data included).
 
         Args:
             path (str | os.PathLike): a posterior.json file.
 
+        Returns:
+            posterior (Posterior): the draws, priors and sampler's record, with
+                the fit they started from.
+
         Raises:
             ValueError: when the file is not a readable, complete jaxpen posterior.json.
         """
-        d = read_json(path, "posterior.json")
-        try:
-            check_header(d, FORMAT, VERSION)
-            fit = read_document(d["fit"], path)
-            priors = {n: Prior.from_dict(p) for n, p in d["priors"].items()}
-            names = tuple(d["names"])
-            if names != tuple(resolve(fit.layout, fit.weighted, priors)):
-                raise ValueError(f"its parameters {list(names)} are not those its fit samples")
-            internal = np.array(d["internal"], float)
-            if internal.ndim != 3 or internal.shape[-1] != len(names):
-                raise ValueError(f"its draws have shape {internal.shape}, not (chains, draws, {len(names)})")
-            info = {k: (np.array(v) if isinstance(v, list) else v) for k, v in d["info"].items()}
-            return cls(fit, names, internal, priors, info)
-        except (ValueError, KeyError, TypeError) as e:
-            raise ValueError(f"{path}: not a complete jaxpen posterior.json ({type(e).__name__}: {e})") from None
+        from .posterior_json import from_json
+
+        return from_json(cls, path)

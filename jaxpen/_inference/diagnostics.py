@@ -4,7 +4,10 @@ localization"), for draws of shape (chains, draws): the rank-normalised split
 R-hat, the bulk and the tail effective sample sizes; and the highest-density
 interval of draws."""
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -12,6 +15,9 @@ import numpy as np
 
 from .._runtime import cache as _cache
 from .sample import blackjax
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 NAMES = ("rhat", "ess_bulk", "ess_tail")  # blackjax.diagnostics' names, the order of `diagnose`'s columns
 
@@ -38,23 +44,57 @@ def diagnose(x):
     return out
 
 
-def rhat(x):
-    """Rank-normalised split R-hat of draws x (C, D): the larger of the bulk's and
-    the folded draws' (the tails'). 1 at convergence; NaN for constant draws."""
+def rhat(x: ArrayLike) -> float:
+    """Rank-normalised split R-hat of draws x (C, D).
+
+    The larger of the bulk's and the folded draws' (the tails'). 1 at
+    convergence; NaN for constant draws or chains of fewer than 4 draws.
+
+    Args:
+        x (ArrayLike): (chains, draws) draws of one parameter, in any unit.
+
+    Returns:
+        rhat (float): the R-hat (dimensionless).
+
+    Raises:
+        ValueError: when x is not of shape (chains, draws).
+    """
     return float(diagnose(np.asarray(x, float)[None])[0, 0])
 
 
-def ess(x):
-    """Bulk effective sample size of draws x (C, D), from the rank-normalised split
-    chains: how well the draws give the centre of the posterior (its mean and
-    median). NaN for constant draws."""
+def ess(x: ArrayLike) -> float:
+    """Bulk effective sample size of draws x (C, D).
+
+    From the rank-normalised split chains: how well the draws give the centre of
+    the posterior (its mean and median). NaN for constant draws.
+
+    Args:
+        x (ArrayLike): the draws, as for `rhat`.
+
+    Returns:
+        ess (float): the effective number of independent draws.
+
+    Raises:
+        ValueError: as `rhat` raises it.
+    """
     return float(diagnose(np.asarray(x, float)[None])[0, 1])
 
 
-def ess_tail(x):
-    """Tail effective sample size of draws x (C, D): the smaller of those of the
-    5 % and 95 % quantiles, how well the draws give the ends of a 90 % interval.
-    NaN for constant draws."""
+def ess_tail(x: ArrayLike) -> float:
+    """Tail effective sample size of draws x (C, D).
+
+    The smaller of those of the 5 % and 95 % quantiles: how well the draws give
+    the ends of a 90 % interval. NaN for constant draws.
+
+    Args:
+        x (ArrayLike): the draws, as for `rhat`.
+
+    Returns:
+        ess (float): the effective number of independent draws in the tails.
+
+    Raises:
+        ValueError: as `rhat` raises it.
+    """
     return float(diagnose(np.asarray(x, float)[None])[0, 2])
 
 

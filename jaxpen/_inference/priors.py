@@ -6,6 +6,7 @@ choice of priors runs the one compiled sampler.
 """
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import jax.numpy as jnp
@@ -93,10 +94,31 @@ class Prior:
         return a * np.exp(b * rng.normal(size=size))
 
     def to_dict(self):
+        """The prior as posterior.json keeps it.
+
+        Returns:
+            d (dict): {"kind": str, "a": float, "b": float, "internal": bool}.
+        """
         return {"kind": self.kind, "a": float(self.a), "b": float(self.b), "internal": bool(self.internal)}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping) -> "Prior":
+        """The prior a `to_dict` mapping describes.
+
+        Args:
+            d (Mapping): {"kind", "a", "b"} and, optionally, "internal" (default
+                False), as `to_dict` writes them; a and b in the units of the
+                coordinate the prior is on (dimensionless for the fitted parameters
+                and the noise).
+
+        Returns:
+            prior (Prior): the prior of those numbers.
+
+        Raises:
+            KeyError: when d lacks "kind", "a" or "b".
+            ValueError: when the numbers do not make a prior (see `Prior`), or a or
+                b is not a number.
+        """
         return cls(d["kind"], float(d["a"]), float(d["b"]), bool(d.get("internal", False)))
 
 

@@ -6,16 +6,23 @@ It knows nothing of the physics: a caller says which program a block runs, how a
 batch is ordered and what a status code means.
 """
 
+from __future__ import annotations
+
 import atexit
 import contextvars
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from functools import cache, partial
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 CHUNK = 1024  # entries per vmapped while loop: bounds memory (larger chunks ran slower)
 SMALL = 64  # padded length of a concrete batch of at most this many entries
@@ -242,13 +249,24 @@ def _no_derivative_jvp(primals, tangents):
     return primals[0], jnp.full_like(primals[0], jnp.nan) * tangents[1]
 
 
-def map_replicas(fn, n):
-    """fn(i) for i in range(n), each a float array of one shape (m,), as an (n, m)
-    array, split over the processes of a multi-controller JAX run
+def map_replicas(fn: Callable[[int], ArrayLike], n: int) -> np.ndarray:
+    """fn(i) for i in range(n), gathered as an (n, m) array.
+
+    The replicas are split over the processes of a multi-controller JAX run
     (`jax.distributed.initialize`): process p computes the i with i % P == p and
     every process returns the whole array, gathered in order. One process (no
     distributed run) computes them all. A replica must depend on i only (seed it
-    by i), so that any number of processes gives what one gives."""
+    by i), so that any number of processes gives what one gives.
+
+    Args:
+        fn (Callable[[int], ArrayLike]): replica i -> a float array of one shape
+            (m,) for every i, in any unit.
+        n (int): the number of replicas.
+
+    Returns:
+        replicas (numpy.ndarray): (n, m) float array, row i fn(i), on every
+            process.
+    """
     P, p = jax.process_count(), jax.process_index()
     mine = list(range(p, n, P))
     out = [np.asarray(fn(i), float) for i in mine]

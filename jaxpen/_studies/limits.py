@@ -55,8 +55,23 @@ class Limits:
             raise ValueError(f"Limits: g = {self.g!r} must be a positive acceleration [m/s^2]")
         put("g", float(self.g))
 
-    def candidates(self, group):
-        """Columns of the candidate grid for `group` (the bed must be set)."""
+    def candidates(self, group: str) -> dict[str, np.ndarray]:
+        """Columns of the candidate grid for `group` (the bed must be set).
+
+        Every sphere at every height (log-spaced over `h`) and every spin (evenly
+        spaced over `omega`), `grid` giving the number of each, on the bed `bed`.
+
+        Args:
+            group (str): the group the candidate drops join (the group column).
+
+        Returns:
+            columns (dict[str, numpy.ndarray]): {"group", "d" [m], "rho" [kg/m^3],
+                "rho_g" [kg/m^3], "phi" [1], "h" [m], "omega" [rad/s], "g"
+                [m/s^2]}, each of length (spheres x heights x spins).
+
+        Raises:
+            TypeError: when `bed` is None (not set).
+        """
         n_h, n_w = self.grid
         h, omega = self.h, self.omega
         hs = np.geomspace(*h, n_h) if h[1] > h[0] else np.array([h[0]])

@@ -91,12 +91,11 @@ def _warned(r):
     return r
 
 
-def design_height(
-    target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, omega: ArrayLike, *,
-    Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
-    tau: ArrayLike | None = None, root: str = "largest", rtol: float = 1e-12, atol: float = 1e-12,
-    max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
-) -> Design:
+def design_height(target: ArrayLike, d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike,
+                  omega: ArrayLike, *, Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81,
+                  spin_law: str | SpinLaw = "linear", tau: ArrayLike | None = None, root: str = "largest",
+                  rtol: float = 1e-12, atol: float = 1e-12, max_steps: int = 4096, check: bool = True,
+                  **spin_params: ArrayLike) -> Design:
     """Drop height h [m] whose predicted depth (`penetration_depth`, method="ode")
     equals `target`, for a sphere spinning at `omega`.
 

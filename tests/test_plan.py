@@ -6,7 +6,6 @@ small simulation of the predicted errors."""
 
 import csv
 import itertools
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -181,7 +180,7 @@ def test_plan_csv_is_filled_in_and_fitted(tmp_path):
 
 
 def test_validity_is_a_hard_constraint():
-    limits = replace(LIMITS, omega=(0.0, 60.0), chi_margin=0.5)
+    limits = jaxpen.Limits(**LIMITS._asdict() | dict(omega=(0.0, 60.0), chi_margin=0.5))
     p = jaxpen.plan(TRUTH, 10, limits, noise=NOISE, criterion=jaxpen.COptimal("C"))
     assert p.n_valid < p.n_candidates
     assert np.all(np.abs(0.08 * p.drops["nu"]) <= 0.5) and np.all(np.abs(p.drops["chi"]) <= 0.5)
@@ -200,13 +199,13 @@ def test_validity_is_a_hard_constraint():
 ])
 def test_bad_limits_are_refused_by_name(change, message):
     with pytest.raises(ValueError, match=message):
-        replace(LIMITS, **change)
+        jaxpen.Limits(**LIMITS._asdict() | dict(**change))
 
 
 @pytest.mark.parametrize("change, error, message", [
     ({"n": 0}, ValueError, "n must be an integer >= 1"),
     ({"n": 2.5}, ValueError, "n must be an integer >= 1"),
-    ({"limits": replace(LIMITS, omega=(2000.0, 3000.0))}, ValueError,
+    ({"limits": jaxpen.Limits(**LIMITS._asdict() | dict(omega=(2000.0, 3000.0)))}, ValueError,
      r"no valid drop within the limits: \|chi\(nu\)\| > 0.9"),
     ({"limits": dict(spheres=SPHERES, bed=BED, h=(0.002, 0.412), omega=(0.0, 10.0))}, TypeError,
      "limits must be a jaxpen.Limits"),

@@ -26,6 +26,7 @@ by sequential discrimination (`fisher.discriminate`).
 """
 
 import math
+import numbers
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -133,13 +134,10 @@ class COptimal(_Criterion):
             raise TypeError(f"COptimal: parameter must be a parameter name (str), got {self.parameter!r}")
         if not self.parameter:
             raise ValueError("COptimal: parameter is empty; name one, e.g. 'C'")
-        try:
-            keep = float(self.keep)
-        except (TypeError, ValueError):
-            raise ValueError(f"COptimal: keep = {self.keep!r} must be a number >= 1") from None
-        if not keep >= 1:
+        if isinstance(self.keep, bool) or not isinstance(self.keep, numbers.Real):
+            raise ValueError(f"COptimal: keep = {self.keep!r} must be a number >= 1")
+        if not self.keep >= 1:
             raise ValueError(f"COptimal: keep = {self.keep!r} must be >= 1")
-        object.__setattr__(self, "keep", keep)
 
     @property
     def _label(self):
@@ -187,23 +185,28 @@ class TOptimal(_Criterion):
     against: str
 
     def __post_init__(self):
-        object.__setattr__(self, "against", get_spin_law(self.against).name)
+        get_spin_law(self.against)  # a known law, or ValueError
+
+    @property
+    def _rival(self):
+        """The rival law's name."""
+        return get_spin_law(self.against).name
 
     _label = "discriminate"
 
     def _describe(self, spin_law):
-        return f"discriminate {spin_law} from {self.against}"
+        return f"discriminate {spin_law} from {self._rival}"
 
     def _resolve(self, planned, group, law):
-        if self.against == law.name:
-            raise ValueError(f"plan: TOptimal against = {self.against!r} is the law planned for; "
+        if self._rival == law.name:
+            raise ValueError(f"plan: TOptimal against = {self._rival!r} is the law planned for; "
                              "name a different law")
         return self
 
     def _choose(self, info):
         var = np.concatenate([info.sd_old**2 if info.n_old else np.zeros(0),
                               np.full(info.U.shape[0], info.noise**2)])
-        return discriminate(info.truth, info.fixed, self.against, info.decay, info.cols, info.log_depth, var,
+        return discriminate(info.truth, info.fixed, self._rival, info.decay, info.cols, info.log_depth, var,
                             info.n_old, info.n)
 
 

@@ -2,17 +2,29 @@
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 
-@dataclass(frozen=True)
-class Limits:
+class _LimitFields(NamedTuple):
+    spheres: tuple[tuple[float, float], ...]
+    h: tuple[float, float]
+    omega: tuple[float, float]
+    bed: tuple[float, float] | None
+    chi_margin: float
+    grid: tuple[int, int]
+    g: float
+
+
+class Limits(_LimitFields):
     """The drops an apparatus can make, from which `jaxpen.plan` chooses: a grid of
     candidates (every sphere x log-spaced heights x evenly spaced spins) on one bed.
 
-    Args:
+    Each attribute is also an argument of the same name, checked and converted
+    when the limits are made.
+
+    Attributes:
         spheres: the available spheres, (d [m], rho [kg/m^3]) pairs, each > 0.
         h: (min, max) drop height [m], min > 0; min = max for one height.
         omega: (min, max) spin [rad/s], min >= 0 (the sense of rotation does not
@@ -29,31 +41,21 @@ class Limits:
             sphere, a bed with phi outside (0, 1), ...), naming it.
     """
 
-    spheres: Sequence[tuple[float, float]]
-    h: tuple[float, float]
-    omega: tuple[float, float]
-    bed: tuple[float, float] | None = None
-    chi_margin: float = 0.9
-    grid: tuple[int, int] = (16, 11)
-    g: float = 9.81
+    __slots__ = ()
 
-    def __post_init__(self):
-        put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        put("spheres", _spheres(self.spheres))
-        put("h", _range("h", self.h, positive=True))
-        put("omega", _range("omega", self.omega, positive=False))
-        if self.bed is not None:
-            put("bed", _bed(self.bed))
-        if not 0 < self.chi_margin < 1:
-            raise ValueError(f"Limits: chi_margin = {self.chi_margin!r} must be in (0, 1)")
-        put("chi_margin", float(self.chi_margin))
-        grid = tuple(int(k) for k in self.grid)
-        if len(grid) != 2 or min(grid) < 1:
-            raise ValueError(f"Limits: grid = {grid!r} must be two counts >= 1 (heights, spins)")
-        put("grid", grid)
-        if not (math.isfinite(self.g) and self.g > 0):
-            raise ValueError(f"Limits: g = {self.g!r} must be a positive acceleration [m/s^2]")
-        put("g", float(self.g))
+    def __new__(cls, spheres: Sequence[tuple[float, float]], h: tuple[float, float], omega: tuple[float, float],
+                bed: tuple[float, float] | None = None, chi_margin: float = 0.9, grid: tuple[int, int] = (16, 11),
+                g: float = 9.81):
+        if not 0 < chi_margin < 1:
+            raise ValueError(f"Limits: chi_margin = {chi_margin!r} must be in (0, 1)")
+        counts = tuple(int(k) for k in grid)
+        if len(counts) != 2 or min(counts) < 1:
+            raise ValueError(f"Limits: grid = {counts!r} must be two counts >= 1 (heights, spins)")
+        if not (math.isfinite(g) and g > 0):
+            raise ValueError(f"Limits: g = {g!r} must be a positive acceleration [m/s^2]")
+        return super().__new__(cls, _spheres(spheres), _range("h", h, positive=True),
+                               _range("omega", omega, positive=False), None if bed is None else _bed(bed),
+                               float(chi_margin), counts, float(g))
 
     def candidates(self, group: str) -> dict[str, np.ndarray]:
         """Columns of the candidate grid for `group` (the bed must be set).

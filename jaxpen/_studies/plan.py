@@ -126,7 +126,7 @@ def plan(knowledge: "FitResult | Mapping[str, float]", n: int, limits: Limits, *
     planned = tuple(nm for nm, f in zip(names, free) if f)
     criterion = criterion._resolve(planned, group, law)
     if limits.bed is None:
-        limits = replace(limits, bed=bed_of(existing, group))
+        limits = limits._replace(bed=bed_of(existing, group))
 
     cand = limits.candidates(group)
     m = cand["h"].shape[0]

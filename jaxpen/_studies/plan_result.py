@@ -114,7 +114,7 @@ class Plan:
             r = a / b if np.isfinite(a) and np.isfinite(b) and b > 0 else math.nan
             out.append(f"{nm:<14}{v:>12.5g}{_num(b):>14}{_num(a):>14}{_num(r, '.3f'):>8}")
         if isinstance(self.criterion, TOptimal):
-            out.append(f"\nexpected likelihood-ratio statistic {self.spin_law} vs {self.criterion.against}: "
+            out.append(f"\nexpected likelihood-ratio statistic {self.spin_law} vs {self.criterion._rival}: "
                        f"{self.discrimination:.4g}")
         out += ["", f"{'d [mm]':>8}{'rho':>8}{'h [mm]':>10}{'omega':>9}{'nu':>8}{'chi':>8}{'delta [mm]':>12}{'n':>4}"]
         keys = [tuple(float(self.drops[k][i]) for k in ("d", "rho", "h", "omega")) for i in range(self.n)]

@@ -338,7 +338,7 @@ def paper_figures(fitted, tmp_path_factory):
     sat = jaxpen.fit(joint.data, spin_law="saturating")
     sat.conf_interval()
     comp = Comparison(rows=[], fits={"linear": joint, "saturating": sat}, folds=2, fixed={})
-    plan = jaxpen.plan(joint, 3, group="lab", spheres=[(0.02, 8000.0)], h=(0.01, 0.8), omega=(0.0, 10.0))
+    plan = jaxpen.plan(joint, 3, jaxpen.Limits(spheres=[(0.02, 8000.0)], h=(0.01, 0.8), omega=(0.0, 10.0)), group="lab")
     prof = joint.profile("C")
     out = {}
     for titles in (False, True):

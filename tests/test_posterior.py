@@ -375,8 +375,8 @@ def test_bad_sampler_arguments_are_refused(noisy_fit, kw, message):
 
 
 def test_sampling_needs_the_joint_fit_and_blackjax(noisy_fit, noisy_csv, monkeypatch):
-    with pytest.raises(ValueError, match="call it on the result of jaxpen.fit"):
-        jaxpen.fit_stepwise(noisy_csv).sample(**SAMPLE)
+    with pytest.raises(ValueError, match="the posterior uses the joint fit's likelihood"):
+        jaxpen.model.sample_fits([jaxpen.fit_stepwise(noisy_csv)], **SAMPLE)
     monkeypatch.setitem(sys.modules, "blackjax", None)
     with pytest.raises(ImportError, match=r"pip install 'jaxpen\[bayes\]'"):
         jaxpen.model.sample_fits([noisy_fit], **{**SAMPLE, "draws": 7})  # a new shape: traced again

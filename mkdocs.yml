@@ -56,6 +56,7 @@ plugins:
             show_signature_annotations: true
             signature_crossrefs: false
             members_order: source
+            merge_init_into_class: true
             heading_level: 3
 
 nav:

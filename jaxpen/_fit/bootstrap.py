@@ -118,7 +118,7 @@ def _refit_many(thetas, data, samples, static):
 
 
 class Bootstrap(NamedTuple):
-    """Refits of B resampled data sets (`FitResult.bootstrap`).
+    """Refits of B resampled data sets (`JointFit.bootstrap`).
 
     The intervals are over the converged refits alone; every parameter is on its
     natural scale (dimensionless, as Kv and Kz0).
@@ -206,7 +206,7 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, pas
     if 1.0 - ok.mean() > FAILED:
         notes.append(f"{B - int(ok.sum())} of {B} bootstrap refits ({100 * (1 - ok.mean()):.0f} %) did not converge "
                      f"in {passes * n_iter} steps: the percentiles are over the {int(ok.sum())} converged ones alone "
-                     "and may be biased; prefer the profile intervals (FitResult.conf_interval)")
+                     "and may be biased; prefer the profile intervals (JointFit.conf_interval)")
         warnings.warn(notes[-1], UserWarning, stacklevel=3)
     return Bootstrap(layout.names, values, ok, low, high, sd, scheme, time.monotonic() - t0, tuple(result.fixed),
                      tuple(notes))

@@ -123,7 +123,7 @@ def _pm(fit, name, level=0.95):
     """"+- stderr", or the profile interval where one was computed and value +-
     z stderr would misstate it (an open end, or an end off by more than 10 %)."""
     se = float(fit.stderr[fit.layout.index(name)])
-    prof = fit.profiles.get((name, level)) if fit.method == "joint" else None
+    prof = fit.profiles.get((name, level))
     if prof is not None:
         iv, z = prof.interval, NormalDist().inv_cdf(0.5 * (1 + level))
         width = iv.high - iv.low
@@ -163,8 +163,8 @@ MAX_CONFIG_COLORS = 12  # Fig. 4 colours each configuration up to this many, els
 def make_figures(joint, stepwise=None, *, titles=False):
     """The five figures of a fit, {file name: Figure}.
 
-    joint: the `FitResult` whose model is drawn; stepwise: a stepwise `FitResult`
-    (its ``extra`` holds the per-point chi Fig. 5 shows) or None; titles: give
+    joint: the `FitResult` whose model is drawn; stepwise: a `StepwiseFit` (its
+    ``chi`` holds the per-point chi Fig. 5 shows) or None; titles: give
     every axes a title (a paper's figure has none: its caption says it; what a
     reader needs of a title is in the axis labels, legends and notes either way).
     """

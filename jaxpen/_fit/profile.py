@@ -78,7 +78,7 @@ class Interval(NamedTuple):
 
 
 class Profile(NamedTuple):
-    """The profile of one parameter (`FitResult.profile`).
+    """The profile of one parameter (`JointFit.profile`).
 
     name; values (m,): the parameter's values [natural units], sorted;
     delta_loss (m,): the least loss there minus the fit's; converged (m,): the refit
@@ -152,7 +152,7 @@ def threshold(result, level):
 
 
 def profile(result, name, level=0.95):
-    """The `Profile` of parameter `name` of a joint `FitResult`. Where a point of
+    """The `Profile` of parameter `name` of a `JointFit`. Where a point of
     the profile lies below the fit's loss (by more than _DIP of the threshold), the
     fit was short of its optimum: every free parameter is refitted from that point,
     and the profile is that of the better optimum, with a warning (in

@@ -208,15 +208,19 @@ def keep_layout(figures):
     constrained-layout pass. For figures whose last layout pass (`renderer`,
     `legend`, `notes`) followed every change but artists placed inside axes; a
     figure that grew for a legend below its axes (`outside_legend`) is laid out
-    again when saved."""
+    once more here, for its legend."""
     for fig in figures:
-        if not fig.legends:
-            fig.set_layout_engine("none")
+        if fig.legends:
+            renderer(fig)
+        fig.set_layout_engine("none")
 
 
 def renderer(fig):
-    """The figure laid out (constrained layout run) and its renderer."""
-    fig.draw_without_rendering()
+    """The figure laid out (its layout engine run, if it has one: text is measured,
+    nothing drawn) and its renderer."""
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
     return fig.canvas.get_renderer()
 
 

@@ -27,6 +27,7 @@ from ._physics.precision import PrecisionError  # noqa: E402
 from ._physics.spin import SPIN_LAWS, SpinLaw  # noqa: E402
 from ._si.api import Penetration, penetration, penetration_depth  # noqa: E402
 from ._si.design import Design, design_height, design_spin  # noqa: E402
+from ._si.trajectory import Trajectory, trajectory  # noqa: E402
 from ._studies.compare import Comparison, compare  # noqa: E402
 from ._studies.criteria import AOptimal, COptimal, DOptimal, TOptimal  # noqa: E402
 from ._studies.limits import Limits  # noqa: E402
@@ -40,7 +41,7 @@ except _metadata.PackageNotFoundError:  # a source tree that was never installed
 
 __all__ = [
     "__version__", "model", "priors",
-    "penetration", "penetration_depth", "Penetration",
+    "penetration", "penetration_depth", "Penetration", "trajectory", "Trajectory",
     "fit", "fit_stepwise", "FitResult", "JointFit", "StepwiseFit", "Param", "Prediction", "Posterior",
     "compare", "Comparison", "plan", "Plan", "Limits", "predicted_stderr",
     "DOptimal", "AOptimal", "COptimal", "TOptimal",

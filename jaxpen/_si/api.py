@@ -92,6 +92,15 @@ def _input_status(x, law):
     return jnp.where(~(Kz > 0) & ~bad_inputs, _CODE[NO_STOP], status), xs, s, Kz
 
 
+def decay_rate(h_tilde, tau):
+    """The rate d(-nu)/dt~ = tau / v~_i at which the spin parameter falls (see
+    `decay_model`); 0 whenever v~_i = 0, where nu = 0."""
+    # sqrt of a safe argument: d sqrt/dh is infinite at h = 0, and reverse mode
+    # would multiply that by the zero cotangent of the unused branch (NaN)
+    moving = h_tilde > 0
+    return jnp.where(moving, tau / jnp.sqrt(2.0 * jnp.where(moving, h_tilde, 1.0)), 0.0)
+
+
 def one_drop(x, law, method, tol):
     """One drop: x holds scalars (tau only when the spin decays)."""
     raw = scale(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], x["g"])
@@ -108,13 +117,9 @@ def one_drop(x, law, method, tol):
         ts = dt * jnp.nan  # the closed form gives no stop time: NaN, and NaN derivatives
     elif method == "ode":
         if "tau" in x:
-            # d nu / dt~ = -tau / v~_i (see decay_model); nu = 0 whenever v~_i = 0.
-            # sqrt of a safe argument: d sqrt/dh is infinite at h = 0, and reverse mode
-            # would multiply that by the zero cotangent of the unused branch (NaN)
-            moving = s.h_tilde > 0
-            rate = jnp.where(moving, xs["tau"] / jnp.sqrt(2.0 * jnp.where(moving, s.h_tilde, 1.0)), 0.0)
             Kz0_s = jnp.where(ok_in, xs["Kz0"], 1.0)
-            dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, rate, law, p, tol=tol)
+            dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, decay_rate(s.h_tilde, xs["tau"]), law, p,
+                                               tol=tol)
         else:
             dt, ts, ok = ode_depth_tilde(u0, xs["Kv"], Kz_s, tol=tol)
         status = jnp.where((status == 0) & ~ok, _CODE[NO_EVENT], status)

@@ -22,9 +22,10 @@ from ._physics.spin import get_spin_law, kz_of_nu
 from ._runtime.batching import map_replicas
 from ._si.api import MESSAGES
 from ._si.design_result import MESSAGES as DESIGN_MESSAGES
+from ._si.trajectory import TRAJECTORY_MESSAGES
 
 __all__ = [
-    "MESSAGES", "DESIGN_MESSAGES", "OBJECTIVES",
+    "MESSAGES", "DESIGN_MESSAGES", "TRAJECTORY_MESSAGES", "OBJECTIVES",
     "Scaled", "scale", "length_scale", "impact_speed", "spin_ratio",
     "exact_depth_tilde", "lambertw0",
     "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_steps_tilde", "ode_trajectory_tilde",

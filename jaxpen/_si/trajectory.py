@@ -121,8 +121,8 @@ def trajectory(
     v_i = sqrt(2 g h):
 
     - 0 <= t < t_stop: in the bed, from the dense interpolant of the ODE solve
-      (Tsit5 at rtol, atol; z within 1e-12 of delta of an independent integration
-      at the default tolerances, tested at 1e-9); a(0) = g - v_i^2 / d1.
+      (Tsit5 at rtol, atol; at the defaults z within 1e-11 of delta of an
+      independent integration, measured, and tested at 1e-9); a(0) = g - v_i^2 / d1.
     - t >= t_stop: at rest, z = delta, v = a = 0.
     - t < 0: before the contact, in free fall from rest at height h, released at
       t = -v_i / g: z = -h + g (t + v_i / g)^2 / 2, v = g t + v_i, a = g; before

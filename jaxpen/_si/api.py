@@ -189,6 +189,20 @@ def _describe(code, i, s, named):
     return f"{MESSAGES[code - 1]}{at_index(s, i)}: {vals}{how_many(s, 'are invalid')}"
 
 
+def named_inputs(caller, drop, spin_law, spin_params, tau, tolerances):
+    """(law, inputs by name, `Tolerances`) of a public call of a drop's solve, once
+    float64 mode is checked: the spin law resolved and its parameters checked
+    (`law_taking`), the drop's inputs followed by the law's parameters and, when
+    given, tau. tolerances: (rtol, atol, max_steps)."""
+    check_x64(f"jaxpen.{caller}")
+    law = law_taking(spin_law, spin_params)
+    named = {**drop, **spin_params}
+    if tau is not None:
+        named["tau"] = tau
+    rtol, atol, max_steps = tolerances
+    return law, named, Tolerances(float(rtol), float(atol), int(max_steps))
+
+
 def penetration(
     d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
@@ -241,12 +255,9 @@ def penetration(
         TypeError: when ``**spin_params`` misses a parameter of the spin law or
             names one it does not take.
     """
-    check_x64("jaxpen.penetration")
-    law = law_taking(spin_law, spin_params)
-    named = dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g, Kv=Kv, Kz0=Kz0, **spin_params)
-    if tau is not None:
-        named["tau"] = tau
-    tol = Tolerances(float(rtol), float(atol), int(max_steps))
+    law, named, tol = named_inputs("penetration", dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g,
+                                                       Kv=Kv, Kz0=Kz0), spin_law, spin_params, tau,
+                                   (rtol, atol, max_steps))
     traced = any(is_traced(v) for v in named.values())
     xp = jnp if traced else np  # concrete inputs: numpy, so that no shape compiles an eager op
     arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))

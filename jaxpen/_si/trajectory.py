@@ -12,12 +12,10 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from .._data.checks import at_index, finish, requirement, value_at
-from .._physics.precision import check_x64
-from .._physics.solve import Tolerances
-from .._physics.spin import SpinLaw, law_taking
+from .._physics.spin import SpinLaw
 from .._physics.trajectory import decay_trajectory_tilde, trajectory_tilde
 from .._runtime.batching import guard, is_traced, map_chunked, traced_batch
-from .api import _CODE, MESSAGES, NO_EVENT, _input_status, decay_rate
+from .api import _CODE, MESSAGES, NO_EVENT, _input_status, decay_rate, named_inputs
 
 BAD_TIME = requirement("t")
 TRAJECTORY_MESSAGES: tuple[str, ...] = MESSAGES + (BAD_TIME,)
@@ -138,25 +136,24 @@ def trajectory(
         rho: sphere density [kg/m^3], > 0.
         rho_g: grain (material) density [kg/m^3], > 0.
         phi: packing fraction (dimensionless), in (0, 1).
-        h: drop height above the free surface [m], >= 0.
-        omega: spin relative to the bed [rad/s]; must be 0 where h = 0.
+        h: the height it is dropped from, above the free surface [m], >= 0.
+        omega: spin relative to the bed [rad/s], 0 where h = 0.
         t: time after the contact [s], finite (negative before it).
-        Kv: inertial drag coefficient of Eq. 3 / Eq. 8 (dimensionless), > 0.
-        Kz0: frictional coefficient Kz(0) of Eq. 3 / Eq. 8 (dimensionless), > 0.
+        Kv: inertial drag coefficient (dimensionless), > 0, as in `penetration`.
+        Kz0: frictional coefficient Kz(0) (dimensionless), > 0.
         g: gravity [m/s^2], > 0.
-        spin_law: name of the law chi(nu) (see `jaxpen.SPIN_LAWS`), or a `SpinLaw`;
-            its parameters are keyword arguments (``**spin_params``).
+        spin_law: the law chi(nu), a name of `jaxpen.SPIN_LAWS` or a `SpinLaw`,
+            with its parameters as keyword arguments (``**spin_params``).
         tau: None (default) for the paper's constant spin; else the dimensionless
             torque stress >= 0 of spin decay, as for `penetration`.
-        rtol: relative tolerance of the ODE's step controller (dimensionless).
-        atol: absolute tolerance of the ODE's step controller (dimensionless state).
+        rtol: the ODE step controller's relative tolerance (dimensionless).
+        atol: the ODE step controller's absolute tolerance (dimensionless state).
         max_steps: the ODE's step budget (a count).
-        check: if True (default) bad input raises ValueError (concrete inputs) or an
-            equinox runtime error (under jit/vmap/grad); if False nothing raises and
+        check: True (default): bad input raises ValueError (concrete inputs) or an
+            equinox runtime error (under jit/vmap/grad). False: nothing raises and
             `status` flags bad entries, whose values are NaN.
         **spin_params: the spin law's parameters (dimensionless), exactly those it
-            takes: linear: ``C`` >= 0, chi = C nu; saturating and rational:
-            ``C`` >= 0 and ``chi_max`` in (0, 1].
+            takes, as for `penetration` (linear: ``C`` >= 0, chi = C nu).
 
     Returns:
         `Trajectory` with fields of the broadcast shape.
@@ -171,12 +168,9 @@ def trajectory(
         TypeError: when ``**spin_params`` misses a parameter of the spin law or
             names one it does not take.
     """
-    check_x64("jaxpen.trajectory")
-    law = law_taking(spin_law, spin_params)
-    named = dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g, Kv=Kv, Kz0=Kz0, **spin_params)
-    if tau is not None:
-        named["tau"] = tau
-    tol = Tolerances(float(rtol), float(atol), int(max_steps))
+    law, named, tol = named_inputs("trajectory", dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g,
+                                                      Kv=Kv, Kz0=Kz0), spin_law, spin_params, tau,
+                                   (rtol, atol, max_steps))
     traced = is_traced(named) or is_traced(t)
     xp = jnp if traced else np  # concrete inputs: numpy, so that no shape compiles an eager op
     arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))

@@ -85,8 +85,9 @@ QUANTITIES = {
     "chi_max": Quantity("saturation of the spin law", Interval(0.0, 1.0, hi_closed=True), 0.7),
     "delta": Quantity("measured final depth, m", POSITIVE, None),
     "sigma": Quantity("depth uncertainty, m", POSITIVE, None),
-    # a trajectory's frames: the time from the contact (negative before it) and the
-    # depth below the free surface, positive downward (negative above the surface)
+    # a trajectory's frames: the time on the camera's clock (any sign) and the depth
+    # below the free surface, positive downward; `load_trajectories` refuses z < 0
+    # with its own message
     "t": Quantity("time after the contact, s", ANY, 0.0),
     "z": Quantity("depth below the free surface, positive downward, m", ANY, None),
     "sigma_z": Quantity("depth uncertainty of a frame, m", POSITIVE, None),

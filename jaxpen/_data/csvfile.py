@@ -172,6 +172,33 @@ def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear
     return _dataset(path, header, columns, [line for line, _ in rows], "line", columns)
 
 
+def file_columns(path, required, units):
+    """(header, {column: list of its fields' text}, the file line of each row) of a
+    CSV file, read and checked as `load_csv` reads one: its header has the
+    `required` columns (units: every known column's SI unit, for the message of a
+    missing one), every row its number of fields, and there is a row."""
+    path = str(path)
+    text = _read_text(path)
+    plain = _plain_columns(text)
+    if plain is not None:  # one row per line from line 2 on
+        try:
+            header = _check_header(path, "line 1", plain[0], required, delimiter=",", units=units)
+            return header, dict(zip(header, plain[1], strict=True)), range(2, len(plain[1][0]) + 2)
+        except DataError:
+            pass  # read again by the csv module, whose message is the one given
+    header, rows = _csv_rows(path, text)
+    if not any(s.strip() for s in header):
+        raise DataError(f"{_where(path, 'line 1')}: empty header row")
+    header = _check_header(path, "line 1", header, required, delimiter=",", units=units)
+    if not rows:
+        raise DataError(f"{_where(path)}: header but no data rows")
+    for line, fields in rows:
+        if len(fields) != len(header):
+            raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has {len(header)}")
+    return header, {c: list(col) for c, col in zip(header, zip(*(f for _, f in rows)), strict=True)}, \
+        [line for line, _ in rows]
+
+
 def _file_header(path, header, measured):
     """A file's header row, checked (`_check_header`)."""
     if not any(s.strip() for s in header):

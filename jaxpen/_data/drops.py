@@ -122,29 +122,8 @@ class Dataset:
             UnitWarning: for values valid but outside the plausible SI ranges, as
                 `load_csv` warns them.
         """
-        if not callable(getattr(mapping, "keys", None)):
-            raise TypeError(f"from_columns: expected a mapping of column name -> values, got {type(mapping).__name__}")
-        keys = list(mapping.keys())
-        for k in keys:
-            if not isinstance(k, str):
-                raise DataError(f"{_where(name)}: column name {k!r} is not text")
-        header = _check_header(name, None, keys, _required(measured))
-        cols = []
-        for key, c in zip(keys, header, strict=True):
-            v = mapping[key]
-            a = np.asarray(v, dtype=object)  # object: bools and text stay as given, to be checked
-            if a.ndim != 1:
-                raise DataError(f"{_where(name, column=c)}: expected a 1-d column of values, "
-                                f"got {type(v).__name__} of shape {a.shape}")
-            cols.append(a)
-        n = len(cols[0])  # there is a first column: the required ones were checked
-        for c, a in zip(header, cols, strict=True):
-            if len(a) != n:
-                raise DataError(f"{_where(name, f'index {min(n, len(a))}', c)}: "
-                                f"{len(a)} values, column {header[0]!r} has {n}")
-        if n == 0:
-            raise DataError(f"{_where(name)}: no rows (the columns are empty)")
-        return _dataset(name, header, dict(zip(header, cols, strict=True)), range(n), "index", text=None,
+        keys, header, cols = mapping_columns(mapping, name, _required(measured), "from_columns")
+        return _dataset(name, header, cols, range(len(cols[header[0]])), "index", text=None,
                         numbers=_numeric_arrays(mapping, keys, header))
 
     @property
@@ -247,7 +226,36 @@ def _frozen(a):
     return a
 
 
-def _check_header(source, row, header, required, delimiter=None):
+def mapping_columns(mapping, name, required, caller):
+    """(keys, header, {column: 1-d object array}) of columns given in memory, checked:
+    a mapping with text names, the `required` ones among them (`_check_header`),
+    1-d columns of one length, at least one row. caller: what a TypeError names."""
+    if not callable(getattr(mapping, "keys", None)):
+        raise TypeError(f"{caller}: expected a mapping of column name -> values, got {type(mapping).__name__}")
+    keys = list(mapping.keys())
+    for k in keys:
+        if not isinstance(k, str):
+            raise DataError(f"{_where(name)}: column name {k!r} is not text")
+    header = _check_header(name, None, keys, required)
+    cols = []
+    for key, c in zip(keys, header, strict=True):
+        v = mapping[key]
+        a = np.asarray(v, dtype=object)  # object: bools and text stay as given, to be checked
+        if a.ndim != 1:
+            raise DataError(f"{_where(name, column=c)}: expected a 1-d column of values, "
+                            f"got {type(v).__name__} of shape {a.shape}")
+        cols.append(a)
+    n = len(cols[0])  # there is a first column: the required ones were checked
+    for c, a in zip(header, cols, strict=True):
+        if len(a) != n:
+            raise DataError(f"{_where(name, f'index {min(n, len(a))}', c)}: "
+                            f"{len(a)} values, column {header[0]!r} has {n}")
+    if n == 0:
+        raise DataError(f"{_where(name)}: no rows (the columns are empty)")
+    return keys, header, dict(zip(header, cols, strict=True))
+
+
+def _check_header(source, row, header, required, delimiter=None, units=None):
     """Column names stripped; refuses unnamed, duplicate and missing required ones.
     row: how messages name the header ("line 1" in a file, None for columns);
     delimiter: the file's (None for columns), for `jaxpen._files.io.header_help`."""
@@ -261,7 +269,7 @@ def _check_header(source, row, header, required, delimiter=None):
     if missing:
         raise DataError(
             f"{_where(source, row)}: missing required column(s) {', '.join(map(repr, missing))}"
-            f" (required: {', '.join(required)}). {header_help(header, required, delimiter, _UNITS)}"
+            f" (required: {', '.join(required)}). {header_help(header, required, delimiter, units or _UNITS)}"
         )
     return header
 
@@ -270,15 +278,16 @@ _KNOWN = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
 _UNITS = {**SI_UNITS, "g": "m/s^2", "group": "1"}  # every known column's SI unit ("1": none), for `header_help`
 
 
-def _numeric_arrays(mapping, keys, header):
+def _numeric_arrays(mapping, keys, header, numeric=REQUIRED + OPTIONAL_NUMERIC):
     """{column: float64 array} of the numeric columns when every one was given as an
     array of numpy's int or float kinds (never a list: numpy reads a True among
-    floats as 1.0) and passes every check of `_number` and the h = 0 spin check;
+    floats as 1.0) and passes every check of `_number` and the h = 0 spin check
+    (numeric: the numeric columns' names, a drop table's by default);
     else None, and each row is read on its own, so that a message names the first
     bad row. (At 10^5 rows that loop takes seconds.)"""
     out = {}
     for key, c in zip(keys, header, strict=True):
-        if c in REQUIRED or c in OPTIONAL_NUMERIC:
+        if c in numeric:
             v = mapping[key]
             if getattr(getattr(v, "dtype", None), "kind", None) not in ("f", "i", "u"):
                 return None

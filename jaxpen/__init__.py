@@ -17,6 +17,7 @@ from . import model, priors  # noqa: E402
 from ._data.csvfile import load_csv  # noqa: E402
 from ._data.drops import Dataset  # noqa: E402
 from ._data.example import EXAMPLE_FIXED, load_example  # noqa: E402
+from ._data.trajectories import Trajectories, load_trajectories  # noqa: E402
 from ._data.values import DataError  # noqa: E402
 from ._fit.fitting import fit, fit_stepwise  # noqa: E402
 from ._fit.posterior import Posterior  # noqa: E402
@@ -27,6 +28,7 @@ from ._physics.precision import PrecisionError  # noqa: E402
 from ._physics.spin import SPIN_LAWS, SpinLaw  # noqa: E402
 from ._si.api import Penetration, penetration, penetration_depth  # noqa: E402
 from ._si.design import Design, design_height, design_spin  # noqa: E402
+from ._si.trajectory import Trajectory, trajectory  # noqa: E402
 from ._studies.compare import Comparison, compare  # noqa: E402
 from ._studies.criteria import AOptimal, COptimal, DOptimal, TOptimal  # noqa: E402
 from ._studies.limits import Limits  # noqa: E402
@@ -40,11 +42,12 @@ except _metadata.PackageNotFoundError:  # a source tree that was never installed
 
 __all__ = [
     "__version__", "model", "priors",
-    "penetration", "penetration_depth", "Penetration",
+    "penetration", "penetration_depth", "Penetration", "trajectory", "Trajectory",
     "fit", "fit_stepwise", "FitResult", "JointFit", "StepwiseFit", "Param", "Prediction", "Posterior",
     "compare", "Comparison", "plan", "Plan", "Limits", "predicted_stderr",
     "DOptimal", "AOptimal", "COptimal", "TOptimal",
     "design_height", "design_spin", "Design",
-    "load_csv", "load_example", "EXAMPLE_FIXED", "Dataset", "DataError", "PrecisionError",
+    "load_csv", "load_example", "load_trajectories", "Trajectories", "EXAMPLE_FIXED", "Dataset", "DataError",
+    "PrecisionError",
     "SPIN_LAWS", "SpinLaw",
 ]

@@ -92,6 +92,15 @@ def _input_status(x, law):
     return jnp.where(~(Kz > 0) & ~bad_inputs, _CODE[NO_STOP], status), xs, s, Kz
 
 
+def decay_rate(h_tilde, tau):
+    """The rate d(-nu)/dt~ = tau / v~_i at which the spin parameter falls (see
+    `decay_model`); 0 whenever v~_i = 0, where nu = 0."""
+    # sqrt of a safe argument: d sqrt/dh is infinite at h = 0, and reverse mode
+    # would multiply that by the zero cotangent of the unused branch (NaN)
+    moving = h_tilde > 0
+    return jnp.where(moving, tau / jnp.sqrt(2.0 * jnp.where(moving, h_tilde, 1.0)), 0.0)
+
+
 def one_drop(x, law, method, tol):
     """One drop: x holds scalars (tau only when the spin decays)."""
     raw = scale(x["d"], x["rho"], x["rho_g"], x["phi"], x["h"], x["omega"], x["g"])
@@ -108,13 +117,9 @@ def one_drop(x, law, method, tol):
         ts = dt * jnp.nan  # the closed form gives no stop time: NaN, and NaN derivatives
     elif method == "ode":
         if "tau" in x:
-            # d nu / dt~ = -tau / v~_i (see decay_model); nu = 0 whenever v~_i = 0.
-            # sqrt of a safe argument: d sqrt/dh is infinite at h = 0, and reverse mode
-            # would multiply that by the zero cotangent of the unused branch (NaN)
-            moving = s.h_tilde > 0
-            rate = jnp.where(moving, xs["tau"] / jnp.sqrt(2.0 * jnp.where(moving, s.h_tilde, 1.0)), 0.0)
             Kz0_s = jnp.where(ok_in, xs["Kz0"], 1.0)
-            dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, rate, law, p, tol=tol)
+            dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, decay_rate(s.h_tilde, xs["tau"]), law, p,
+                                               tol=tol)
         else:
             dt, ts, ok = ode_depth_tilde(u0, xs["Kv"], Kz_s, tol=tol)
         status = jnp.where((status == 0) & ~ok, _CODE[NO_EVENT], status)
@@ -184,6 +189,20 @@ def _describe(code, i, s, named):
     return f"{MESSAGES[code - 1]}{at_index(s, i)}: {vals}{how_many(s, 'are invalid')}"
 
 
+def named_inputs(caller, drop, spin_law, spin_params, tau, tolerances):
+    """(law, inputs by name, `Tolerances`) of a public call of a drop's solve, once
+    float64 mode is checked: the spin law resolved and its parameters checked
+    (`law_taking`), the drop's inputs followed by the law's parameters and, when
+    given, tau. tolerances: (rtol, atol, max_steps)."""
+    check_x64(f"jaxpen.{caller}")
+    law = law_taking(spin_law, spin_params)
+    named = {**drop, **spin_params}
+    if tau is not None:
+        named["tau"] = tau
+    rtol, atol, max_steps = tolerances
+    return law, named, Tolerances(float(rtol), float(atol), int(max_steps))
+
+
 def penetration(
     d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
@@ -236,12 +255,9 @@ def penetration(
         TypeError: when ``**spin_params`` misses a parameter of the spin law or
             names one it does not take.
     """
-    check_x64("jaxpen.penetration")
-    law = law_taking(spin_law, spin_params)
-    named = dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g, Kv=Kv, Kz0=Kz0, **spin_params)
-    if tau is not None:
-        named["tau"] = tau
-    tol = Tolerances(float(rtol), float(atol), int(max_steps))
+    law, named, tol = named_inputs("penetration", dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g,
+                                                       Kv=Kv, Kz0=Kz0), spin_law, spin_params, tau,
+                                   (rtol, atol, max_steps))
     traced = any(is_traced(v) for v in named.values())
     xp = jnp if traced else np  # concrete inputs: numpy, so that no shape compiles an eager op
     arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))

@@ -6,7 +6,7 @@
 #   revision); OUT: a folder for the outputs (emptied). Runs fit (with a bootstrap),
 #   fit with the saturating law and spin decay, compare, predict (one drop and a
 #   CSV), design (height and spin) and plan (from values and from the fit) with SRC's
-#   jaxpen and the python on PATH, each command's output in OUT/NAME.txt. Compare two
+#   jaxpen and the python on PATH, and a short posterior (sample), each command's output in OUT/NAME.txt. Compare two
 #   runs with `diff -r`, ignoring the "Time:" lines and the paths.
 set -u
 SRC=$(cd "$1" && pwd); OUT=$2
@@ -29,4 +29,5 @@ run plan1 plan --n 35 --values Kv=0.39,Kz0=7.2,C=0.08 --noise 0.02 --criterion C
   --sphere 0.03,7710 --sphere 0.08,1150 --bed 2500,0.6 --h-range 0.002,0.412 --omega-range 0,10 --out plan1 --no-figures
 run plan2 plan --n 10 --params fitout/fit.json --group experiment --sphere 0.08,1150 --h-range 0.002,2 \
   --omega-range 0,10 --out plan2 --no-figures
+run sample sample --out post --draws 200 --warmup 200 --chains 2 --no-figures
 rm -rf "$OUT/cache"

@@ -10,12 +10,15 @@ sharing one cache folder: the second run is warm (its kernels exported and
 compiled by the first). The warm run's report gives each stage's seconds (reading
 the data, the joint fit, the stepwise fit, the bootstrap, the profile intervals,
 fit.json and predictions). Prints seconds per drop and their ratio to the smallest
-n's, with the target (within 3x) as PASS/MISS.
+n's, with the target (within 3x) as PASS/MISS. With --cold-only each n is fitted once,
+in a fresh cache: its stages include their compiles (an upper bound on the warm
+time; at 10^6 drops a second run would double an hour's work).
 """
 
 import argparse
 import os
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -58,6 +61,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", default="1000,10000,100000", help="drop counts")
     ap.add_argument("--bootstrap", type=int, default=20, help="bootstrap refits per run")
+    ap.add_argument("--cold-only", action="store_true", help="one run per n, in a fresh cache (compiles included)")
     a = ap.parse_args()
     sizes = [int(s) for s in a.n.split(",")]
     work = tempfile.mkdtemp(prefix="jaxpen-stages-")
@@ -66,11 +70,14 @@ def main():
     for n in sizes:
         csv = os.path.join(work, f"drops_{n}.csv")
         write_csv(csv, n)
-        for run in ("cold", "warm"):
-            rows[n] = stages(csv, os.path.join(work, f"out_{n}_{run}"), cache, a.bootstrap)
-        print(f"n = {n}: " + ", ".join(f"{k} {v:.2f} s" for k, v in rows[n].items()), flush=True)
+        for run in ("cold",) if a.cold_only else ("cold", "warm"):
+            rows[n] = stages(csv, os.path.join(work, f"out_{n}_{run}"), cache + (str(n) if a.cold_only else ""),
+                             a.bootstrap)
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # [kB]
+        print(f"n = {n}: " + ", ".join(f"{k} {v:.2f} s" for k, v in rows[n].items())
+              + f"; peak memory of the runs so far {peak / 2**20:.2f} GB", flush=True)
     ref = min(sizes)
-    print(f"\nwarm seconds per drop, and their ratio to n = {ref} (target <= 3x)")
+    print(f"\n{'cold' if a.cold_only else 'warm'} seconds per drop, and their ratio to n = {ref} (target <= 3x)")
     for stage in rows[ref]:
         per = {n: rows[n].get(stage, np.nan) / n for n in sizes}
         ratios = [per[n] / per[ref] for n in sizes]

@@ -130,6 +130,40 @@ def test_standard_errors_match_finite_difference_hessian(noisy):
     np.testing.assert_allclose(res.stderr, dnat * np.sqrt(np.diag(cov_theta)), rtol=0.05)
 
 
+@pytest.mark.parametrize("kv, kz0", [(1e3, None), (None, 0.01)])
+def test_a_costly_theta_is_evaluated_by_the_closed_form_of_the_same_model(noisy, kv, kz0, monkeypatch):
+    """Where the explicit solve is stiff (a large Kv) or long (a small Kz0), as a
+    search or a profile walked to a bound meets them, the fit's evaluator runs the
+    closed form: its depths are the public ODE solve's to its tolerance."""
+    from jaxpen._inference import objective
+    from jaxpen._inference.objective import KV_COSTLY, KZ0_COSTLY
+
+    methods = []
+    call = objective._cache.call
+
+    def spy(name, f, static, *args, **kw):
+        if name == "fit kernel":
+            methods.append(static.get("method"))
+        return call(name, f, static, *args, **kw)
+
+    monkeypatch.setattr(objective._cache, "call", spy)
+
+    _, res = noisy
+    assert kv is None or kv > KV_COSTLY
+    assert kz0 is None or kz0 < KZ0_COSTLY
+    problem, values = res.problem, dict(zip(res.names, res.values))
+    values["Kv[A]"] = kv or values["Kv[A]"]
+    values["Kz0[B]"] = kz0 or values["Kz0[B]"]
+    ev = Evaluator(problem, np.ones(problem.ds.n), problem.layout.free)(
+        problem.layout.to_internal(np.array([values[n] for n in res.names])))
+    c, g = problem.ds.columns, problem.ds.group
+    ode = jaxpen.penetration(d=c["d"], rho=c["rho"], rho_g=c["rho_g"], phi=c["phi"], h=c["h"], omega=c["omega"],
+                             Kv=np.array([values[f"Kv[{x}]"] for x in g]),
+                             Kz0=np.array([values[f"Kz0[{x}]"] for x in g]), C=values["C"], method="ode").depth
+    assert set(methods) == {"exact"}, methods
+    np.testing.assert_allclose(ev.depth, ode, rtol=1e-9)  # the ODE's rtol
+
+
 def test_levenberg_marquardt_polish_finishes_what_lbfgs_leaves(noisy):
     """L-BFGS stops on a relative loss change; the LM polish then reaches the
     quadratic convergence L-BFGS lacks: a far smaller gradient, few steps."""

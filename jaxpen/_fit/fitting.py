@@ -95,7 +95,9 @@ def fit(data: DataLike, *, spin_law: str = "linear", decay: bool = False, fix: M
             form where the spin is constant, else the ODE), "exact" (the closed
             form, the ODE's model to ~1e-11: cheaper per call, one more program
             to compile) or "ode" (pays in a process that fits once). The polish
-            and every statistic are the ODE's whatever the search.
+            and every statistic are the ODE's whatever the search, but where the
+            explicit solve is stiff or long (a group's Kv > 30 or Kz0 < 0.3, as
+            in a Kv that runs away), which run on the closed form.
         progress: print the optimiser's progress.
 
     Returns:

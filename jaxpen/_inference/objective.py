@@ -20,6 +20,7 @@ for d0_meas. loss = sum r^2.
 Parameters are fitted as unconstrained theta (see `_inference.params.Layout`).
 """
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache, partial
 from typing import NamedTuple
@@ -307,13 +308,29 @@ def _parts(ref, k):
     return parts, max(FIT_SMALL, max(p.size for p in parts))
 
 
+# Where the explicit ODE solve costs twice its cost at the paper's coefficients
+# (Kv ~ 0.4, Kz0 ~ 7) or more, measured over the shipped drops: a large Kv makes
+# it stiff (a drag length d1 ~ 1/Kv), a small Kz0 makes the path long.
+KV_COSTLY = 30.0
+KZ0_COSTLY = 0.3
+
+
+def _costly(theta, n_groups):
+    """Whether any group's Kv or Kz0 in the internal theta is where the ODE is costly."""
+    return bool(np.any(theta[:n_groups] > math.log(KV_COSTLY))
+                or np.any(theta[n_groups:2 * n_groups] < math.log(KZ0_COSTLY)))
+
+
 class Evaluator:
     """Host-side view of `_kernel` for one (problem, rows, free) triple: loss,
     gradient and Jacobian restricted to the free parameters, cached per theta.
     Laws that differ only in chi(nu) share one compiled kernel (`_shared_layout`):
     `jaxpen.compare` then compiles two (without and with spin decay), not six.
     The drops run in parts on the compute threads (`_parts`); method "exact" is
-    the closed form (constant spin), for searches."""
+    the closed form (constant spin), for searches. With method "ode" and constant
+    spin, a theta where the explicit solve is stiff or long (`_costly`) runs the
+    closed form, the same model to ~1e-11: a search that wanders there (a Kv that
+    runs away, a profile walked to a bound) costs what it costs near the optimum."""
 
     def __init__(self, problem, rows, free, method="ode"):
         shared = _shared_layout(problem)
@@ -329,6 +346,11 @@ class Evaluator:
         self._parts = [self._part(data, host, idx, size) for idx in parts]
         self._order = np.argsort(np.concatenate(parts))  # rows of the parts, in order -> rows
         self._program = ("fit kernel", size, *self.static.values())  # run_parallel's key
+        self._closed = None  # (static, program) of the closed form, for a costly theta
+        if method == "ode" and not layout.decay:
+            closed = dict(self.static, method="exact")
+            self._closed = closed, ("fit kernel", size, *closed.values())
+        self._n_groups = layout.n_groups
         self.free = np.asarray(free)
         self.calls = 0
         self._key = None
@@ -349,13 +371,16 @@ class Evaluator:
             self.calls += 1
             full = np.zeros(self._size)
             full[self._pos] = theta
+            static, program = self.static, self._program
+            if self._closed is not None and _costly(full, self._n_groups):
+                static, program = self._closed
             full = jax.device_put(full)
 
             def run(part):
-                out = _cache.call("fit kernel", _kernel, self.static, (full,) + part[1], tuple)
+                out = _cache.call("fit kernel", _kernel, static, (full,) + part[1], tuple)
                 return [np.asarray(a)[:part[0].size] for a in out]
 
-            outs = run_parallel(run, self._parts, self._program)
+            outs = run_parallel(run, self._parts, program)
             r, J, J_logd, self.depth, self.status = (np.concatenate(a)[self._order] for a in zip(*outs))
             cols = self._pos[self.free]
             self._key, self.r, self.J, self.J_logd = key, r, J[:, cols], J_logd[:, cols]

@@ -93,7 +93,8 @@ def minimize(problem, theta0, rows, free, *, lbfgs=True, search="auto", progress
 
     search: the model L-BFGS searches on. "exact" (what "auto" means with constant
     spin): the closed form, the ODE's model to ~1e-11 in a kernel 10x cheaper to
-    run but one more to compile; the polish and every statistic are the ODE's.
+    run but one more to compile; the polish and every statistic are the ODE's
+    (but at a costly theta: `objective.Evaluator`).
     "ode" (what "auto" means with spin decay): the ODE kernel, which pays in a
     process that fits once."""
     if search not in SEARCHES:

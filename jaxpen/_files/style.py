@@ -212,7 +212,7 @@ def keep_layout(figures):
     for fig in figures:
         if fig.legends:
             renderer(fig)
-        fig.set_layout_engine("none")
+        fig.set_layout_engine(None)
 
 
 def renderer(fig):

@@ -922,12 +922,16 @@ def csv_like_text(draw):
 @example(text="d,h\r1,2\r")
 @given(text=csv_like_text())
 def test_plain_splitting_reads_what_the_csv_module_reads(text):
-    from jaxpen._data.csvfile import _plain_columns
+    from jaxpen._data.csvfile import plain
 
-    got = _plain_columns(text)
-    event("split plainly" if got is not None else "left to the csv module")
-    if got is not None:  # where it reads a text, it reads the csv module's fields
-        assert got == _csv_module_columns(text), repr(text)
+    view = plain(text)
+    event("split plainly" if view is not None else "left to the csv module")
+    if view is not None:  # where it reads a text, it reads the csv module's fields, and float's numbers
+        head, columns = _csv_module_columns(text)
+        assert (view.head, [view.column(j) for j in range(len(head))]) == (head, columns), repr(text)
+        numbers = view.numbers(list(range(len(head))))
+        if numbers is not None:
+            assert numbers.tolist() == [list(map(float, row)) for row in zip(*columns)], repr(text)
 
 
 # 300 examples: no JAX here, 1 to 2 ms each.

@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._files.io import read_bounded, write_csv
-from .drops import Dataset, _check_header, _dataset, _required
-from .values import DataError, _where
+from .drops import Dataset, _check_header, _dataset, _required, numeric_columns
+from .values import DataError, _where, checked_columns
 
 if TYPE_CHECKING:  # the annotations only: a loaded file imports no solver code, nor numpy.typing
     from numpy.typing import ArrayLike
@@ -41,14 +41,53 @@ def _read_text(path):
     return text
 
 
-def _plain_columns(text):
-    """(header fields, [each column's fields' text]) of a CSV text whose fields the
-    csv module would read as plain splitting does, row i of the columns on line
-    i + 2 (blank rows included, which the csv path skips): no quote or NUL
-    character, lines ended by LF or CRLF, each with the header's number of commas,
-    and a data row. None otherwise. Checked on the bytes with numpy (linear, and
-    fast at 10^6 rows): the commas and line ends in order, every line's end
-    follows k commas."""
+class _Plain:
+    """A CSV text whose fields the csv module would read as plain splitting does
+    (`plain`): its header fields, and its body's fields read a column at a time,
+    each line a row."""
+
+    # a column whose fields are at most this many bytes is cut out of the bytes
+    # whole (numpy); a wider one is split from the text
+    GATHER_MAX = 64
+
+    def __init__(self, head, body, b, seps, width):
+        self.head, self.body, self.n, self._width = head, body, (seps.size + 1) // width, width
+        self._b, self._seps = b, seps
+
+    def column(self, j):
+        """The text of each field of column j (a list of str, one per row)."""
+        w, b = self._width, self._b
+        ends = np.append(self._seps, b.size)  # every field ends at a separator, the last at the end
+        stop = ends[j::w]
+        start = np.append(-1, ends[:-1])[j::w] + 1
+        size = int((stop - start).max())
+        if size > self.GATHER_MAX:
+            return self.body.replace("\n", ",").split(",")[j::w]
+        # each field's bytes, NUL-padded to one width: few distinct values (labels) are decoded once
+        k = np.arange(max(size, 1))
+        cut = np.where(k < (stop - start)[:, None], b[np.minimum(start[:, None] + k, b.size - 1)], 0)
+        values, inverse = np.unique(cut.astype(np.uint8).view(f"S{max(size, 1)}").ravel(), return_inverse=True)
+        return np.array([v.decode("utf-8") for v in values.tolist()] + [""], dtype=object)[inverse.ravel()].tolist()
+
+    def numbers(self, idx):
+        """The fields of columns idx as a float64 array (n, len(idx)), read by numpy's C
+        reader where it reads every one of them (the numbers Python's float gives:
+        both round by the same correctly rounded conversion); None where it refuses
+        one (float may still read it: "1_0", digits of other scripts)."""
+        try:
+            return np.loadtxt(io.StringIO(self.body), delimiter=",", comments=None, usecols=idx,
+                              dtype=np.float64, ndmin=2, encoding=None)
+        except ValueError:
+            return None
+
+
+def plain(text):
+    """The `_Plain` view of a CSV text whose fields the csv module would read as
+    plain splitting does, row i of the columns on line i + 2 (blank rows included,
+    which the csv path skips): no quote or NUL character, lines ended by LF or
+    CRLF, each with the header's number of commas, and a data row. None otherwise.
+    Checked on the bytes with numpy (linear, and fast at 10^6 rows): the commas and
+    line ends in order, every line's end follows k commas."""
     if '"' in text or "\0" in text:
         return None
     if "\r" in text:
@@ -56,15 +95,40 @@ def _plain_columns(text):
         if "\r" in text:
             return None
     text = text[:-1] if text.endswith("\n") else text
-    b = np.frombuffer(text.encode("utf-8"), np.uint8)  # ',' and LF never occur inside a multi-byte character
-    seps = b[np.flatnonzero((b == 44) | (b == 10))]
-    ends = np.flatnonzero(seps == 10)  # line j ends at the (j + 1)(k + 1)-th separator
-    n, k = ends.size + 1, int(ends[0]) if ends.size else 0
-    if k == 0 or seps.size != n * (k + 1) - 1 or np.any(ends != np.arange(1, n) * (k + 1) - 1):
+    head, line_end, body = text.partition("\n")
+    k = head.count(",")
+    if not line_end or k == 0:  # no data row; one column (whose blank rows would pass for rows)
         return None
-    head, _, body = text.partition("\n")
-    flat = body.replace("\n", ",").split(",")
-    return head.split(","), [flat[j::k + 1] for j in range(k + 1)]
+    b = np.frombuffer(body.encode("utf-8"), np.uint8)  # ',' and LF never occur inside a multi-byte character
+    seps = np.flatnonzero((b == 44) | (b == 10))
+    ends = np.flatnonzero(b[seps] == 10)  # line j ends at the (j + 1)(k + 1)-th separator
+    n = ends.size + 1
+    if seps.size != n * (k + 1) - 1 or np.any(ends != np.arange(1, n) * (k + 1) - 1):
+        return None
+    return _Plain(head.split(","), body, b, seps, k + 1)
+
+
+class _Fields(Mapping):
+    """{column: its fields' text} of a `_Plain` file, read when first asked for: a
+    first column cut out of the bytes, the others split from the text at once."""
+
+    def __init__(self, header, plain):
+        self._index, self._plain, self._cols = {c: j for j, c in enumerate(header)}, plain, {}
+
+    def __getitem__(self, c):
+        if c not in self._cols:
+            if self._cols:  # a second column: every column at once, by one split of the text
+                flat = self._plain.body.replace("\n", ",").split(",")
+                self._cols = {name: flat[j::len(self._index)] for name, j in self._index.items()}
+            else:  # the first (the group labels, an extra column): cut out of the bytes
+                self._cols[c] = self._plain.column(self._index[c])
+        return self._cols[c]
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self):
+        return len(self._index)
 
 
 def _csv_rows(path, text):
@@ -151,25 +215,20 @@ def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear
 
         if spin_law not in SPIN_LAWS:
             raise ValueError(f"unknown spin_law {spin_law!r}; choose one of {sorted(SPIN_LAWS)}")
-
     text = _read_text(path)
-    plain = _plain_columns(text)
-    if plain is not None:  # one row per line from line 2 on
+    view = plain(text)
+    if view is not None:  # one row per line from line 2 on
         try:
-            header = _file_header(path, plain[0], measured)
-            columns = dict(zip(header, plain[1], strict=True))
-            return _dataset(path, header, columns, range(2, len(plain[1][0]) + 2), "line", columns)
+            header = _header(path, view.head, _required(measured), None)
+            columns = _Fields(header, view)
+            numeric = numeric_columns(header)
+            table = view.numbers([header.index(c) for c in numeric])  # C speed, where numpy's reader reads them
+            numbers = None if table is None else checked_columns(dict(zip(numeric, table.T)))
+            return _dataset(path, header, columns, range(2, view.n + 2), "line", columns, numbers=numbers)
         except DataError:
             pass  # read again by the csv module: it skips blank rows, and the message is its reading's
-    header, rows = _csv_rows(path, text)
-    header = _file_header(path, header, measured)
-    if not rows:
-        raise DataError(f"{_where(path)}: header but no data rows")
-    for line, fields in rows:
-        if len(fields) != len(header):
-            raise DataError(f"{_where(path, f'line {line}')}: {len(fields)} fields, the header has {len(header)}")
-    columns = {c: list(col) for c, col in zip(header, zip(*(f for _, f in rows)), strict=True)}
-    return _dataset(path, header, columns, [line for line, _ in rows], "line", columns)
+    header, columns, lines = _csv_columns(path, text, _required(measured), None)
+    return _dataset(path, header, columns, lines, "line", columns)
 
 
 def file_columns(path, required, units):
@@ -179,17 +238,22 @@ def file_columns(path, required, units):
     missing one), every row its number of fields, and there is a row."""
     path = str(path)
     text = _read_text(path)
-    plain = _plain_columns(text)
-    if plain is not None:  # one row per line from line 2 on
+    view = plain(text)
+    if view is not None:  # one row per line from line 2 on
         try:
-            header = _check_header(path, "line 1", plain[0], required, delimiter=",", units=units)
-            return header, dict(zip(header, plain[1], strict=True)), range(2, len(plain[1][0]) + 2)
+            header = _header(path, view.head, required, units)
+            return header, _Fields(header, view), range(2, view.n + 2)
         except DataError:
             pass  # read again by the csv module, whose message is the one given
+    return _csv_columns(path, text, required, units)
+
+
+def _csv_columns(path, text, required, units):
+    """(header, {column: list of its fields' text}, the file line of each row) of a
+    CSV text read by the csv module (which skips blank rows): its header checked
+    (`_header`), every row its number of fields, and a row."""
     header, rows = _csv_rows(path, text)
-    if not any(s.strip() for s in header):
-        raise DataError(f"{_where(path, 'line 1')}: empty header row")
-    header = _check_header(path, "line 1", header, required, delimiter=",", units=units)
+    header = _header(path, header, required, units)
     if not rows:
         raise DataError(f"{_where(path)}: header but no data rows")
     for line, fields in rows:
@@ -199,11 +263,11 @@ def file_columns(path, required, units):
         [line for line, _ in rows]
 
 
-def _file_header(path, header, measured):
+def _header(path, header, required, units):
     """A file's header row, checked (`_check_header`)."""
     if not any(s.strip() for s in header):
         raise DataError(f"{_where(path, 'line 1')}: empty header row")
-    return _check_header(path, "line 1", header, _required(measured), delimiter=",")
+    return _check_header(path, "line 1", header, required, delimiter=",", units=units)
 
 
 def write_predictions(path: str | PathLike, ds: Dataset, predicted: "ArrayLike", residual: "ArrayLike | None",

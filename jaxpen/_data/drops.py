@@ -66,7 +66,8 @@ class Dataset:
             (header = line 1) for a file, its index (from 0) in the columns given to
             `from_columns`; `row_label` gives it in words.
         text: {name: list of str}: every column as read (text), so rows can be
-            written back unchanged; None for a Dataset built from columns or by hand.
+            written back unchanged (a mapping that reads a file's columns when
+            first asked for); None for a Dataset built from columns or by hand.
         row_kind: "line" or "index", which of the two `lines` holds.
         warnings: the `UnitWarning` messages of its values outside the plausible SI
             ranges (`PLAUSIBLE`), as they were warned when it was read; `fit` and
@@ -80,7 +81,7 @@ class Dataset:
     extra: dict
     header: list
     lines: np.ndarray
-    text: dict | None = field(default=None, repr=False)
+    text: Mapping | None = field(default=None, repr=False)
     row_kind: str = "line"
     warnings: tuple[str, ...] = ()
 
@@ -194,7 +195,8 @@ class Dataset:
         """
         return {"path": self.path, "header": list(self.header), "row_kind": self.row_kind,
                 "warnings": list(self.warnings),
-                "lines": self.lines.tolist(), "group": self.group.tolist(), "extra": self.extra, "text": self.text,
+                "lines": self.lines.tolist(), "group": self.group.tolist(), "extra": self.extra,
+                "text": None if self.text is None else dict(self.text),
                 "columns": {k: None if v is None else v.tolist() for k, v in self.columns.items()}}
 
     @classmethod
@@ -295,6 +297,11 @@ def _numeric_arrays(mapping, keys, header, numeric=REQUIRED + OPTIONAL_NUMERIC):
     return checked_columns(out)
 
 
+def numeric_columns(header):
+    """The numeric columns of a drop table's header, in its order."""
+    return [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
+
+
 def _dataset(source, header, cols, labels, row_kind, text, numbers=None):
     """Validate columns into a Dataset: the checks of each value shared by
     `load_csv` and `Dataset.from_columns`. cols: {column: sequence of raw values
@@ -303,7 +310,7 @@ def _dataset(source, header, cols, labels, row_kind, text, numbers=None):
     `Dataset.text`. numbers: the numeric columns, checked (`_numeric_arrays`), or
     None. Whole columns are checked at once; where one fails, the rows are read
     one by one, so that the message names the first bad value."""
-    numeric = [c for c in header if c in REQUIRED or c in OPTIONAL_NUMERIC]
+    numeric = numeric_columns(header)
     values = numbers if numbers is not None else _parsed(cols, numeric)
     groups = _stripped_labels(cols["group"]) if "group" in cols else []
     if values is None or groups is None:

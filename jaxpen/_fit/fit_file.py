@@ -19,6 +19,7 @@ of the data section as written: data that still match it are those the fit read
 """
 
 import base64
+import dataclasses
 import hashlib
 import json
 import math
@@ -94,7 +95,8 @@ def data_digest(data, groups=None):
     labels, index = group_table(data) if groups is None else groups
     h = hashlib.sha256()
     rest = {"path": data.path, "header": list(data.header), "row_kind": data.row_kind,
-            "warnings": list(data.warnings), "extra": data.extra, "text": data.text, "columns": sorted(data.columns)}
+            "warnings": list(data.warnings), "extra": data.extra,
+            "text": None if data.text is None else dict(data.text), "columns": sorted(data.columns)}
     h.update(json.dumps(rest, sort_keys=True, default=list).encode())
     for k in sorted(data.columns):
         if data.columns[k] is not None:
@@ -116,6 +118,7 @@ def packed(out, data, per_drop):
         section["lines"] = pack(data.lines, "int64")
         section["group"] = {"labels": groups[0], **pack(groups[1], "int64")}
         section["text"] = None
+        data = dataclasses.replace(data, text=None)  # the digest is of what the file holds
         out.update({k: pack(v) for k, v in per_drop.items()})
     out["data"] = section
     out["data_sha256"] = data_digest(data, groups)

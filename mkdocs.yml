@@ -4,6 +4,7 @@ docs_dir: docs
 
 theme:
   name: material
+  font: false  # the system's fonts: no request to Google Fonts
   features:
     - navigation.sections
     - navigation.top
@@ -35,12 +36,23 @@ markdown_extensions:
       permalink: true
   - tables
 
+# MathJax 3.2.2 (Apache-2.0, docs/javascripts/vendor/mathjax/LICENSE) ships with the
+# site: its SVG output with every TeX extension in one file, no fonts or parts fetched
 extra_javascript:
   - javascripts/mathjax.js
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/vendor/mathjax/tex-svg-full.js
+
+# iframe-worker 1.0.4 (MIT, docs/javascripts/vendor/iframe-worker/LICENSE): the offline
+# plugin's worker shim for search from disk, shipped rather than fetched from a CDN
+extra:
+  polyfills:
+    - javascripts/vendor/iframe-worker/shim.js
 
 plugins:
   - search
+  # search from the file system too (its index in a script), and page links to
+  # .html files, not folders: the site works opened from disk
+  - offline
   - mkdocstrings:
       handlers:
         python:

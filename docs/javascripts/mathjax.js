@@ -1,4 +1,4 @@
-// MathJax 3 settings for pymdownx.arithmatex (generic mode), as mkdocs-material
+// MathJax 3 settings (SVG output, from the copy the site ships) for pymdownx.arithmatex (generic mode), as mkdocs-material
 // documents them: typeset only the spans and blocks arithmatex marks, and again
 // after each page change of instant navigation.
 window.MathJax = {
@@ -8,6 +8,7 @@ window.MathJax = {
     processEscapes: true,
     processEnvironments: true
   },
+  svg: {fontCache: "global"},
   options: {
     ignoreHtmlClass: ".*|",
     processHtmlClass: "arithmatex"

@@ -50,16 +50,16 @@ class _Plain:
     # whole (numpy); a wider one is split from the text
     GATHER_MAX = 64
 
-    def __init__(self, head, body, b, seps, width):
+    def __init__(self, head, body, raw, seps, width):
         self.head, self.body, self.n, self._width = head, body, (seps.size + 1) // width, width
-        self._b, self._seps = b, seps
+        self._raw, self._b, self._seps = raw, np.frombuffer(raw, np.uint8), seps
 
     def column(self, j):
         """The text of each field of column j (a list of str, one per row)."""
-        w, b = self._width, self._b
-        ends = np.append(self._seps, b.size)  # every field ends at a separator, the last at the end
-        stop = ends[j::w]
-        start = np.append(-1, ends[:-1])[j::w] + 1
+        w, b, seps = self._width, self._b, self._seps
+        # a field ends at a separator (the last line's last at the end) and starts after one (the first at 0)
+        stop = seps[j::w] if j < w - 1 else np.append(seps[j::w], b.size)
+        start = seps[j - 1::w] + 1 if j > 0 else np.append(0, seps[w - 1::w] + 1)
         size = int((stop - start).max())
         if size > self.GATHER_MAX:
             return self.body.replace("\n", ",").split(",")[j::w]
@@ -75,8 +75,8 @@ class _Plain:
         both round by the same correctly rounded conversion); None where it refuses
         one (float may still read it: "1_0", digits of other scripts)."""
         try:
-            return np.loadtxt(io.StringIO(self.body), delimiter=",", comments=None, usecols=idx,
-                              dtype=np.float64, ndmin=2, encoding=None)
+            return np.loadtxt(io.BytesIO(self._raw), delimiter=",", comments=None, usecols=idx,
+                              dtype=np.float64, ndmin=2, encoding="utf-8")  # bytes: faster than a StringIO
         except ValueError:
             return None
 
@@ -99,13 +99,14 @@ def plain(text):
     k = head.count(",")
     if not line_end or k == 0:  # no data row; one column (whose blank rows would pass for rows)
         return None
-    b = np.frombuffer(body.encode("utf-8"), np.uint8)  # ',' and LF never occur inside a multi-byte character
+    raw = body.encode("utf-8")
+    b = np.frombuffer(raw, np.uint8)  # ',' and LF never occur inside a multi-byte character
     seps = np.flatnonzero((b == 44) | (b == 10))
     ends = np.flatnonzero(b[seps] == 10)  # line j ends at the (j + 1)(k + 1)-th separator
     n = ends.size + 1
     if seps.size != n * (k + 1) - 1 or np.any(ends != np.arange(1, n) * (k + 1) - 1):
         return None
-    return _Plain(head.split(","), body, b, seps, k + 1)
+    return _Plain(head.split(","), body, raw, seps, k + 1)
 
 
 class _Fields(Mapping):

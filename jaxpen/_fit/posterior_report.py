@@ -42,7 +42,7 @@ def summary(post, level=0.95):
     out += ["", "Sampler:",
             f"  {int(np.sum(info['divergent']))} divergent transitions; {steps.mean():.1f} leapfrog steps per draw; "
             f"step sizes {sizes.min():.3g}-{sizes.max():.3g}; acceptance {np.mean(info['acceptance']):.2f}; "
-            f"{info['seconds']:.2f} s (with compiling, on a first run)"]
+            f"{info['seconds']:.2f} s (compiling included, where a program was new)"]
     out += ["", "Warnings:"] + ([f"  - {x}" for x in post.warnings] or ["  none"])
     out += ["", "The fit's warnings:"] + ([f"  - {x}" for x in fit.warnings] or ["  none"])
     return "\n".join(out)

@@ -11,6 +11,8 @@ catastrophically, so everything here is written in p = 1 + W0(xi) and
 q = 1 + e xi, which are computed without cancellation.
 """
 
+from __future__ import annotations
+
 import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike

@@ -1,5 +1,7 @@
 """Scaling of Eq. 2 between SI inputs and the dimensionless variables."""
 
+from __future__ import annotations
+
 from typing import NamedTuple
 
 import jax

@@ -8,6 +8,8 @@ the depth is not tied to a step end. Derivatives come from the
 same event-terminated solve with the forward sensitivity equations beside y.
 """
 
+from __future__ import annotations
+
 from collections.abc import Callable
 from functools import lru_cache, partial
 from typing import NamedTuple

@@ -5,6 +5,8 @@ sees Kz(nu), so adding a law touches nothing else. A law is valid where
 |chi(nu)| < 1 (Kz > 0): outside that the projectile has no stopping point.
 """
 
+from __future__ import annotations
+
 from collections.abc import Callable
 from typing import NamedTuple
 

@@ -13,6 +13,8 @@ dense interpolant of both), applied as a linear map (`jax.custom_jvp`), so that
 reverse mode transposes the map, not the solver's loop, as for the depth.
 """
 
+from __future__ import annotations
+
 from functools import partial
 from typing import NamedTuple
 

@@ -1,5 +1,7 @@
 """Public SI-unit predictions: broadcasting, the input checks, the depth of one drop."""
 
+from __future__ import annotations
+
 from functools import cache, partial
 from typing import NamedTuple
 

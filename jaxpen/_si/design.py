@@ -29,6 +29,8 @@ error naming the check and the drop under jit/vmap/grad
 `design_height`), and a `Design` keeps the warnings.
 """
 
+from __future__ import annotations
+
 import warnings
 
 import jax

@@ -2,6 +2,8 @@
 contact, with the stop time and the depth; broadcasting and the input checks of
 `penetration`."""
 
+from __future__ import annotations
+
 import math
 from functools import partial
 from typing import NamedTuple

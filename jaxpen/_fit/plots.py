@@ -394,9 +394,11 @@ def _fig5(problem, joint, stepwise, titles):
         for k, g in enumerate(problem.layout.groups):
             m = gi == k
             if m.any():
-                handles.append(ax.scatter(nu[m], chi[m], s=22, marker=_marker(k),
+                # the stepwise points as wider open rings drawn over the joint fit's filled
+                # ones: where the two agree, a ring around a dot, each seen
+                handles.append(ax.scatter(nu[m], chi[m], s=18 if filled else 58, marker=_marker(k),
                                           facecolor=_color(k) if filled else "none", edgecolor=_color(k),
-                                          alpha=0.75 if filled else 1.0, linewidth=1.0, zorder=3,
+                                          alpha=0.75 if filled else 1.0, linewidth=1.0, zorder=3 if filled else 4,
                                           label=f"{g}, {label}"))
         if nu.size:
             nu_max = max(nu_max, float(np.max(nu)))

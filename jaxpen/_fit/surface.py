@@ -125,6 +125,8 @@ def fig6(problem, joint, g6, HT, NU, DT, spin, H0_data, nu_data, *, titles=False
         if not titles:
             panel_label(ax, f"({'abc'[i]})")
     axes[0].set_ylabel(r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)")
+    for ax in axes[1:]:
+        ax.set_ylabel(r"spin parameter $\nu$ (dimensionless)")
     # Contour labels last, on the final layout: at the middle of each line, inside
     # the axes (not cut at its edge) and off the notes.
     r = renderer(fig)

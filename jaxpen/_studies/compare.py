@@ -260,7 +260,11 @@ def figure(fits, *, titles=False):
                                   g=c["g"][i0], Kv=Kv, Kz0=Kz0, spin_law=law, tau=tau,
                                   method="ode" if fit.decay else "exact", check=False, **spin)
                 d = np.where(np.asarray(out.status) == 0, np.asarray(out.depth), np.nan)
-                ax.plot(nu, d / d[0], color=color(laws.index(fit.spin_law)), ls="--" if fit.decay else "-", lw=1.2,
+                # a law's decay fit often ends at its constant-spin curve (tau -> infinity):
+                # drawn dashed and thin over the base law's wide, light line, both show
+                col = color(laws.index(fit.spin_law))
+                ax.plot(nu, d / d[0], color=col, ls=(0, (3, 2)) if fit.decay else "-", lw=1.1 if fit.decay else 3.0,
+                        alpha=1.0 if fit.decay else 0.45, zorder=2.2 if fit.decay else 2.1,
                         label=f"{name} (AIC {fit.aic:.1f})")
             ax.axhline(1.0, color="0.7", lw=0.6)
             ax.set_xlim(left=0)

@@ -156,7 +156,8 @@ class Plan:
                            label=f"existing data, group {self.group} ({int(mine.sum())})")
             dr, cand = self.drops, self.candidates
             H0, nu = _H0_nu(cand, *K)
-            ax.scatter(H0, nu, s=3, c="0.85", marker=".", lw=0, label=f"valid candidates ({H0.size})", zorder=1)
+            ax.scatter(H0, nu, s=7, c="0.55", marker="o", lw=0, alpha=0.6, label=f"valid candidates ({H0.size})",
+                       zorder=1)
             H0, nu = _H0_nu(dr, *K)
             spheres = sorted(set(zip(dr["d"].tolist(), dr["rho"].tolist())))
             for i, (d, rho) in enumerate(spheres):

@@ -221,3 +221,37 @@ SAMPLE = dict(chains=4, draws=500, warmup=500)
 @pytest.fixture(scope="session")
 def noisy_posterior(noisy_fit):
     return noisy_fit.sample(**SAMPLE, seed=0)
+
+
+def html_rows(html):
+    """The rows of the first table of an HTML block (`_repr_html_`), each a list of
+    its cells' text (the header row first), and the block's text outside tables."""
+    from html.parser import HTMLParser
+
+    class Rows(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.rows, self.cell, self.tables, self.text = [], None, 0, []
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "table":
+                self.tables += 1
+            elif tag == "tr" and self.tables == 1:
+                self.rows.append([])
+            elif tag in ("td", "th") and self.tables == 1:
+                self.cell = ""
+
+        def handle_endtag(self, tag):
+            if tag in ("td", "th") and self.cell is not None:
+                self.rows[-1].append(self.cell)
+                self.cell = None
+
+        def handle_data(self, data):
+            if self.cell is not None:
+                self.cell += data
+            else:
+                self.text.append(data)
+
+    parser = Rows()
+    parser.feed(html)
+    return parser.rows, "".join(parser.text)

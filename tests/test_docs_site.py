@@ -29,7 +29,8 @@ _PAGE = """new Promise(done => {
     images: [...document.images].map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0]),
   }));
   const typeset = () => (window.MathJax && MathJax.startup && MathJax.startup.promise) ?
-    MathJax.startup.promise.then(() => MathJax.typesetPromise ? MathJax.typesetPromise() : null).then(report) : report();
+    MathJax.startup.promise.then(() => MathJax.typesetPromise ? MathJax.typesetPromise() : null).then(report)
+    : report();
   if (document.readyState === 'complete') typeset(); else window.addEventListener('load', typeset);
 })"""
 

@@ -517,3 +517,38 @@ def test_cli_interrupted_mid_write_keeps_complete_files(noisy, tmp_path, capsys,
     (out / "cut.json").write_text(old["fit.json"].decode()[:500])
     assert main(["predict", str(path), "--params", str(out / "cut.json")]) == 2
     assert "not a complete jaxpen fit.json" in capsys.readouterr().err
+
+
+def test_a_notebook_shows_the_fit_as_a_table_with_its_intervals_and_warnings(noisy):
+    """`_repr_html_`: a row per parameter with its value, stderr and the profile
+    intervals computed so far, as the fit holds them; the warnings and report escaped."""
+    from conftest import html_rows
+
+    _, res = noisy
+    prof = res.profile("C")
+    rows, text = html_rows(res._repr_html_())
+    assert rows[0][:4] == ["parameter", "value", "stderr", "rel. err"] and rows[0][-1] == "95% profile interval"
+    assert [r[0] for r in rows[1:]] == list(res.names)
+    for r, v, se in zip(rows[1:], res.values, res.stderr):
+        assert float(r[1]) == pytest.approx(v, rel=1e-4) and float(r[2]) == pytest.approx(se, rel=1e-4)
+        assert float(r[3].rstrip("%")) == pytest.approx(100 * se / abs(v), rel=1e-2)
+    c = rows[1 + res.names.index("C")][-1]
+    lo, hi = (float(x) for x in c.strip("[]").split(","))
+    assert (lo, hi) == (pytest.approx(prof.interval.low, rel=1e-4), pytest.approx(prof.interval.high, rel=1e-4))
+    assert all(r[-1] == "-" for r in rows[1:] if r[0] != "C")
+    assert f"chi^2 = {res.loss:.5g}" in text and res.report().splitlines()[0] in text
+
+
+def test_a_notebook_shows_a_comparison_as_a_table_of_its_rows(noisy):
+    from conftest import html_rows
+
+    from jaxpen._studies.compare import Comparison
+
+    _, res = noisy
+    row = dict(model="linear", k=res.n_params, loss=res.loss, reduced_chi2=res.reduced_chi2, aic=res.aic,
+               delta_aic=0.0, bic=res.bic, cv_rmse=1.25, converged=True, parameters={}, warnings=[])
+    comp = Comparison(rows=[row], fits={"linear": res}, folds=3, fixed={}, warnings=("a <tie> & more",))
+    rows, text = html_rows(comp._repr_html_())
+    assert rows[0][:3] == ["model", "k", "AIC"] and rows[0][6] == "3-fold CV RMS"
+    assert rows[1][:3] == ["linear", str(res.n_params), f"{res.aic:.1f}"] and rows[1][6] == "1.25"
+    assert "a <tie> & more" in text  # escaped in the HTML, read back as written

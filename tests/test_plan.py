@@ -369,3 +369,13 @@ def test_predicted_errors_hold_in_a_small_simulation(d_plan):
     assert gain > z * sd, (gain, sd)  # so a simulation of the predicted errors shows the plan ahead
     got = np.linalg.slogdet(err["paper"].T @ err["paper"])[1] - np.linalg.slogdet(err["plan"].T @ err["plan"])[1]
     assert 0 < got and abs(got - gain) < z * sd, (got, gain, sd)
+
+
+def test_a_notebook_shows_the_plan_as_its_standard_errors_now_and_after(d_plan):
+    from conftest import html_rows
+
+    rows, text = html_rows(d_plan._repr_html_())
+    assert rows[0] == ["parameter", "assumed value", "stderr now", f"stderr with the {len(d_plan.drops['d'])} drops"]
+    for r, n, v, a in zip(rows[1:], d_plan.names, d_plan.values, d_plan.stderr_after):
+        assert r[0] == n and float(r[1]) == pytest.approx(v, rel=1e-4) and float(r[3]) == pytest.approx(a, rel=1e-4)
+    assert d_plan.report().splitlines()[0] in text

@@ -380,3 +380,15 @@ def test_sampling_needs_the_joint_fit_and_blackjax(noisy_fit, noisy_csv, monkeyp
     monkeypatch.setitem(sys.modules, "blackjax", None)
     with pytest.raises(ImportError, match=r"pip install 'jaxpen\[bayes\]'"):
         jaxpen.model.sample_fits([noisy_fit], **{**SAMPLE, "draws": 7})  # a new shape: traced again
+
+
+def test_a_notebook_shows_the_posterior_with_its_diagnostics(noisy_posterior):
+    from conftest import html_rows
+
+    post = noisy_posterior
+    rows, _ = html_rows(post._repr_html_())
+    assert rows[0] == ["parameter", "median", "sd", "95% interval", "R-hat", "ESS", "tail ESS"]
+    for r, name in zip(rows[1:], post.names):
+        v = post.samples[name].ravel()
+        assert r[0] == name and float(r[1]) == pytest.approx(np.median(v), rel=1e-4)
+        assert float(r[4]) == pytest.approx(post.rhat[name], abs=1e-3) and int(r[5]) == round(post.ess[name])

@@ -351,6 +351,22 @@ class Posterior:
         return (f"<Posterior of {', '.join(self.names)}: {self.chains} chains x {self.draws} draws, "
                 f"{len(self.warnings)} warnings>")
 
+    def _repr_html_(self):
+        """A notebook's view: each parameter's median, sd, 95 % interval, R-hat and
+        bulk and tail ESS, the warnings and the full summary folded."""
+        from .._files.html import block, number
+
+        rows = []
+        for name in self.names:
+            v = self._flat(name)
+            lo, hi = self.interval(name)
+            rows.append([name, number(float(np.median(v))), number(float(v.std())), f"[{number(lo)}, {number(hi)}]",
+                         number(self.rhat[name], "{:.3f}"), number(self.ess[name], "{:.0f}"),
+                         number(self.ess_tail[name], "{:.0f}")])
+        return block(f"Posterior (NUTS): {self.chains} chains x {self.draws} draws",
+                     ["parameter", "median", "sd", "95% interval", "R-hat", "ESS", "tail ESS"], rows,
+                     warnings=self.warnings, text=self.summary())
+
     # ---- predictions ----------------------------------------------------------------
 
     def predict(self, data: Dataset | str | os.PathLike | Mapping | None = None, *, level: float = 0.95,

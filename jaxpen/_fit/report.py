@@ -5,6 +5,8 @@ from statistics import NormalDist
 
 import numpy as np
 
+from .._files.html import block, number
+
 OBJECTIVE_TEXT = {
     "depths": "one log-depth residual per drop (the exact joint likelihood of every delta0 and "
               "delta/delta0 point)",
@@ -133,3 +135,24 @@ def report(res, *, baseline=None, bootstrap=None, timing=None):
     if timing:
         out += ["", "Time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timing.items())]
     return "\n".join(out)
+
+
+def html(fit):
+    """`FitResult._repr_html_`: the parameters' table, the statistics, the warnings,
+    the report folded."""
+    levels = sorted({level for _, level in fit.profiles})
+    header = ["parameter", "value", "stderr", "rel. err"] + [f"{100 * q:.3g}% profile interval" for q in levels]
+    rows = []
+    for name, v, se, free in zip(fit.names, fit.values, fit.stderr, fit.vary):
+        rel = abs(se / v) if free and v != 0 and se == se else None
+        row = [name, number(v), number(se) if free else "fixed", "-" if rel is None else f"{100 * rel:.3g}%"]
+        for q in levels:
+            p = fit.profiles.get((name, q))
+            row.append("-" if p is None else f"[{number(p.interval.low)}, {number(p.interval.high)}]")
+        rows.append(row)
+    notes = [f"chi^2 = {fit.loss:.5g}, reduced chi^2 = {number(fit.reduced_chi2, '{:.4g}')}, "
+             f"AIC = {number(fit.aic, '{:.5g}')}, BIC = {number(fit.bic, '{:.5g}')}; {fit.n_points} points, "
+             f"{fit.n_params} fitted parameters; converged = {fit.converged}, identified = {fit.identified}"]
+    title = (f"{type(fit).__name__} of {fit.data.path}: {fit.data.n} drops, spin law {fit.spin_law}"
+             + (" with decay" if fit.decay else "") + f", objective {fit.objective}")
+    return block(title, header, rows, notes=notes, warnings=fit.warnings, text=fit.report())

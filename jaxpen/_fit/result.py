@@ -24,6 +24,7 @@ from .._inference.params import Layout
 from .._physics.precision import check_x64
 from .fit_file import FORMAT, written
 from .records import ChiPoints, Convergence, Estimates, Param, PerDrop, Statistics, view
+from .report import html, report
 
 if TYPE_CHECKING:  # the types of the signatures, for readers and the API page
     from pathlib import Path
@@ -177,8 +178,6 @@ class FitResult:
         Returns:
             The report (a str).
         """
-        from .report import report
-
         return report(self, baseline=baseline, bootstrap=bootstrap, timing=timing)
 
     def __str__(self):
@@ -187,6 +186,8 @@ class FitResult:
     def __repr__(self):
         vals = ", ".join(f"{n}={v:.4g}" for n, v in zip(self.names, self.values))
         return f"<{type(self).__name__} {self.objective} {self.spin_law}: {vals}; loss={self.loss:.4g}>"
+
+    _repr_html_ = html  # a notebook's view: the parameters' table, the warnings, the report folded
 
     def figures(self, baseline: FitResult | None = None, *, titles: bool = False) -> dict[str, Figure]:
         """The fit's figures: the paper's Figs. 3-6 redrawn for these data, and the residuals.

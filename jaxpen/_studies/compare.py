@@ -74,6 +74,19 @@ class Comparison:
         return "\n".join([f"Model comparison on {ds.path} ({ds.n} drops){fixed}", "", table(self.rows, self.folds),
                           "", _verdict(self.rows)])
 
+    def _repr_html_(self):
+        """A notebook's view: each model's AIC, its difference to the best, BIC,
+        reduced chi^2 and cross-validated RMS residual, the warnings and the full
+        report folded."""
+        from .._files.html import block, number
+
+        rows = [[r["model"], str(r["k"]), number(r["aic"], "{:.1f}"), number(r["delta_aic"], "{:.1f}"),
+                 number(r["bic"], "{:.1f}"), number(r["reduced_chi2"], "{:.3g}"), number(r["cv_rmse"], "{:.4g}"),
+                 str(r["converged"])] for r in self.rows]
+        header = ["model", "k", "AIC", "dAIC", "BIC", "reduced chi^2", f"{self.folds}-fold CV RMS", "converged"]
+        return block("Model comparison", header, rows, notes=[_verdict(self.rows)], warnings=self.warnings,
+                     text=str(self))
+
     def to_json(self, path):
         """Write `rows` to `path` as JSON (atomically).
 

@@ -130,6 +130,18 @@ class Plan:
     def __str__(self):
         return self.report()
 
+    def _repr_html_(self):
+        """A notebook's view: each parameter's assumed value and its standard error
+        now and with the planned drops, and the full report (the drops) folded."""
+        from .._files.html import block, number
+
+        rows = [[n, number(v), number(b), number(a)]
+                for n, v, b, a in zip(self.names, self.values, self.stderr_before, self.stderr_after)]
+        n = len(self.drops["d"])
+        return block(f"Plan: {n} drops for group {self.group}, spin law {self.spin_law}",
+                     ["parameter", "assumed value", "stderr now", f"stderr with the {n} drops"], rows,
+                     text=self.report())
+
     def figure(self, titles: bool = False) -> "matplotlib.figure.Figure":
         """The chosen drops in the (H~0, nu) plane over the valid candidates and the
         data already taken in the same group.

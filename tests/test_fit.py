@@ -4,6 +4,7 @@ result object (report, JSON, prediction under jit/vmap), the command line."""
 
 import csv
 import json
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -527,15 +528,20 @@ def test_a_notebook_shows_the_fit_as_a_table_with_its_intervals_and_warnings(noi
     _, res = noisy
     prof = res.profile("C")
     rows, text = html_rows(res._repr_html_())
-    assert rows[0][:4] == ["parameter", "value", "stderr", "rel. err"] and rows[0][-1] == "95% profile interval"
+    assert rows[0][:4] == ["parameter", "value", "stderr", "rel. err"]
+    col = rows[0].index("95% profile interval")
     assert [r[0] for r in rows[1:]] == list(res.names)
     for r, v, se in zip(rows[1:], res.values, res.stderr):
         assert float(r[1]) == pytest.approx(v, rel=1e-4) and float(r[2]) == pytest.approx(se, rel=1e-4)
         assert float(r[3].rstrip("%")) == pytest.approx(100 * se / abs(v), rel=1e-2)
-    c = rows[1 + res.names.index("C")][-1]
-    lo, hi = (float(x) for x in c.strip("[]").split(","))
-    assert (lo, hi) == (pytest.approx(prof.interval.low, rel=1e-4), pytest.approx(prof.interval.high, rel=1e-4))
-    assert all(r[-1] == "-" for r in rows[1:] if r[0] != "C")
+    assert res.profiles[("C", 0.95)] is prof
+    for r in rows[1:]:  # the profiles computed so far (C's here; other tests may have computed more)
+        p = res.profiles.get((r[0], 0.95))
+        if p is None:
+            assert r[col] == "-"
+        else:
+            lo, hi = (float(x) for x in r[col].strip("[]").split(","))
+            assert (lo, hi) == (pytest.approx(p.interval.low, rel=1e-4), pytest.approx(p.interval.high, rel=1e-4))
     assert f"chi^2 = {res.loss:.5g}" in text and res.report().splitlines()[0] in text
 
 
@@ -552,3 +558,24 @@ def test_a_notebook_shows_a_comparison_as_a_table_of_its_rows(noisy):
     assert rows[0][:3] == ["model", "k", "AIC"] and rows[0][6] == "3-fold CV RMS"
     assert rows[1][:3] == ["linear", str(res.n_params), f"{res.aic:.1f}"] and rows[1][6] == "1.25"
     assert "a <tie> & more" in text  # escaped in the HTML, read back as written
+
+
+def test_a_fit_and_its_prediction_as_dataframes(noisy, monkeypatch):
+    """to_dataframe holds the fit's own numbers; without pandas, an ImportError names the extra."""
+    pd = pytest.importorskip("pandas")
+    _, res = noisy
+    prof = res.profile("C")
+    df = res.to_dataframe()
+    assert list(df.index) == list(res.names) and list(df.columns)[:3] == ["value", "stderr", "fitted"]
+    np.testing.assert_array_equal(df["value"].to_numpy(), res.values)
+    np.testing.assert_array_equal(df["stderr"].to_numpy(), res.stderr)
+    assert (df.loc["C", "low_0.95"], df.loc["C", "high_0.95"]) == (prof.interval.low, prof.interval.high)
+    assert all(np.isnan(df.loc[n, "low_0.95"]) == ((n, 0.95) not in res.profiles) for n in res.names)
+    pred = res.predict()
+    pf = pred.to_dataframe()
+    assert isinstance(pf, pd.DataFrame) and len(pf) == res.data.n
+    np.testing.assert_array_equal(pf["depth"].to_numpy(), np.asarray(pred.depth))
+    np.testing.assert_array_equal(pf["extrapolated"].to_numpy(), np.asarray(pred.extrapolated))
+    monkeypatch.setitem(sys.modules, "pandas", None)  # as if not installed
+    with pytest.raises(ImportError, match=r"jaxpen\[pandas\]"):
+        res.to_dataframe()

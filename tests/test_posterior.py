@@ -392,3 +392,13 @@ def test_a_notebook_shows_the_posterior_with_its_diagnostics(noisy_posterior):
         v = post.samples[name].ravel()
         assert r[0] == name and float(r[1]) == pytest.approx(np.median(v), rel=1e-4)
         assert float(r[4]) == pytest.approx(post.rhat[name], abs=1e-3) and int(r[5]) == round(post.ess[name])
+
+
+def test_the_posterior_draws_as_a_dataframe(noisy_posterior):
+    pytest.importorskip("pandas")
+    post = noisy_posterior
+    df = post.to_dataframe()
+    assert list(df.columns) == ["chain", "draw", *post.names] and len(df) == post.chains * post.draws
+    for name in post.names:
+        np.testing.assert_array_equal(df[name].to_numpy().reshape(post.chains, post.draws), post.samples[name])
+    assert (df["chain"].to_numpy().reshape(post.chains, post.draws) == np.arange(post.chains)[:, None]).all()

@@ -351,6 +351,19 @@ class Posterior:
         return (f"<Posterior of {', '.join(self.names)}: {self.chains} chains x {self.draws} draws, "
                 f"{len(self.warnings)} warnings>")
 
+    def to_dataframe(self):
+        """The draws as a `pandas.DataFrame` (pip install 'jaxpen[pandas]').
+
+        Returns:
+            One row per draw, columns ``chain``, ``draw`` and each sampled
+            parameter on its natural scale (dimensionless, as `samples`).
+        """
+        from .._files.frames import dataframe
+
+        chain, draw = np.indices((self.chains, self.draws))
+        return dataframe({"chain": chain.ravel(), "draw": draw.ravel(),
+                          **{n: np.asarray(self.samples[n]).ravel() for n in self.names}})
+
     def _repr_html_(self):
         """A notebook's view: each parameter's median, sd, 95 % interval, R-hat and
         bulk and tail ESS, the warnings and the full summary folded."""

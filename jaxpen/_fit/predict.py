@@ -49,6 +49,17 @@ class Prediction(NamedTuple):
     extrapolated: jnp.ndarray
     warnings: tuple = ()
 
+    def to_dataframe(self):
+        """The drops as a `pandas.DataFrame` (pip install 'jaxpen[pandas]').
+
+        Returns:
+            One row per drop (the batch flattened, C order), columns ``depth`` [m],
+            ``stderr`` [m], ``status`` and ``extrapolated``.
+        """
+        from .._files.frames import dataframe
+
+        return dataframe({k: np.ravel(np.asarray(getattr(self, k))) for k in self._fields[:4]})
+
 
 def inputs(result, data):
     """(x: the drop inputs, arrays of one shape; gidx: group index of each drop;

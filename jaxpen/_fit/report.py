@@ -5,6 +5,7 @@ from statistics import NormalDist
 
 import numpy as np
 
+from .._files.frames import dataframe
 from .._files.html import block, number
 
 OBJECTIVE_TEXT = {
@@ -156,3 +157,13 @@ def html(fit):
     title = (f"{type(fit).__name__} of {fit.data.path}: {fit.data.n} drops, spin law {fit.spin_law}"
              + (" with decay" if fit.decay else "") + f", objective {fit.objective}")
     return block(title, header, rows, notes=notes, warnings=fit.warnings, text=fit.report())
+
+
+def frame(fit):
+    """`FitResult.to_dataframe`: the parameters' table as a DataFrame."""
+    cols = {"value": fit.values, "stderr": np.where(fit.vary, fit.stderr, np.nan), "fitted": np.array(fit.vary)}
+    for q in sorted({level for _, level in fit.profiles}):
+        ends = [fit.profiles.get((n, q)) for n in fit.names]
+        cols[f"low_{q:g}"] = [np.nan if p is None else p.interval.low for p in ends]
+        cols[f"high_{q:g}"] = [np.nan if p is None else p.interval.high for p in ends]
+    return dataframe(cols, index=list(fit.names))

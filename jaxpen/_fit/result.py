@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -19,12 +20,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from .._data.drops import Dataset
 from .._files.io import READERS, atomic_open, json_safe, read_json
+from .._files.outdir import run_note
 from .._inference.objective import prepare
 from .._inference.params import Layout
 from .._physics.precision import check_x64
-from .fit_file import FORMAT, written
+from .fit_file import FORMAT, read_fit, written
 from .records import ChiPoints, Convergence, Estimates, Param, PerDrop, Statistics, view
-from .report import html, report
+from .report import frame, html, report
 
 if TYPE_CHECKING:  # the types of the signatures, for readers and the API page
     from pathlib import Path
@@ -166,9 +168,7 @@ class FitResult:
 
     def report(self, *, baseline: FitResult | None = None, bootstrap: Bootstrap | None = None,
                timing: Mapping[str, float] | None = None) -> str:
-        """The readable text report.
-
-        The profile intervals computed so far are shown beside the standard errors.
+        """The readable text report, with the profile intervals computed so far.
 
         Args:
             baseline: another `FitResult` (e.g. the stepwise fit) shown beside this one.
@@ -188,6 +188,12 @@ class FitResult:
         return f"<{type(self).__name__} {self.objective} {self.spin_law}: {vals}; loss={self.loss:.4g}>"
 
     _repr_html_ = html  # a notebook's view: the parameters' table, the warnings, the report folded
+
+    def to_dataframe(self):
+        """The parameters as a `pandas.DataFrame` (pip install 'jaxpen[pandas]'): a row
+        per name, columns value, stderr (NaN where fixed), fitted, and low_<level>,
+        high_<level> for the profiles computed so far (e.g. low_0.95)."""
+        return frame(self)
 
     def figures(self, baseline: FitResult | None = None, *, titles: bool = False) -> dict[str, Figure]:
         """The fit's figures: the paper's Figs. 3-6 redrawn for these data, and the residuals.
@@ -327,10 +333,6 @@ class FitResult:
             ValueError: for a file that is not a complete, consistent fit.json,
                 naming the file and the key.
         """
-        import warnings
-
-        from .._files.outdir import run_note
-
         res = cls.from_dict(read_json(path, "fit.json"), path)
         if (note := run_note(path)) is not None:
             warnings.warn(note, UserWarning, stacklevel=2)
@@ -351,8 +353,6 @@ class FitResult:
             ValueError: naming `where` and the key, for a mapping that is not
                 complete or not consistent.
         """
-        from .fit_file import read_fit
-
         kinds = {k.method: k for k in (JointFit, StepwiseFit) if issubclass(k, cls)}
         return read_fit(kinds, d, where)
 

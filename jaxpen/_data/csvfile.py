@@ -67,7 +67,7 @@ class _Plain:
         k = np.arange(max(size, 1))
         cut = np.where(k < (stop - start)[:, None], b[np.minimum(start[:, None] + k, b.size - 1)], 0)
         values, inverse = np.unique(cut.astype(np.uint8).view(f"S{max(size, 1)}").ravel(), return_inverse=True)
-        return np.array([v.decode("utf-8") for v in values.tolist()] + [""], dtype=object)[inverse.ravel()].tolist()
+        return np.array([v.decode("utf-8") for v in values.tolist()], dtype=object)[inverse.ravel()].tolist()
 
     def numbers(self, idx):
         """The fields of columns idx as a float64 array (n, len(idx)), read by numpy's C
@@ -124,6 +124,9 @@ class _Fields(Mapping):
             else:  # the first (the group labels, an extra column): cut out of the bytes
                 self._cols[c] = self._plain.column(self._index[c])
         return self._cols[c]
+
+    def __contains__(self, c):  # without reading the column
+        return c in self._index
 
     def __iter__(self):
         return iter(self._index)

@@ -31,6 +31,8 @@ from .._runtime import cache as _cache
 from .posterior_predict import PosteriorPrediction, _all_natural
 
 if TYPE_CHECKING:
+    import pandas
+
     from .._data.drops import Dataset
     from .._inference.priors import Prior
 
@@ -351,7 +353,7 @@ class Posterior:
         return (f"<Posterior of {', '.join(self.names)}: {self.chains} chains x {self.draws} draws, "
                 f"{len(self.warnings)} warnings>")
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pandas.DataFrame:
         """The draws as a `pandas.DataFrame` (pip install 'jaxpen[pandas]').
 
         Returns:

@@ -8,7 +8,7 @@ h~ = h / L at the group's Kv, Kz0, so the H~0 test is made on h~.)
 """
 
 import warnings
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +23,9 @@ from .._physics.scaling import length_scale, spin_ratio
 from .._physics.spin import get_spin_law
 from .._runtime.batching import is_traced, no_derivative
 from .._si.api import MESSAGES, penetration
+
+if TYPE_CHECKING:  # the annotation only: pandas is optional
+    import pandas
 
 INPUTS = ("d", "rho", "rho_g", "phi", "h", "omega", "g")
 
@@ -49,7 +52,7 @@ class Prediction(NamedTuple):
     extrapolated: jnp.ndarray
     warnings: tuple = ()
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> "pandas.DataFrame":
         """The drops as a `pandas.DataFrame` (pip install 'jaxpen[pandas]').
 
         Returns:

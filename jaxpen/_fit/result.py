@@ -32,6 +32,7 @@ if TYPE_CHECKING:  # the types of the signatures, for readers and the API page
     from pathlib import Path
 
     import jax
+    import pandas
     from jax.typing import ArrayLike
     from matplotlib.figure import Figure
 
@@ -189,10 +190,9 @@ class FitResult:
 
     _repr_html_ = html  # a notebook's view: the parameters' table, the warnings, the report folded
 
-    def to_dataframe(self):
-        """The parameters as a `pandas.DataFrame` (pip install 'jaxpen[pandas]'): a row
-        per name, columns value, stderr (NaN where fixed), fitted, and low_<level>,
-        high_<level> for the profiles computed so far (e.g. low_0.95)."""
+    def to_dataframe(self) -> pandas.DataFrame:
+        """The parameters as a `pandas.DataFrame` (pip install 'jaxpen[pandas]'): a row per name,
+        columns value, stderr (NaN where fixed), fitted, and low_<level>, high_<level> (e.g. low_0.95) per profile."""
         return frame(self)
 
     def figures(self, baseline: FitResult | None = None, *, titles: bool = False) -> dict[str, Figure]:

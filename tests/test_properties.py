@@ -929,6 +929,7 @@ def test_plain_splitting_reads_what_the_csv_module_reads(text):
     if view is not None:  # where it reads a text, it reads the csv module's fields, and float's numbers
         head, columns = _csv_module_columns(text)
         assert (view.head, [view.column(j) for j in range(len(head))]) == (head, columns), repr(text)
+        assert view.columns() == columns, repr(text)
         numbers = view.numbers(list(range(len(head))))
         if numbers is not None:
             assert numbers.tolist() == [list(map(float, row)) for row in zip(*columns)], repr(text)

@@ -46,23 +46,27 @@ class _Plain:
     (`plain`): its header fields, and its body's fields read a column at a time,
     each line a row."""
 
-    # a column whose fields are at most this many bytes is cut out of the bytes
-    # whole (numpy); a wider one is split from the text
-    GATHER_MAX = 64
+    GATHER_MAX = 64  # the widest field (bytes) of a column cut out of the bytes
 
     def __init__(self, head, body, raw, seps, width):
         self.head, self.body, self.n, self._width = head, body, (seps.size + 1) // width, width
         self._raw, self._b, self._seps = raw, np.frombuffer(raw, np.uint8), seps
 
+    def columns(self):
+        """The text of every field, a list of str per column, by one split of the text."""
+        flat = self.body.replace("\n", ",").split(",")
+        return [flat[j::self._width] for j in range(self._width)]
+
     def column(self, j):
-        """The text of each field of column j (a list of str, one per row)."""
+        """The text of each field of column j (a list of str, one per row), cut out of
+        the bytes; None for a column with a field wider than GATHER_MAX bytes."""
         w, b, seps = self._width, self._b, self._seps
         # a field ends at a separator (the last line's last at the end) and starts after one (the first at 0)
         stop = seps[j::w] if j < w - 1 else np.append(seps[j::w], b.size)
         start = seps[j - 1::w] + 1 if j > 0 else np.append(0, seps[w - 1::w] + 1)
         size = int((stop - start).max())
         if size > self.GATHER_MAX:
-            return self.body.replace("\n", ",").split(",")[j::w]
+            return None
         # each field's bytes, NUL-padded to one width: few distinct values (labels) are decoded once
         k = np.arange(max(size, 1))
         cut = np.where(k < (stop - start)[:, None], b[np.minimum(start[:, None] + k, b.size - 1)], 0)
@@ -111,18 +115,19 @@ def plain(text):
 
 class _Fields(Mapping):
     """{column: its fields' text} of a `_Plain` file, read when first asked for: a
-    first column cut out of the bytes, the others split from the text at once."""
+    first column cut out of the bytes (the group labels, an extra column), else
+    (a second one, or a wide one) every column at once, by one split of the text."""
 
     def __init__(self, header, plain):
         self._index, self._plain, self._cols = {c: j for j, c in enumerate(header)}, plain, {}
 
     def __getitem__(self, c):
         if c not in self._cols:
-            if self._cols:  # a second column: every column at once, by one split of the text
-                flat = self._plain.body.replace("\n", ",").split(",")
-                self._cols = {name: flat[j::len(self._index)] for name, j in self._index.items()}
-            else:  # the first (the group labels, an extra column): cut out of the bytes
-                self._cols[c] = self._plain.column(self._index[c])
+            cut = None if self._cols else self._plain.column(self._index[c])
+            if cut is None:
+                self._cols = dict(zip(self._index, self._plain.columns(), strict=True))
+            else:
+                self._cols[c] = cut
         return self._cols[c]
 
     def __contains__(self, c):  # without reading the column
@@ -219,19 +224,15 @@ def load_csv(path: str | PathLike, *, spin_law: "str | SpinLaw | None" = "linear
 
         if spin_law not in SPIN_LAWS:
             raise ValueError(f"unknown spin_law {spin_law!r}; choose one of {sorted(SPIN_LAWS)}")
-    text = _read_text(path)
-    view = plain(text)
-    if view is not None:  # one row per line from line 2 on
+    text, view, (header, columns, lines) = _read_columns(path, _required(measured), None)
+    if view is not None:
         try:
-            header = _header(path, view.head, _required(measured), None)
-            columns = _Fields(header, view)
             numeric = numeric_columns(header)
             table = view.numbers([header.index(c) for c in numeric])  # C speed, where numpy's reader reads them
             numbers = None if table is None else checked_columns(dict(zip(numeric, table.T)))
-            return _dataset(path, header, columns, range(2, view.n + 2), "line", columns, numbers=numbers)
-        except DataError:
-            pass  # read again by the csv module: it skips blank rows, and the message is its reading's
-    header, columns, lines = _csv_columns(path, text, _required(measured), None)
+            return _dataset(path, header, columns, lines, "line", columns, numbers=numbers)
+        except DataError:  # read again by the csv module: it skips blank rows, and the message is its reading's
+            header, columns, lines = _csv_columns(path, text, _required(measured), None)
     return _dataset(path, header, columns, lines, "line", columns)
 
 
@@ -240,16 +241,23 @@ def file_columns(path, required, units):
     CSV file, read and checked as `load_csv` reads one: its header has the
     `required` columns (units: every known column's SI unit, for the message of a
     missing one), every row its number of fields, and there is a row."""
-    path = str(path)
+    return _read_columns(str(path), required, units)[2]
+
+
+def _read_columns(path, required, units):
+    """(the file's text, its `_Plain` view or None, (header, columns, lines)): the
+    columns of a plain file read lazily (`_Fields`, row i on line i + 2) where its
+    header passes (`_header`), else as the csv module reads the text (`_csv_columns`,
+    whose message is the one given)."""
     text = _read_text(path)
     view = plain(text)
-    if view is not None:  # one row per line from line 2 on
+    if view is not None:
         try:
             header = _header(path, view.head, required, units)
-            return header, _Fields(header, view), range(2, view.n + 2)
+            return text, view, (header, _Fields(header, view), range(2, view.n + 2))
         except DataError:
-            pass  # read again by the csv module, whose message is the one given
-    return _csv_columns(path, text, required, units)
+            pass
+    return text, None, _csv_columns(path, text, required, units)
 
 
 def _csv_columns(path, text, required, units):

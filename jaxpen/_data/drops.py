@@ -13,7 +13,7 @@ import numpy as np
 
 from .._files.io import header_help
 from .plausible import SI_UNITS, plausibility
-from .values import DataError, _checked_rows, _parsed, _show, _stripped_labels, _where, checked_columns
+from .values import DataError, _show, _where, checked_columns, read_values
 
 if TYPE_CHECKING:  # the annotation only: numpy.typing is not loaded at import
     from numpy.typing import ArrayLike
@@ -311,10 +311,7 @@ def _dataset(source, header, cols, labels, row_kind, text, numbers=None):
     None. Whole columns are checked at once; where one fails, the rows are read
     one by one, so that the message names the first bad value."""
     numeric = numeric_columns(header)
-    values = numbers if numbers is not None else _parsed(cols, numeric)
-    groups = _stripped_labels(cols["group"]) if "group" in cols else []
-    if values is None or groups is None:
-        values, groups = _checked_rows(source, cols, labels, row_kind, numeric)
+    values, groups = read_values(source, cols, labels, row_kind, numeric, numbers)
     extra = {c: [v if isinstance(v, str) else str(v) for v in cols[c]] for c in header if c not in _KNOWN}
 
     lines = np.asarray(labels, dtype=int)

@@ -16,7 +16,7 @@ import numpy as np
 from .csvfile import file_columns
 from .drops import DEFAULT_G, DEFAULT_GROUP, UnitWarning, _frozen, _numeric_arrays, mapping_columns
 from .plausible import SI_UNITS, plausibility
-from .values import DataError, _checked_rows, _parsed, _show, _stripped_labels, _where
+from .values import DataError, _show, _where, read_values
 
 CONDITIONS = ("d", "rho", "rho_g", "phi", "h", "omega")
 REQUIRED = ("drop",) + CONDITIONS + ("t", "z")
@@ -141,10 +141,7 @@ def load_trajectories(source: "str | PathLike | Mapping", *, name: str = "<colum
         labels, row_kind = range(len(cols["drop"])), "index"
         numbers = _numeric_arrays(source, keys, header, _NUMERIC)
     numeric = [c for c in header if c in _NUMERIC]
-    values = numbers if numbers is not None else _parsed(cols, numeric)
-    groups = _stripped_labels(cols["group"]) if "group" in cols else []
-    if values is None or groups is None:
-        values, groups = _checked_rows(path, cols, labels, row_kind, numeric)
+    values, groups = read_values(path, cols, labels, row_kind, numeric, numbers)
     lines = np.asarray(labels, dtype=int)
     n = len(lines)
     v = {c: np.asarray(values[c], dtype=np.float64) for c in numeric}

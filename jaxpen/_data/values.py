@@ -98,6 +98,19 @@ def _parsed(cols, numeric):
     return checked_columns(out)
 
 
+def read_values(source, cols, labels, row_kind, numeric, numbers=None):
+    """(the numeric columns, the group labels: [] without a group column) of a
+    table's columns `cols`: `numbers` (checked, or None) or whole columns parsed
+    at C speed (`_parsed`), the labels stripped; where either fails, every row
+    read on its own (`_checked_rows`), so that the first bad value raises, naming
+    its row and column."""
+    values = numbers if numbers is not None else _parsed(cols, numeric)
+    groups = _stripped_labels(cols["group"]) if "group" in cols else []
+    if values is None or groups is None:
+        values, groups = _checked_rows(source, cols, labels, row_kind, numeric)
+    return values, groups
+
+
 def _stripped_labels(values):
     """The group labels stripped, when each is text and not empty; else None."""
     distinct = set(values)  # few: strip each once

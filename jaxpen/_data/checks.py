@@ -127,9 +127,9 @@ def value_at(v, i, shape):
     return float(np.broadcast_to(np.asarray(v), shape).flat[i]) if np.ndim(v) else float(v)
 
 
-def how_many(status, what):
-    """" (k of n drops <what>)" for a batch of several drops; "" for one."""
-    return f" ({int((status > 0).sum())} of {status.size} drops {what})" if status.size > 1 else ""
+def how_many(status, what, items="drops"):
+    """" (k of n drops <what>)" for a batch of several drops (or other `items`); "" for one."""
+    return f" ({int((status > 0).sum())} of {status.size} {items} {what})" if status.size > 1 else ""
 
 
 def finish(out, messages, describe, guarded=()):

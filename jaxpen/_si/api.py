@@ -183,12 +183,13 @@ def _bucketed(flat, law, method, tol):
     return Penetration(*out)  # numpy: see penetration
 
 
-def _describe(code, i, s, named):
-    """The ValueError text of the first bad drop (flat index i of the status s)."""
+def _describe(code, i, s, named, messages=MESSAGES, items="drops"):
+    """The ValueError text of the first bad drop (or other of the `items` the
+    status s counts; flat index i), its reason one of `messages`."""
     # values under jax.grad are tracers although the status is concrete: name those only
     vals = ", ".join(f"{k}=(traced)" if is_traced(v) else f"{k}={value_at(v, i, s.shape):.6g}"
                      for k, v in named.items())
-    return f"{MESSAGES[code - 1]}{at_index(s, i)}: {vals}{how_many(s, 'are invalid')}"
+    return f"{messages[code - 1]}{at_index(s, i)}: {vals}{how_many(s, 'are invalid', items)}"
 
 
 def named_inputs(caller, drop, spin_law, spin_params, tau, tolerances):

@@ -13,11 +13,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from .._data.checks import at_index, finish, requirement, value_at
+from .._data.checks import finish, requirement
 from .._physics.spin import SpinLaw
 from .._physics.trajectory import decay_trajectory_tilde, trajectory_tilde
 from .._runtime.batching import guard, is_traced, map_chunked, traced_batch
-from .api import _CODE, MESSAGES, NO_EVENT, _input_status, decay_rate, named_inputs
+from .api import _CODE, MESSAGES, NO_EVENT, _describe, _input_status, decay_rate, named_inputs
 
 BAD_TIME = requirement("t")
 TRAJECTORY_MESSAGES: tuple[str, ...] = MESSAGES + (BAD_TIME,)
@@ -204,13 +204,6 @@ def trajectory(
     if not check:
         return out
     named["t"] = t
-    return finish(out, TRAJECTORY_MESSAGES, lambda code, i, s: _describe(code, i, s, named),
+    return finish(out, TRAJECTORY_MESSAGES, lambda code, i, s: _describe(code, i, s, named, TRAJECTORY_MESSAGES,
+                                                                         "entries"),
                   ("z", "v", "a", "t_stop", "delta"))
-
-
-def _describe(code, i, s, named):
-    """The ValueError text of the first bad entry (flat index i of the status s)."""
-    vals = ", ".join(f"{k}=(traced)" if is_traced(v) else f"{k}={value_at(v, i, s.shape):.6g}"
-                     for k, v in named.items())
-    many = f" ({int((s > 0).sum())} of {s.size} entries are invalid)" if s.size > 1 else ""
-    return f"{TRAJECTORY_MESSAGES[code - 1]}{at_index(s, i)}: {vals}{many}"

@@ -138,18 +138,25 @@ def report(res, *, baseline=None, bootstrap=None, timing=None):
     return "\n".join(out)
 
 
+def _profile_ends(fit):
+    """{level: each parameter's profile `Interval` at it, or None}, for the levels of
+    the profiles computed so far, in increasing order."""
+    profiles = fit.profiles
+    return {q: [None if (p := profiles.get((n, q))) is None else p.interval for n in fit.names]
+            for q in sorted({level for _, level in profiles})}
+
+
 def html(fit):
     """`FitResult._repr_html_`: the parameters' table, the statistics, the warnings,
     the report folded."""
-    levels = sorted({level for _, level in fit.profiles})
-    header = ["parameter", "value", "stderr", "rel. err"] + [f"{100 * q:.3g}% profile interval" for q in levels]
+    intervals = _profile_ends(fit)
+    header = ["parameter", "value", "stderr", "rel. err"] + [f"{100 * q:.3g}% profile interval" for q in intervals]
     rows = []
-    for name, v, se, free in zip(fit.names, fit.values, fit.stderr, fit.vary):
+    for k, (name, v, se, free) in enumerate(zip(fit.names, fit.values, fit.stderr, fit.vary)):
         rel = abs(se / v) if free and v != 0 and se == se else None
         row = [name, number(v), number(se) if free else "fixed", "-" if rel is None else f"{100 * rel:.3g}%"]
-        for q in levels:
-            p = fit.profiles.get((name, q))
-            row.append("-" if p is None else f"[{number(p.interval.low)}, {number(p.interval.high)}]")
+        row += ["-" if (i := ends[k]) is None else f"[{number(i.low)}, {number(i.high)}]"
+                for ends in intervals.values()]
         rows.append(row)
     notes = [f"chi^2 = {fit.loss:.5g}, reduced chi^2 = {number(fit.reduced_chi2, '{:.4g}')}, "
              f"AIC = {number(fit.aic, '{:.5g}')}, BIC = {number(fit.bic, '{:.5g}')}; {fit.n_points} points, "
@@ -162,8 +169,7 @@ def html(fit):
 def frame(fit):
     """`FitResult.to_dataframe`: the parameters' table as a DataFrame."""
     cols = {"value": fit.values, "stderr": np.where(fit.vary, fit.stderr, np.nan), "fitted": np.array(fit.vary)}
-    for q in sorted({level for _, level in fit.profiles}):
-        ends = [fit.profiles.get((n, q)) for n in fit.names]
-        cols[f"low_{q:g}"] = [np.nan if p is None else p.interval.low for p in ends]
-        cols[f"high_{q:g}"] = [np.nan if p is None else p.interval.high for p in ends]
+    for q, ends in _profile_ends(fit).items():
+        cols[f"low_{q:g}"] = [np.nan if i is None else i.low for i in ends]
+        cols[f"high_{q:g}"] = [np.nan if i is None else i.high for i in ends]
     return dataframe(cols, index=list(fit.names))

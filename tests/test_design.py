@@ -127,6 +127,9 @@ def test_one_return_type_for_every_check_and_under_jit(kind):
     np.testing.assert_array_equal(np.asarray(bad.value)[[0, 2]], np.asarray(first.value)[[0, 2]])
 
 
+# compiles the design's derivative on its own: slow tier (the fast tier's differentiation of the
+# design is tests/test_contract.py's, which compiles its Jacobian once for the contract)
+@pytest.mark.slow
 def test_design_height_gradients():
     def h_of(target, Kz0, omega):
         return design_height(target, *SPHERE, omega, Kv=0.39, Kz0=Kz0, C=0.08).value

@@ -92,6 +92,9 @@ def test_decay_reduces_to_constant_spin_as_torque_vanishes():
     assert gaps[2] < 1e-10 and gaps[1] < 1e-6 and gaps[1] < gaps[0] / 100  # O(tau)
 
 
+# the decay's derivatives compile programs of their own: slow tier (the fast tier keeps the
+# decay's solve against scipy)
+@pytest.mark.slow
 def test_decay_gradients_match_finite_differences():
     d, rho, h, w, tau = DECAY_CASES[0]
 
@@ -106,8 +109,7 @@ def test_decay_gradients_match_finite_differences():
     assert np.all(g[:2] < 0) and g[4] < 0 and g[5] > 0  # drag, torque reduce depth; height adds
 
 
-# a second check of the decay's derivatives, compiling programs of its own: slow tier (the fast
-# tier keeps test_decay_gradients_match_finite_differences)
+# a second check of the decay's derivatives
 @pytest.mark.slow
 def test_decay_h_gradient_at_rest_in_both_modes():
     """Without spin the decay is idle, so at h = 0 the h-derivative with tau is the

@@ -173,6 +173,7 @@ def jacobian():
     return [np.asarray(j) for j in jax.jacrev(_outputs, argnums=(0, 1))(jnp.asarray(THETA), jnp.asarray(T_PROBE))]
 
 
+@pytest.mark.slow  # its shifted points compile a batch of their own; the fast tier keeps the time derivatives
 def test_derivatives_in_every_input_match_central_differences(jacobian):
     # Step 1e-5 relative: the truncation error (1e-10 relative) and the solver's
     # (1e-12 over a step of 1e-5, 1e-7) are both inside the 1e-6 asked.

@@ -10,7 +10,8 @@ t~ = t / T) unless a docstring says SI; `jaxpen.penetration` is the SI front end
 from ._data.drops import UnitWarning
 from ._data.example import example_path
 from ._fit.bootstrap import Bootstrap
-from ._fit.posterior import LogPosterior, PosteriorPrediction, log_posterior, sample_fits
+from ._fit.posterior import PosteriorPrediction, sample_fits
+from ._fit.posterior_density import LogPosterior, log_posterior
 from ._fit.records import ChiPoints, Convergence, Estimates, PerDrop, Statistics
 from ._inference.diagnostics import ess, ess_tail, rhat
 from ._inference.objective import OBJECTIVES

@@ -579,3 +579,58 @@ def test_a_fit_and_its_prediction_as_dataframes(noisy, monkeypatch):
     monkeypatch.setitem(sys.modules, "pandas", None)  # as if not installed
     with pytest.raises(ImportError, match=r"jaxpen\[pandas\]"):
         res.to_dataframe()
+
+
+def test_a_posterior_in_arviz_holds_the_likelihood_and_diagnostics_jaxpen_computes(noisy_fit, monkeypatch):
+    """to_arviz of draws made up around the fit (no sampler): the pointwise
+    log-likelihood against scipy's normal density of ln delta about the public
+    penetration_depth, the sampler's record under ArviZ's names, and ArviZ's R-hat
+    and ESS against jaxpen's. Both implement Vehtari et al. (2021) on the same
+    numbers: they agree to rounding, not to a statistical tolerance."""
+    az = pytest.importorskip("arviz")
+    from scipy import stats
+
+    from jaxpen._inference.priors import resolve
+
+    res = noisy_fit
+    pri = resolve(res.layout, res.weighted, None)
+    rng = np.random.default_rng(5)
+    chains, draws = 3, 40
+    free = res.layout.free
+    z_fit = np.append(res.layout.to_internal(res.values)[free], np.log(1.1))
+    internal = z_fit + 0.02 * rng.standard_normal((chains, draws, z_fit.size))
+    info = {"steps": rng.integers(1, 16, (chains, draws)), "divergent": rng.random((chains, draws)) < 0.05,
+            "acceptance": rng.random((chains, draws)), "tree_depth": rng.integers(1, 5, (chains, draws)),
+            "energy": rng.standard_normal((chains, draws)), "step_size": rng.random(chains),
+            "warmup": 10, "target_accept": 0.9, "seed": 0, "seconds": 0.0}
+    post = jaxpen.Posterior(res, tuple(pri), internal, pri, info)
+    idata = post.to_arviz()
+    ds = res.data
+    cols = ds.columns
+    ll = idata.log_likelihood["ln_y"].values
+    assert ll.shape == (chains, draws, ds.n)
+    for c, k in [(0, 0), (2, 39)]:
+        s = {n: post.samples[n][c, k] for n in post.names}
+        Kv = np.array([s[f"Kv[{g}]"] for g in ds.group])
+        Kz0 = np.array([s[f"Kz0[{g}]"] for g in ds.group])
+        model = np.asarray(jaxpen.penetration_depth(cols["d"], cols["rho"], cols["rho_g"], cols["phi"], cols["h"],
+                                                    cols["omega"], Kv=Kv, Kz0=Kz0, C=s["C"]))
+        sd = s["noise"] * cols["sigma"] / cols["delta"]  # noise in units of the stated errors, on ln delta
+        np.testing.assert_allclose(ll[c, k], stats.norm.logpdf(np.log(cols["delta"]), np.log(model), sd),
+                                   rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(idata.observed_data["ln_y"].values, np.log(cols["delta"]))
+    np.testing.assert_array_equal(idata.constant_data["h"].values, cols["h"])
+    stats_ = idata.sample_stats
+    np.testing.assert_array_equal(stats_["diverging"].values, info["divergent"])
+    np.testing.assert_array_equal(stats_["tree_depth"].values, info["tree_depth"])
+    np.testing.assert_array_equal(stats_["step_size"].values[:, 0], info["step_size"])
+    for name in post.names:
+        np.testing.assert_array_equal(idata.posterior[name].values, post.samples[name])
+    rhat, bulk, tail = az.rhat(idata), az.ess(idata, method="bulk"), az.ess(idata, method="tail")
+    for name in post.names:
+        assert float(rhat[name]) == pytest.approx(post.rhat[name], rel=1e-9)
+        assert float(bulk[name]) == pytest.approx(post.ess[name], rel=1e-9)
+        assert float(tail[name]) == pytest.approx(post.ess_tail[name], rel=1e-9)
+    monkeypatch.setitem(sys.modules, "arviz", None)  # as if not installed
+    with pytest.raises(ImportError, match=r"jaxpen\[bayes\]"):
+        post.to_arviz()

@@ -402,3 +402,21 @@ def test_the_posterior_draws_as_a_dataframe(noisy_posterior):
     for name in post.names:
         np.testing.assert_array_equal(df[name].to_numpy().reshape(post.chains, post.draws), post.samples[name])
     assert (df["chain"].to_numpy().reshape(post.chains, post.draws) == np.arange(post.chains)[:, None]).all()
+
+
+def test_arviz_reads_the_sampler_as_jaxpen_does(noisy_posterior):
+    """az.summary of a real run against jaxpen's R-hat and ESS (the issue's 1 %: the
+    same estimator, they agree to az.summary's rounding), and NUTS's record: a tree
+    of depth j has at most 2^j - 1 leapfrog steps, and at least 2^(j-1)."""
+    az = pytest.importorskip("arviz")
+    post = noisy_posterior
+    idata = post.to_arviz()
+    s = az.summary(idata, round_to="none")
+    for name in post.names:
+        assert s.loc[name, "r_hat"] == pytest.approx(post.rhat[name], rel=0.01)
+        assert s.loc[name, "ess_bulk"] == pytest.approx(post.ess[name], rel=0.01)
+        assert s.loc[name, "ess_tail"] == pytest.approx(post.ess_tail[name], rel=0.01)
+    depth, steps = idata.sample_stats["tree_depth"].values, idata.sample_stats["n_steps"].values
+    assert np.all(steps <= 2**depth - 1) and np.all(steps >= 2 ** (depth - 1))
+    assert idata.sample_stats["energy"].shape == (post.chains, post.draws)
+    assert int(idata.sample_stats["diverging"].sum()) == int(np.sum(post.info["divergent"]))

@@ -13,10 +13,10 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -31,6 +31,7 @@ from .._runtime import cache as _cache
 from .posterior_predict import PosteriorPrediction, _all_natural
 
 if TYPE_CHECKING:
+    import arviz
     import pandas
 
     from .._data.drops import Dataset
@@ -51,6 +52,12 @@ def _check_counts(draws, chains, warmup, target_accept):
         raise ValueError(f"sample: target_accept must be a number in (0, 1), got {target_accept!r}")
 
 
+def _likelihood(fit):
+    """The static arguments of a fit's likelihood (`_inference.sample`)."""
+    return dict(law=fit.problem.law, n_groups=fit.layout.n_groups, decay=fit.layout.decay,
+                method="ode" if fit.layout.decay else "exact")
+
+
 def _target(fit, pri):
     """(Target, z at the fit (K,), sd of z (K,)) of a joint fit and its priors."""
     layout = fit.layout
@@ -63,62 +70,6 @@ def _target(fit, pri):
     sd = np.append(np.nan_to_num(fit.stderr[free] / slope[free], nan=0.5), 1.0 / math.sqrt(2 * max(dof, 1)))
     target = _sample.Target(fit.problem.data, *jax.device_put((theta, free, *as_arrays(pri.values()))))
     return target, z, np.clip(sd, 1e-8, 1.0)
-
-
-class LogPosterior(NamedTuple):
-    """A fit's log posterior density, for a sampler of one's own.
-
-    The K coordinates z are the internal scale of the sampled parameters: theta
-    (log Kv, log Kz0, the logit of a bounded parameter's position in its range,
-    log tau) of the fit's free parameters, then log noise.
-
-    Attributes:
-        fn (Callable): z (K,) -> log density (up to a constant; -inf where the
-            model is invalid or a prior is zero), a pure JAX function (jit, vmap,
-            grad).
-        names (tuple[str, ...]): the K coordinates' parameters, the fit's free
-            ones, then "noise".
-        start (numpy.ndarray): z at the fit (K,).
-        to_natural (Callable): z (..., K) -> natural values (..., K)
-            (dimensionless, as every sampled parameter).
-    """
-
-    fn: Callable
-    names: tuple
-    start: np.ndarray
-    to_natural: Callable
-
-
-def log_posterior(fit, priors: Mapping[str, Prior] | None = None) -> LogPosterior:
-    """The `LogPosterior` that `JointFit.sample` samples, to use with another sampler.
-
-    The same likelihood (the fit's objective and weights, with a free noise
-    scale) and the same priors.
-
-    Args:
-        fit (JointFit): a joint fit (the result of `jaxpen.fit`).
-        priors (Mapping[str, Prior] | None): as for `JointFit.sample`.
-
-    Returns:
-        log_posterior (LogPosterior): the density, its coordinates and the fit's
-            point in them.
-
-    Raises:
-        PrecisionError: where float64 has been switched off.
-        ValueError: when fit is not a joint fit, or a prior is refused (an
-            unknown or fixed parameter, not a `jaxpen.priors` distribution, or no
-            weight on the parameter's valid range).
-    """
-    check_x64("jaxpen.log_posterior")
-    if fit.method != "joint":
-        raise ValueError("log_posterior: the posterior uses the joint fit's likelihood; pass the result of jaxpen.fit")
-    layout = fit.layout
-    pri = resolve(layout, fit.weighted, priors)
-    target, z, _ = _target(fit, pri)
-    static = dict(law=fit.problem.law, n_groups=layout.n_groups, decay=layout.decay,
-                  method="ode" if layout.decay else "exact")
-    fn = lambda zz: _sample.log_density(zz, target, **static)
-    return LogPosterior(fn, tuple(pri), z, lambda zz: _natural(fit, np.asarray(zz, float)))
 
 
 def _natural(fit, z):
@@ -179,9 +130,7 @@ def sample_fits(fits, *, draws: int = 1000, chains: int = 4,
         z0.append(_sample.starts(rng, z, sd, chains))
     keys = jax.random.split(jax.random.PRNGKey(seed), len(fits) * chains).reshape(len(fits), chains, -1)
     t0 = time.perf_counter()
-    static = dict(law=first.problem.law, n_groups=layout.n_groups, decay=layout.decay,
-                  method="ode" if layout.decay else "exact", warmup=warmup, draws=draws,
-                  target_accept=float(target_accept))
+    static = dict(**_likelihood(first), warmup=warmup, draws=draws, target_accept=float(target_accept))
     args = (keys, *(jnp.asarray(np.array(a)) for a in (z0, z_fit, scale)), _sample.stack(targets))
     # through the export cache (the command line's): a warm process does not trace it. Its
     # compiled program is not kept: jaxlib 0.10.2 crashes running the deserialised one
@@ -189,8 +138,9 @@ def sample_fits(fits, *, draws: int = 1000, chains: int = 4,
     seconds = time.perf_counter() - t0
     posteriors = []
     for i, f in enumerate(fits):
-        pos, steps, divergent, accept, step_size = (o[i] for o in out)
-        info = {"steps": steps, "divergent": divergent, "acceptance": accept, "step_size": step_size,
+        pos, steps, divergent, accept, depth, energy, step_size = (o[i] for o in out)
+        info = {"steps": steps, "divergent": divergent, "acceptance": accept, "tree_depth": depth,
+                "energy": energy, "step_size": step_size,
                 "warmup": int(warmup), "target_accept": float(target_accept), "seed": int(seed),
                 "seconds": seconds / len(fits)}
         posteriors.append(Posterior(f, tuple(pri), pos, pri, info))
@@ -210,7 +160,8 @@ class Posterior:
             noise).
         priors: {name: `jaxpen.priors.Prior`}.
         info: the sampler's record: per draw (chains, draws) "steps" (leapfrog
-            steps), "divergent", "acceptance"; per chain "step_size"; "warmup",
+            steps), "divergent", "acceptance", "tree_depth", "energy" (the
+            Hamiltonian's, for the energy diagnostics); per chain "step_size"; "warmup",
             "target_accept", "seed", "seconds" [s].
         chains (int): the number of chains.
         draws (int): the number of draws per chain.
@@ -365,6 +316,22 @@ class Posterior:
         chain, draw = np.indices((self.chains, self.draws))
         return dataframe({"chain": chain.ravel(), "draw": draw.ravel(),
                           **{n: np.asarray(self.samples[n]).ravel() for n in self.names}})
+
+    def to_arviz(self) -> arviz.InferenceData:
+        """The draws as an `arviz.InferenceData` (arviz: pip install 'jaxpen[bayes]').
+
+        Returns:
+            ``posterior`` (each sampled parameter, (chain, draw)); ``sample_stats``
+            (``diverging``, ``acceptance_rate``, ``step_size``, ``n_steps``,
+            ``tree_depth``, ``energy``); per drop ``log_likelihood`` and
+            ``observed_data`` of ``ln_y``, the log of the measured depth [m] (of the
+            depth ratio for a ratio row), Gaussian with standard deviation noise /
+            weight as in the fit; ``constant_data``, the drops' conditions in SI
+            units. ``az.loo`` and ``az.compare`` rank fits of the same rows.
+        """
+        from .posterior_arviz import to_arviz
+
+        return to_arviz(self, _target(self.fit, self.priors)[0], _likelihood(self.fit))
 
     def _repr_html_(self):
         """A notebook's view: each parameter's median, sd, 95 % interval, R-hat and

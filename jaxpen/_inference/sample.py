@@ -108,8 +108,9 @@ def run(keys, z0, z_fit, scale, target, *, law, n_groups, decay, method, warmup,
     (B, C, key), z0 (B, C, K) starts, z_fit (B, K) the fits (a chain whose start
     has no density starts there), scale (B, K) the fits' standard errors on the
     internal scale, target: a `Target` with leading axis B. Returns (positions
-    (B, C, draws, K), integration steps (B, C, draws), divergent (B, C, draws),
-    acceptance rate (B, C, draws), step size (B, C))."""
+    (B, C, draws, K), then per draw (B, C, draws) the integration steps, whether
+    it diverged, the acceptance rate, the tree depth and the Hamiltonian's energy
+    (in the standard units u), then the step size (B, C))."""
     bj = blackjax()
 
     def one_fit(keys, z0, z_fit, scale, target):
@@ -129,7 +130,7 @@ def run(keys, z0, z_fit, scale, target, *, law, n_groups, decay, method, warmup,
             def body(st, k):
                 st, info = step(k, st)
                 return st, (z_fit + scale * st.position, info.num_integration_steps, info.is_divergent,
-                            info.acceptance_rate)
+                            info.acceptance_rate, info.num_trajectory_expansions, info.energy)
 
             _, out = jax.lax.scan(body, state, jax.random.split(k_draw, draws))
             return out + (params["step_size"],)
@@ -152,3 +153,20 @@ def starts(rng, z_fit, sd, chains):
 
 def as_numpy(out):
     return tuple(np.asarray(a) for a in out)
+
+
+@partial(jax.jit, static_argnames=("law", "n_groups", "decay", "method"))
+def pointwise_log_likelihood(z, target, *, law, n_groups, decay, method):
+    """(D, N) log density of each row's measured value at each of D draws z (D, K):
+    of ln y, y the measured depth [m] (or depth ratio), Gaussian about the model's
+    with standard deviation noise / weight, as `log_density`'s likelihood has it
+    (its sum over the rows is that likelihood plus sum(ln weight) - N ln(2 pi) / 2).
+    The draws run in batches of 64: the memory is that of 64 solves of N drops."""
+
+    def one(zi):
+        theta = target.base.at[target.free].set(zi[:-1])
+        r = _plain(theta, target.data, law, n_groups, decay, method)
+        return (-0.5 * (r * jnp.exp(-zi[-1])) ** 2 - zi[-1] + jnp.log(target.data.weight)
+                - 0.5 * jnp.log(2.0 * jnp.pi))
+
+    return jax.lax.map(one, z, batch_size=64)

@@ -1,6 +1,11 @@
 site_name: jaxpen
 site_description: Penetration depth of (spinning) spheres into granular beds, predicted and fitted with JAX
 docs_dir: docs
+# the hook that makes a page of each notebook (docs/tutorial.ipynb), not a page itself
+exclude_docs: |
+  _hooks/
+hooks:
+  - docs/_hooks/notebooks.py
 
 theme:
   name: material
@@ -38,6 +43,9 @@ markdown_extensions:
 
 # MathJax 3.2.2 (Apache-2.0, docs/javascripts/vendor/mathjax/LICENSE) ships with the
 # site: its SVG output with every TeX extension in one file, no fonts or parts fetched
+extra_css:
+  - stylesheets/notebook.css
+
 extra_javascript:
   - javascripts/mathjax.js
   - javascripts/vendor/mathjax/tex-svg-full.js
@@ -75,6 +83,7 @@ nav:
   - Home: index.md
   - User guide:
       - Getting started: getting-started.md
+      - "Tutorial (notebook)": tutorial.md
       - Data format: data.md
       - Fitting: fitting.md
       - The posterior: posterior.md

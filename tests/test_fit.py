@@ -558,6 +558,7 @@ def test_a_notebook_shows_a_comparison_as_a_table_of_its_rows(noisy):
     assert rows[0][:3] == ["model", "k", "AIC"] and rows[0][6] == "3-fold CV RMS"
     assert rows[1][:3] == ["linear", str(res.n_params), f"{res.aic:.1f}"] and rows[1][6] == "1.25"
     assert "a <tie> & more" in text  # escaped in the HTML, read back as written
+    assert repr(comp) == f"<Comparison of 1 models (3-fold CV): lowest AIC linear ({res.aic:.1f}), 1 warnings>"
 
 
 def test_a_fit_and_its_prediction_as_dataframes(noisy, monkeypatch):

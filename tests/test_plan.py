@@ -379,3 +379,5 @@ def test_a_notebook_shows_the_plan_as_its_standard_errors_now_and_after(d_plan):
     for r, n, v, a in zip(rows[1:], d_plan.names, d_plan.values, d_plan.stderr_after):
         assert r[0] == n and float(r[1]) == pytest.approx(v, rel=1e-4) and float(r[3]) == pytest.approx(a, rel=1e-4)
     assert d_plan.report().splitlines()[0] in text
+    n = len(d_plan.drops["d"])
+    assert repr(d_plan).startswith(f"<Plan of {n} drops for group {d_plan.group} ({type(d_plan.criterion).__name__}")

@@ -74,6 +74,11 @@ class Comparison:
         return "\n".join([f"Model comparison on {ds.path} ({ds.n} drops){fixed}", "", table(self.rows, self.folds),
                           "", _verdict(self.rows)])
 
+    def __repr__(self):
+        best = min(self.rows, key=lambda r: r["aic"])
+        return (f"<Comparison of {len(self.rows)} models ({self.folds}-fold CV): lowest AIC {best['model']} "
+                f"({best['aic']:.1f}), {len(self.warnings)} warnings>")
+
     def _repr_html_(self):
         """A notebook's view: each model's AIC, its difference to the best, BIC,
         reduced chi^2 and cross-validated RMS residual, the warnings and the full

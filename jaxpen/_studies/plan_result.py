@@ -130,6 +130,10 @@ class Plan:
     def __str__(self):
         return self.report()
 
+    def __repr__(self):
+        return (f"<Plan of {len(self.drops['d'])} drops for group {self.group} ({type(self.criterion).__name__}, "
+                f"spin law {self.spin_law}{' + decay' if self.decay else ''})>")
+
     def _repr_html_(self):
         """A notebook's view: each parameter's assumed value and its standard error
         now and with the planned drops, and the full report (the drops) folded."""

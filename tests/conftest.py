@@ -223,6 +223,27 @@ def noisy_posterior(noisy_fit):
     return noisy_fit.sample(**SAMPLE, seed=0)
 
 
+@pytest.fixture
+def progress_bars(monkeypatch):
+    """[(description, count, total)] of each progress bar closed during the test
+    (jaxpen's bars are tqdm.auto's, drawn after a second's work: here at once)."""
+    from tqdm.std import tqdm
+
+    from jaxpen._runtime import progress
+
+    seen = []
+
+    class Counted(tqdm):
+        def close(self):
+            if not self.disable:  # tqdm disables a bar it has closed
+                seen.append((self.desc.rstrip(": "), self.n, self.total))
+            super().close()
+
+    monkeypatch.setattr("tqdm.auto.tqdm", Counted)
+    monkeypatch.setattr(progress, "DELAY", 0.0)
+    return seen
+
+
 def html_rows(html):
     """The rows of the first table of an HTML block (`_repr_html_`), each a list of
     its cells' text (the header row first), and the block's text outside tables."""

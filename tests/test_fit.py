@@ -414,7 +414,7 @@ def test_bootstrap_intervals_cover_the_truth(noisy):
 
 
 @pytest.mark.slow  # compiles the refit twice, vmapped and one by one; fits/paper_analysis.py runs a bootstrap fast
-def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy):
+def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy, progress_bars):
     from jaxpen._fit.bootstrap import bootstrap
 
     _, res = noisy
@@ -422,6 +422,8 @@ def test_vmapped_bootstrap_equals_a_loop_on_the_same_resamples(noisy):
         vm = bootstrap(res.problem, res, 3, seed=1, scheme=scheme).values
         loop = bootstrap(res.problem, res, 3, seed=1, scheme=scheme, vmapped=False).values
         np.testing.assert_allclose(vm, loop, rtol=1e-6)
+    # each bar counts every refit of every round: the 3, then those not converged yet
+    assert len(progress_bars) == 4 and all(d == "jaxpen bootstrap" and n == t >= 3 for d, n, t in progress_bars)
 
 
 def test_resampling_schemes(noisy):
@@ -447,9 +449,10 @@ def test_resampling_schemes(noisy):
         res.bootstrap(5, scheme="jackknife")
 
 
-def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path):
+def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path, progress_bars):
     path, res = noisy
     comp = jaxpen.compare(path, folds=2)
+    assert progress_bars == [("jaxpen.compare", 18, 18)]  # each of 6 models' fit and its 2 folds' refits
     rows = comp.rows
     assert [r["model"] for r in rows] == ["linear", "linear + decay", "saturating", "saturating + decay",
                                           "rational", "rational + decay"]
@@ -464,6 +467,15 @@ def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path):
     assert "CV-RMS(2-fold)" in text and "Lowest AIC" in text
     comp.to_json(tmp_path / "compare.json")
     assert len(json.loads((tmp_path / "compare.json").read_text())) == 6
+
+
+def test_the_profiles_progress_bar_counts_them_and_progress_false_shows_none(noisy, progress_bars, capsys):
+    _, res = noisy
+    free = [n for n, f in zip(res.names, res.vary) if f]
+    assert res.conf_interval(progress=False).keys() == set(free)
+    assert progress_bars == [] and capsys.readouterr().err == ""
+    res.conf_interval()  # the profiles kept: only the bar is new
+    assert progress_bars == [("jaxpen profiles", len(free), len(free))] and "jaxpen profiles" in capsys.readouterr().err
 
 
 # ---- outputs are never half-written ---------------------------------------------------

@@ -15,6 +15,7 @@ from .._inference.levenberg_marquardt import GRAD_TOL
 from .._inference.objective import _kernel
 from .._inference.stats import at_edge, noise_scale
 from .._runtime.batching import CHUNK, pad
+from .._runtime.progress import bar
 
 SCHEMES = ("parametric", "bayesian", "cases")
 PASSES = 4  # rounds of n_iter steps for the refits not converged yet
@@ -103,18 +104,21 @@ def _refit_block(theta0, data, samples, law, n_groups, decay, cols, n_iter):
     return jax.vmap(lambda t, s: _refit(t, data, s, law, n_groups, decay, cols, n_iter))(theta0, samples)
 
 
-def _refit_many(thetas, data, samples, static):
+def _refit_many(thetas, data, samples, static, shown):
     """Every resample, each from its own start (thetas (B, P)), through one
     compiled block of about CHUNK drops in all (larger vmapped solver batches run
     slower per drop on a CPU, see benchmarks/): a host loop over blocks, the last
     padded with copies of its first resample, so that any B compiles the same
-    program."""
+    program; each block done counts on the progress bar `shown`."""
     B, n = samples[0].shape
     per = max(1, CHUNK // n)
-    out = [_refit_block(jax.device_put(pad(thetas[start:start + per], per)), data,
-                        pad(tuple(a[start:start + per] for a in samples), per), **static)
-           for start in range(0, B, per)]
-    return tuple(np.concatenate([np.asarray(o[i]) for o in out])[:B] for i in range(3))
+    out = []
+    for start in range(0, B, per):
+        block = _refit_block(jax.device_put(pad(thetas[start:start + per], per)), data,
+                             pad(tuple(a[start:start + per] for a in samples), per), **static)
+        out.append([np.asarray(a) for a in block])
+        shown.update(min(per, B - start))
+    return tuple(np.concatenate([o[i] for o in out])[:B] for i in range(3))
 
 
 class Bootstrap(NamedTuple):
@@ -168,14 +172,16 @@ class Bootstrap(NamedTuple):
                 "sd": dict(zip(self.names, map(float, self.sd))), "warnings": list(self.warnings)}
 
 
-def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, passes=PASSES, vmapped=True):
+def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, passes=PASSES, vmapped=True,
+              progress=True):
     """Refit B resampled data sets (`resample`) starting from `result`, in
     vmapped blocks of one compiled shape (or, with vmapped=False, a Python loop
     of the same refit, for comparison), n_iter Levenberg-Marquardt steps each;
     the refits not converged then go on from where they stopped, n_iter steps at
     a time, up to `passes` rounds in all (a refit dropped as not converged biases
     the percentiles). Where more than FAILED of them still fail, a warning says so
-    (`Bootstrap.warnings`, and through `warnings.warn`). Returns a `Bootstrap`."""
+    (`Bootstrap.warnings`, and through `warnings.warn`). With `progress`, a bar
+    counts the refits (each round's). Returns a `Bootstrap`."""
     samples = tuple(np.asarray(a, float) for a in resample(problem, result, B, seed=seed, scheme=scheme))
     t0 = time.monotonic()
     layout = result.layout
@@ -185,20 +191,24 @@ def bootstrap(problem, result, B, *, scheme="parametric", seed=0, n_iter=10, pas
     thetas = np.tile(theta0, (B, 1))
     ok = np.zeros(B, bool)
     values = np.full(thetas.shape, np.nan)
-    for _ in range(passes):
-        todo = np.flatnonzero(~ok)
-        if todo.size == 0:
-            break
-        part = tuple(a[todo] for a in samples)
-        if vmapped:
-            out = _refit_many(thetas[todo], problem.data, part, static)
-        else:
-            each = [_refit_one(*jax.device_put((thetas[b], problem.data)), tuple(jax.device_put(a[i]) for a in part),
-                               **static) for i, b in enumerate(todo)]
-            out = tuple(np.stack([np.asarray(o[i]) for o in each]) for i in range(3))
-        thetas[todo] = out[0]
-        values[todo] = layout.to_natural(out[0])
-        ok[todo] = _converged(layout, result.loss, *out, values[todo])
+    with bar(B, "jaxpen bootstrap", progress, unit="refit") as shown:
+        for round_ in range(passes):
+            todo = np.flatnonzero(~ok)
+            if todo.size == 0:
+                break
+            if round_:
+                shown.total += todo.size  # the refits not converged go on
+            part = tuple(a[todo] for a in samples)
+            if vmapped:
+                out = _refit_many(thetas[todo], problem.data, part, static, shown)
+            else:
+                each = [_refit_one(*jax.device_put((thetas[b], problem.data)),
+                                   tuple(jax.device_put(a[i]) for a in part), **static) for i, b in enumerate(todo)]
+                out = tuple(np.stack([np.asarray(o[i]) for o in each]) for i in range(3))
+                shown.update(todo.size)
+            thetas[todo] = out[0]
+            values[todo] = layout.to_natural(out[0])
+            ok[todo] = _converged(layout, result.loss, *out, values[todo])
     nan = np.full(values.shape[1], np.nan)
     low, high = (np.percentile(values[ok], q, axis=0) if ok.any() else nan for q in (2.5, 97.5))
     sd = values[ok].std(axis=0, ddof=1) if ok.sum() > 1 else nan

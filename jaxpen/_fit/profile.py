@@ -41,6 +41,7 @@ from .._inference.optimize import minimize
 from .._inference.params import THETA_MAX
 from .._inference.special import chi2_1_ppf, f_1_ppf
 from .._inference.stats import at_edge, noise_scale, statistics
+from .._runtime.progress import bar
 from .records import records
 
 _GROWTH = 1.2  # the walk's steps in theta, in standard errors: 0.5, 1, ..., 3, then 20 % longer each
@@ -136,6 +137,17 @@ class Profile(NamedTuple):
                 ax.set_title(f"Profile of {name}")
             legend(ax, handles, fontsize=7, locs=("upper center", "upper left", "upper right"))
         return fig
+
+
+def intervals(result, names, level, progress):
+    """{name: `Interval`} of each name's profile (`JointFit.profile`, kept on the
+    result), with a progress bar counting the profiles."""
+    out = {}
+    with bar(len(names), "jaxpen profiles", progress, unit="profile") as shown:
+        for n in names:
+            out[n] = result.profile(n, level=level).interval
+            shown.update(1)
+    return out
 
 
 def threshold(result, level):

@@ -43,10 +43,6 @@ if TYPE_CHECKING:  # the types of the signatures, for readers and the API page
     from .profile import Interval, Profile
 
 
-def _none_if_nan(x):
-    return None if not math.isfinite(x) else float(x)
-
-
 @dataclass(frozen=True, eq=False)
 class FitResult:
     """What every fit of jaxpen holds: the base of `JointFit` and `StepwiseFit`.
@@ -119,13 +115,11 @@ class FitResult:
     @property
     def params(self) -> dict:
         """{name: `Param`} in fit order, e.g. "Kv[lab]", "Kz0[lab]", "C"."""
-        return {n: Param(n, float(v), _none_if_nan(float(s)), bool(f))
+        return {n: Param(n, float(v), float(s) if math.isfinite(s) else None, bool(f))
                 for n, v, s, f in zip(self.names, self.values, self.stderr, self.vary)}
 
-    @property
-    def weighted(self) -> bool:
-        """Whether the data have a sigma column (stated errors)."""
-        return self.data.columns["sigma"] is not None
+    weighted = property(lambda self: self.data.columns["sigma"] is not None,
+                        doc="Whether the data have a sigma column (stated errors).")
 
     def value(self, name: str) -> float:
         """The fitted value of one parameter.
@@ -367,7 +361,7 @@ class JointFit(FitResult):
 
     method: ClassVar[str] = "joint"
 
-    def bootstrap(self, B: int = 200, *, scheme: str = "parametric", seed: int = 0) -> Bootstrap:
+    def bootstrap(self, B: int = 200, *, scheme: str = "parametric", seed: int = 0, progress: bool = True) -> Bootstrap:
         """Refit B resampled data sets, in vmapped blocks.
 
         Args:
@@ -376,6 +370,7 @@ class JointFit(FitResult):
                 errors), "bayesian" (Dirichlet weights) or "cases" (resampling
                 with replacement).
             seed: the random seed.
+            progress: a progress bar of the refits (after a second's work); False: none.
 
         Returns:
             A `Bootstrap`: percentile intervals and the refitted values.
@@ -387,7 +382,7 @@ class JointFit(FitResult):
         check_x64("jaxpen.JointFit.bootstrap")
         from .bootstrap import bootstrap
 
-        return bootstrap(self.problem, self, int(B), scheme=scheme, seed=seed)
+        return bootstrap(self.problem, self, int(B), scheme=scheme, seed=seed, progress=progress)
 
     def sample(self, draws: int = 1000, chains: int = 4, *, priors: Mapping[str, Prior] | None = None, seed: int = 0,
                warmup: int = 1000, target_accept: float = 0.95) -> Posterior:
@@ -455,7 +450,8 @@ class JointFit(FitResult):
             cache[key] = profile(self, name, level)
         return cache[key]
 
-    def conf_interval(self, names: Sequence[str] | None = None, *, level: float = 0.95) -> dict[str, Interval]:
+    def conf_interval(self, names: Sequence[str] | None = None, *, level: float = 0.95,
+                      progress: bool = True) -> dict[str, Interval]:
         """Profile-likelihood intervals of the free parameters.
 
         Each other free parameter is refitted along the profile. The interval is
@@ -470,12 +466,15 @@ class JointFit(FitResult):
         Args:
             names: the parameters (default every free one).
             level: the confidence level.
+            progress: a progress bar of the profiles (after a second's work); False: none.
 
         Returns:
             {name: `Interval`(low, high, open_low, open_high)}.
         """
-        names = [n for n, f in zip(self.names, self.vary) if f] if names is None else list(names)
-        return {n: self.profile(n, level=level).interval for n in names}
+        from .profile import intervals
+
+        return intervals(self, [n for n, f in zip(self.names, self.vary) if f] if names is None else names, level,
+                         progress)
 
 
 @dataclass(frozen=True, eq=False, repr=False)

@@ -16,6 +16,7 @@ from .._physics.precision import check_x64
 from .._physics.scaling import impact_speed
 from .._physics.spin import SPIN_LAWS
 from .._runtime.batching import SMALL
+from .._runtime.progress import bar
 from .._si.api import penetration
 
 
@@ -115,7 +116,7 @@ class Comparison:
 
 
 def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: int = 5, seed: int = 0,
-            objective: str = "depths", search: str = "auto", progress: bool = False) -> "Comparison":
+            objective: str = "depths", search: str = "auto", progress: bool = True) -> "Comparison":
     """Fit every spin law of `SPIN_LAWS`, with and without decay, to one data set and
     rank them by AIC, with a k-fold cross-validated prediction error.
 
@@ -130,7 +131,8 @@ def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: 
         seed: seeds the random assignment of the drops to the folds.
         objective: "depths" or "ratios", as for `fit`.
         search: the model the L-BFGS search runs on, as for `fit`.
-        progress: print a line as each model and its folds are fitted.
+        progress: a progress bar of the fits (each model's and its folds'), shown
+            once the work has run a second; False: none.
 
     Returns:
         The `Comparison`.
@@ -146,11 +148,9 @@ def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: 
     ds = as_dataset(data)
     fix = dict(fix or {})
     rows, fits = [], {}
-    for law in SPIN_LAWS:
-        for decay in (False, True):
+    with bar(2 * len(SPIN_LAWS) * (1 + folds), "jaxpen.compare", progress) as shown:
+        for law, decay in ((law, decay) for law in SPIN_LAWS for decay in (False, True)):
             name = law + (" + decay" if decay else "")
-            if progress:
-                print(f"  fitting {name} and its {folds} cross-validation folds ...", flush=True)
             # Start from the nested model's optimum (linear inside the others, each
             # law inside its decay variant), with Levenberg-Marquardt alone: the same
             # optimum in far fewer kernel calls. Not converged so, it is fitted again
@@ -163,8 +163,11 @@ def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: 
             if not res.converged and inner is not None:
                 res = min(res, fit_problem(problem, start=start, fix=fix, search=search), key=lambda r: r.loss)
             fits[name] = res
+            shown.update(1)
+            cv = _cv_error(res, folds, seed)
+            shown.update(folds)
             rows.append({"model": name, "k": res.n_params, "loss": res.loss, "reduced_chi2": res.reduced_chi2,
-                         "aic": res.aic, "bic": res.bic, "cv_rmse": _cv_error(res, folds, seed),
+                         "aic": res.aic, "bic": res.bic, "cv_rmse": cv,
                          "converged": res.converged, "parameters": dict(zip(res.names, map(float, res.values))),
                          "warnings": list(res.warnings)})
     best = min(r["aic"] for r in rows)

@@ -24,6 +24,7 @@ _GROUPS = {
     "dem": ((0.015, 7865.0, 2600.0, 0.554, 0.68, 26.8), [(0.01, 0), (0.03, 0), (0.01, 150), (0.01, 300)]),
 }
 C_TRUE = 0.05
+MIN_SEEN = 10  # pixels: a series seen in fewer is not seen (a marker's ring at 100 dpi is about 40)
 
 
 def _exact_depth(d, rho, rho_g, phi, h, omega, Kv, Kz0, C=C_TRUE, g=9.81):
@@ -331,13 +332,15 @@ def test_figures_save_in_this_process_in_each_format(fitted, tmp_path, monkeypat
 def paper_figures(fitted, tmp_path_factory):
     """{titles: {name: Figure}}: every figure jaxpen draws, for the tiny fits (the
     linear joint fit with its stepwise baseline, a saturating fit with its profile
-    intervals), without titles and with them."""
+    intervals, a comparison with a decay fit), without titles and with them."""
     from jaxpen._studies.compare import Comparison
 
     joint, stepwise = fitted
     sat = jaxpen.fit(joint.data, spin_law="saturating")
     sat.conf_interval()
-    comp = Comparison(rows=[], fits={"linear": joint, "saturating": sat}, folds=2, fixed={})
+    # with a decay fit, whose curve lies on its base law's when tau runs off to infinity
+    comp = Comparison(rows=[], fits={"linear": joint, "linear + decay": jaxpen.fit(joint.data, decay=True),
+                                     "saturating": sat}, folds=2, fixed={})
     plan = jaxpen.plan(joint, 3, jaxpen.Limits(spheres=[(0.02, 8000.0)], h=(0.01, 0.8), omega=(0.0, 10.0)), group="lab")
     prof = joint.profile("C")
     out = {}
@@ -435,6 +438,62 @@ def test_legends_lie_in_the_figure_and_hide_no_data(paper_figures, monkeypatch):
                     P = _data_points(ax)
                     hidden = (P[:, 0] > box.x0) & (P[:, 0] < box.x1) & (P[:, 1] > box.y0) & (P[:, 1] < box.y1)
                     assert not hidden.any(), (name, titles, [t.get_text() for t in leg.get_texts()], P[hidden][:5])
+
+
+def _pixels(fig):
+    """The figure drawn by Agg, as an (H, W, 4) array."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba()).copy()
+
+
+def _unseen(fig):
+    """[(label, pixels)] of the legend entries of fig whose artists change fewer than
+    MIN_SEEN pixels when hidden: their handle where it is drawn, else those that carry
+    the label as their gid (a proxy's), and an errorbar's lines."""
+    drawn = [a for ax in _panels(fig) for a in ax.get_children()]
+    full = _pixels(fig)
+    out = []
+    for label in _legend_labels(fig):
+        mine = [a for a in drawn if label in (a.get_label(), a.get_gid()) and a.get_visible()]
+        mine += [a for ax in _panels(fig) for c in ax.containers if c.get_label() == label
+                 for a in c.get_children() if a is not None and a.get_visible()]
+        for a in mine:
+            a.set_visible(False)
+        changed = int(np.any(_pixels(fig) != full, axis=-1).sum())
+        for a in mine:
+            a.set_visible(True)
+        if changed < MIN_SEEN:
+            out.append((label, changed))
+    return out
+
+
+def test_every_legend_entry_shows_pixels_no_other_series_covers(paper_figures):
+    """Per figure and legend entry, the artists it names change the picture when
+    hidden: some of their pixels are seen, not all under another series. A marker
+    drawn exactly under another, a line under its twin or a band under the others
+    fails, as a line drawn under an opaque copy of itself does here."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1], lw=1, label="hidden", zorder=1)
+    ax.plot([0, 1], [0, 1], lw=3, label="on top", zorder=2)
+    ax.legend()
+    assert [label for label, _ in _unseen(fig)] == ["hidden"]
+    plt.close(fig)
+    for name, fig in paper_figures[False].items():
+        assert _legend_labels(fig) and not _unseen(fig), (name, _unseen(fig))
+
+
+def test_every_axis_has_a_label_or_shares_a_labelled_one(paper_figures):
+    for name, fig in paper_figures[False].items():
+        panels = _panels(fig)
+        for ax in panels:
+            for label, shared in ((ax.get_xlabel, ax.get_shared_x_axes()), (ax.get_ylabel, ax.get_shared_y_axes())):
+                kin = [o for o in panels if shared.joined(ax, o)]
+                assert label() or any(getattr(o, label.__name__)() for o in kin), (name, label.__name__, ax)
 
 
 def test_no_text_is_cut_at_the_edge_of_the_figure_or_its_clip_box(paper_figures, monkeypatch):

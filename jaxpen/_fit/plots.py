@@ -256,7 +256,7 @@ def _fig3(problem, joint, gidx, still, H0, dt_meas, f3, depth, grad, Kv, Kz0, ti
         keep = np.isfinite(dtm) & (Hm >= lo) & (Hm <= hi)
         se = _band(grad[s], joint) / Lg
         ax.fill_between(Hm[keep], (dtm - 2 * se)[keep], (dtm + 2 * se)[keep], color=_color(gi), alpha=0.2, lw=0,
-                        zorder=1)
+                        zorder=1, gid=_BAND_PATCH.get_label())
         (line,) = ax.plot(Hm[keep], dtm[keep], color=_color(gi), lw=1.6, zorder=2,
                           label=f"ODE, {g}: {math_values({'Kv': Kv[g], 'Kz0': Kz0[g]})}")
         handles.append(line)
@@ -316,38 +316,41 @@ def _fig4(problem, joint, gidx, is_ratio, ratio_meas, keys, f4, depth, grad, tit
     per_config = len(f4) <= MAX_CONFIG_COLORS
     look = [(_color(j), ("-", "--", ":", "-.")[j // 8 % 4]) if per_config else (_color(gi), "-")
             for j, (_, _, gi, _, _) in enumerate(f4)]
+    # the legend's entries (proxies): each drawn artist carries the label of the entry
+    # that stands for it as its gid
+    texts = (_config_labels(problem.ds, f4) if per_config else
+             [f"{problem.layout.groups[gi]}: data, model (a line per configuration)" for _, _, gi, _, _ in f4])
+    fit_text = rf"fit to all data: $1 + B\nu$, $B$ = {B:.4f}"
     for ax in axes:
-        for (s, nus, gi, _, k), (col, ls) in zip(f4, look):
+        for (s, nus, gi, _, k), (col, ls), text in zip(f4, look, texts):
             rows = is_ratio & (keys == k)
             ax.errorbar(nu[rows], ratio_meas[rows], yerr=None if err is None else err[rows], fmt=_marker(gi), ms=4.5,
-                        mfc="none", mec=col, ecolor=col, elinewidth=0.7, capsize=1.5, mew=1.0, ls="none", zorder=3)
+                        mfc="none", mec=col, ecolor=col, elinewidth=0.7, capsize=1.5, mew=1.0, ls="none", zorder=3,
+                        gid=text)
             d = depth[s]
             r = d / d[0]
             keep = np.isfinite(r)
             g_log_ratio = grad[s] / d[:, None] - grad[s][:1] / d[0]
             se = r * _band(g_log_ratio, joint)
-            ax.fill_between(nus[keep], (r - 2 * se)[keep], (r + 2 * se)[keep], color=col, alpha=0.12, lw=0, zorder=1)
-            ax.plot(nus[keep], r[keep], color=col, ls=ls, lw=1.1, zorder=2)
+            ax.fill_between(nus[keep], (r - 2 * se)[keep], (r + 2 * se)[keep], color=col, alpha=0.12, lw=0, zorder=1,
+                            gid=_BAND_PATCH.get_label())
+            ax.plot(nus[keep], r[keep], color=col, ls=ls, lw=1.1, zorder=2, gid=text)
         if math.isfinite(B):
             x = np.linspace(0.0, nu_all.max() * 1.04, 50)
-            ax.plot(x, 1.0 + B * x, color="k", ls="-.", lw=1.2, zorder=1)
+            ax.plot(x, 1.0 + B * x, color="k", ls="-.", lw=1.2, zorder=1, gid=fit_text)
         ax.axhline(1.0, color="0.6", lw=0.6, zorder=1)
         ax.set_xlabel(r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)")
         ax.set_ylabel(r"depth ratio $\delta/\delta_0$ (dimensionless)")
         ax.set_xlim(left=0)
     handles = []
-    if per_config:
-        for (_, _, gi, _, _), (col, ls), text in zip(f4, look, _config_labels(problem.ds, f4)):
+    for (_, _, gi, _, _), (col, ls), text in zip(f4, look, texts):
+        if text not in [h.get_label() for h in handles]:  # without a colour per configuration, one per group
             handles.append(Line2D([], [], color=col, ls=ls, lw=1.1, marker=_marker(gi), ms=4.5, mfc="none", mew=1.0,
                                   label=text))
-    else:
-        for gi in sorted({gi for _, _, gi, _, _ in f4}):
-            handles.append(Line2D([], [], color=_color(gi), lw=1.1, marker=_marker(gi), ms=4.5, mfc="none", mew=1.0,
-                                  label=f"{problem.layout.groups[gi]}: data, model (a line per configuration)"))
     if handles:
         handles.append(_BAND_PATCH)
     if math.isfinite(B):
-        handles.append(Line2D([], [], color="k", ls="-.", lw=1.2, label=rf"fit to all data: $1 + B\nu$, $B$ = {B:.4f}"))
+        handles.append(Line2D([], [], color="k", ls="-.", lw=1.2, label=fit_text))
     if titles:
         axes[0].set_title(("(a) " if zoom else "") + r"Depth with spin, relative to $\omega = 0$"
                           + (" (all data)" if zoom else ""))
@@ -365,10 +368,10 @@ def _fig4(problem, joint, gidx, is_ratio, ratio_meas, keys, f4, depth, grad, tit
         else:
             panel_label(axes[0], "(a)")
             panel_label(axes[1], "(b)")
+        box = rf"dashed box: the range of the zoom (b), $\nu \leq {xmax:.2g}$"
         axes[0].add_patch(Rectangle((0, lo - pad), xmax, hi - lo + 2 * pad, fill=False, edgecolor="0.25", ls="--",
-                                    lw=0.9, zorder=4))
-        handles.append(Patch(facecolor="none", edgecolor="0.25", ls="--", lw=0.9,
-                             label=rf"dashed box: the range of the zoom (b), $\nu \leq {xmax:.2g}$"))
+                                    lw=0.9, zorder=4, gid=box))
+        handles.append(Patch(facecolor="none", edgecolor="0.25", ls="--", lw=0.9, label=box))
     if handles:
         legend(axes[0], handles, title="markers: data; lines: model (joint fit)", title_fontsize=8)
     else:
@@ -437,6 +440,8 @@ def _residuals(problem, joint, gidx, still, H0, titles):
     weighted = problem.weighted
     ratios = joint.objective == "ratios"
     fig, axes = _figure(1, 2, figsize=(9.6, 3.9), sharey=True)
+    r_is = r"$r = \ln\delta_\mathrm{model} - \ln\delta$"
+    two_s = rf"$|r/s| = 2$; {r_is}, $s$: its stated relative error"  # the dotted lines' legend entry
     for ax, x, xlabel, log in (
         (axes[0], problem.nu, r"spin parameter $\nu = \omega_i d / v_i$ (dimensionless)", False),
         (axes[1], H0, r"total distance $\tilde H_0 = \tilde h + \tilde\delta_0$ (dimensionless)", True),
@@ -453,16 +458,14 @@ def _residuals(problem, joint, gidx, still, H0, titles):
         ax.axhline(0.0, color="k", lw=0.8, zorder=1)
         if weighted:
             for y in (-2.0, 2.0):
-                ax.axhline(y, color="0.5", lw=0.6, ls=":", zorder=1)
+                ax.axhline(y, color="0.5", lw=0.6, ls=":", zorder=1, gid=two_s)
         ax.set_xlabel(xlabel)
         if log:
             ax.set_xscale("log")
             plain_log_ticks(ax.xaxis)
-    r_is = r"$r = \ln\delta_\mathrm{model} - \ln\delta$"
     if weighted:
         axes[0].set_ylabel(r"weighted residual $r/s$ (dimensionless)")
-        handles.append(Line2D([], [], color="0.5", lw=0.6, ls=":",
-                              label=rf"$|r/s| = 2$; {r_is}, $s$: its stated relative error"))
+        handles.append(Line2D([], [], color="0.5", lw=0.6, ls=":", label=two_s))
     else:
         axes[0].set_ylabel(rf"residual {r_is} (unweighted)")
     if titles:

@@ -105,7 +105,7 @@ def fig6(problem, joint, g6, HT, NU, DT, spin, H0_data, nu_data, *, titles=False
     sel = (nu_data <= NU.max()) & (H0_data >= H.min()) & (H0_data <= H.max())
     if sel.any():
         axes[2].scatter(H0_data[sel], nu_data[sel], s=10, marker="o", facecolor="none", edgecolor="k",
-                        linewidth=0.6)
+                        linewidth=0.6, label=f"drops of group {g6}")
         # above the axes, clear of the surface (a title, if any, is on the left)
         axes[2].legend(handles=[Line2D([], [], ls="none", marker="o", ms=3.2, mfc="none", mec="k", mew=0.6,
                                        label=f"drops of group {g6}")],

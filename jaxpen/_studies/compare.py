@@ -289,10 +289,8 @@ def figure(fits, *, titles=False):
                         label=f"{name} (AIC {fit.aic:.1f})")
             ax.axhline(1.0, color="0.7", lw=0.6)
             ax.set_xlim(left=0)
-        for i, ax in enumerate(axes.flat[:len(shown)]):
-            if i + ncols >= len(shown):  # the lowest panel of its column
-                ax.set_xlabel(r"spin parameter $\nu = \omega_i d / v_i$")
-        for ax in axes[:, 0]:
+        for ax in axes.flat[:len(shown)]:  # each panel its own scales, so each its labels
+            ax.set_xlabel(r"spin parameter $\nu = \omega_i d / v_i$")
             ax.set_ylabel(r"depth ratio $\delta / \delta_0$")
         if titles:
             fig.suptitle(r"Depth ratio $\delta/\delta_0$ against $\nu$ per spinning configuration: the data and "

@@ -20,6 +20,7 @@ from ._data.example import EXAMPLE_FIXED, load_example  # noqa: E402
 from ._data.trajectories import Trajectories, load_trajectories  # noqa: E402
 from ._data.values import DataError  # noqa: E402
 from ._fit.fitting import fit, fit_stepwise  # noqa: E402
+from ._fit.force_law import ForceLaw  # noqa: E402
 from ._fit.posterior import Posterior  # noqa: E402
 from ._fit.predict import Prediction  # noqa: E402
 from ._fit.records import Param  # noqa: E402
@@ -43,7 +44,7 @@ except _metadata.PackageNotFoundError:  # a source tree that was never installed
 __all__ = [
     "__version__", "model", "priors",
     "penetration", "penetration_depth", "Penetration", "trajectory", "Trajectory",
-    "fit", "fit_stepwise", "FitResult", "JointFit", "StepwiseFit", "Param", "Prediction", "Posterior",
+    "fit", "fit_stepwise", "FitResult", "JointFit", "StepwiseFit", "Param", "ForceLaw", "Prediction", "Posterior",
     "compare", "Comparison", "plan", "Plan", "Limits", "predicted_stderr",
     "DOptimal", "AOptimal", "COptimal", "TOptimal",
     "design_height", "design_spin", "Design",

@@ -316,6 +316,33 @@ def test_exact_fit_without_sigma_has_no_finite_aic():
     assert "AIC = -   BIC = -" in res.report() and any("AIC and BIC, are undefined" in w for w in res.warnings)
 
 
+def test_the_force_law_in_katsuragi_durians_terms_is_what_the_trajectory_feels(noisy):
+    """d1 and k of each sphere and bed, read off jaxpen.trajectory's motion: at two
+    times of a drop without spin, a = g - v^2 / d1 - (k / m) z is two linear
+    equations in 1 / d1 and k / m (m = rho pi d^3 / 6). Each standard error is its
+    parameter's, relative; a fixed Kv has none."""
+    _, res = noisy
+    rows = res.force_law()
+    c = res.data.columns
+    assert len(rows) == len({(g, d, r) for g, d, r in zip(res.data.group, c["d"], c["rho"])})
+    for r in rows:
+        Kv, Kz0 = res.layout.group_values(res.values, r.group)
+        tr = jaxpen.trajectory(r.d, r.rho, r.rho_g, r.phi, 0.1, 0.0, np.array([0.0]), Kv=Kv, Kz0=Kz0, C=0.0, g=r.g)
+        t = float(np.ravel(tr.t_stop)[0]) * np.array([0.3, 0.7])
+        tr = jaxpen.trajectory(r.d, r.rho, r.rho_g, r.phi, 0.1, 0.0, t, Kv=Kv, Kz0=Kz0, C=0.0, g=r.g)
+        z, v, a = (np.asarray(x).ravel() for x in (tr.z, tr.v, tr.a))
+        inv_d1, k_over_m = np.linalg.solve(np.column_stack([v**2, z]), r.g - a)
+        m = r.rho * np.pi * r.d**3 / 6
+        assert r.d1 == pytest.approx(1 / inv_d1, rel=1e-8) and r.k == pytest.approx(m * k_over_m, rel=1e-8)
+        for value, se, name in ((r.d1, r.d1_stderr, "Kv"), (r.k, r.k_stderr, "Kz0")):
+            p = res.params[f"{name}[{r.group}]"]
+            assert se / value == pytest.approx(p.stderr / p.value, rel=1e-12)
+    text = res.report()
+    assert "Katsuragi-Durian force law" in text and f"{1e3 * rows[0].d1:.5g}" in text and f"{rows[-1].k:.5g}" in text
+    fixed = jaxpen.fit(res.data, fix={"Kv[A]": float(res.value("Kv[A]"))})
+    assert all(np.isnan(r.d1_stderr) == (r.group == "A") for r in fixed.force_law())
+
+
 def test_report_without_sigma_gives_the_relative_scatter():
     cols = columns(["A"], noise=0.02, seed=5)
     del cols["sigma"]

@@ -7,6 +7,7 @@ import numpy as np
 
 from .._files.frames import dataframe
 from .._files.html import block, number
+from .force_law import force_law_lines
 
 OBJECTIVE_TEXT = {
     "depths": "one log-depth residual per drop (the exact joint likelihood of every delta0 and "
@@ -116,6 +117,7 @@ def report(res, *, baseline=None, bootstrap=None, timing=None):
         f"  objective: {res.objective}: {OBJECTIVE_TEXT[res.objective]}",
         "",
         title[res.method], *_table(res), *_correlation(res), *_stats(res), *_intervals(res),
+        "", *force_law_lines(res),
     ]
     if baseline is not None:
         out += ["", title[baseline.method], *_table(baseline), *_stats(baseline), "",

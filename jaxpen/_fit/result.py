@@ -25,6 +25,7 @@ from .._inference.objective import prepare
 from .._inference.params import Layout
 from .._physics.precision import check_x64
 from .fit_file import FORMAT, read_fit, written
+from .force_law import ForceLaw, force_law
 from .records import ChiPoints, Convergence, Estimates, Param, PerDrop, Statistics, view
 from .report import frame, html, report
 
@@ -121,6 +122,11 @@ class FitResult:
     weighted = property(lambda self: self.data.columns["sigma"] is not None,
                         doc="Whether the data have a sigma column (stated errors).")
 
+    def force_law(self) -> list[ForceLaw]:
+        """Katsuragi and Durian's drag length d1 = (pi/6) (rho / (rho_g phi)) d / Kv [m] and friction stiffness
+        k = Kz0 rho_g phi g d^2 [N/m] (without spin), with standard errors, of each sphere in each bed of the data."""
+        return force_law(self)
+
     def value(self, name: str) -> float:
         """The fitted value of one parameter.
 
@@ -137,8 +143,7 @@ class FitResult:
 
     @cached_property
     def _caches(self):
-        """What this result computes once and keeps: "problem" (see `problem`; the
-        fit puts the one it ran on here) and "profiles" ({(name, level): `Profile`})."""
+        """What it computes once and keeps: "problem" (see `problem`) and "profiles" ({(name, level): `Profile`})."""
         return {"profiles": {}}
 
     @property
@@ -415,8 +420,6 @@ class JointFit(FitResult):
             PrecisionError: where float64 has been switched off.
         """
         check_x64("jaxpen.JointFit.sample")
-        import warnings
-
         from .posterior import sample_fits
 
         post = sample_fits([self], draws=draws, chains=chains, priors=priors, seed=seed, warmup=warmup,
@@ -444,9 +447,7 @@ class JointFit(FitResult):
         check_x64("jaxpen.JointFit.profile")
         from .profile import profile
 
-        key = (name, float(level))
-        cache = self._caches["profiles"]
-        if key not in cache:
+        if (key := (name, float(level))) not in (cache := self._caches["profiles"]):
             cache[key] = profile(self, name, level)
         return cache[key]
 

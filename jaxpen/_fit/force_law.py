@@ -1,0 +1,77 @@
+"""A fit in Katsuragi and Durian's terms: the drag length d1 [m] and the friction
+stiffness k [N/m] of each sphere in each bed.
+
+The model's force law, m a = m g - (m / d1) v^2 - k z (Katsuragi and Durian 2007,
+Nature Physics 3, 420), has
+
+    d1 = (pi / 6) (rho / (rho_g phi)) d / Kv,    k = Kz rho_g phi g d^2,
+
+so d1 belongs to a sphere (d, rho) in a bed (rho_g phi) and k also to its gravity g.
+k is the stiffness without spin (Kz = Kz0); a spin nu lowers it by the spin law,
+k(nu) = k (1 - chi(nu)). Each is one parameter times known constants, so its relative
+standard error is that parameter's (delta method, exact for the linear map of Kz0 and
+to first order for 1 / Kv).
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+
+class ForceLaw(NamedTuple):
+    """One sphere in one bed, in Katsuragi and Durian's terms.
+
+    group: the bed; d [m], rho [kg/m^3]: the sphere; rho_g [kg/m^3], phi: the
+    bed's grain density and packing fraction; g [m/s^2]; d1 [m], the drag length,
+    and k [N/m], the friction stiffness without spin, each with its standard
+    error (NaN where Kv or Kz0 was fixed or is undetermined).
+    """
+
+    group: str
+    d: float
+    rho: float
+    rho_g: float
+    phi: float
+    g: float
+    d1: float
+    d1_stderr: float
+    k: float
+    k_stderr: float
+
+
+def force_law(fit):
+    """[`ForceLaw`] of each distinct sphere, bed and gravity of the fit's drops, in
+    the order they first appear."""
+    c = fit.data.columns
+    keys = zip(fit.data.group, *(np.asarray(c[k], float) for k in ("d", "rho", "rho_g", "phi", "g")))
+    out = []
+    for group, d, rho, rho_g, phi, g in dict.fromkeys(keys):
+        Kv, Kz0 = fit.layout.group_values(fit.values, group)
+        se_Kv, se_Kz0 = (fit.params[f"{n}[{group}]"].stderr for n in ("Kv", "Kz0"))
+        d1 = math.pi / 6.0 * rho / (rho_g * phi) * d / Kv
+        k = Kz0 * rho_g * phi * g * d**2
+        rel = lambda se, K: math.nan if se is None else se / K
+        out.append(ForceLaw(str(group), d, rho, rho_g, phi, g, d1, d1 * rel(se_Kv, Kv), k, k * rel(se_Kz0, Kz0)))
+    return out
+
+
+SHOWN = 12  # rows of the report's table; `FitResult.force_law` has them all
+
+
+def force_law_lines(fit):
+    """The report's section (lines): the first SHOWN spheres and beds."""
+    rows = force_law(fit)
+    w = max(len(r.group) for r in rows) + 2
+    lines = ["Katsuragi-Durian force law, m a = m g - (m / d1) v^2 - k z (k without spin), per sphere and bed:",
+             f"  {'group':<{w}}{'d [mm]':>8}{'rho':>8}{'rho_g phi':>11}{'d1 [mm]':>11}{'stderr':>10}"
+             f"{'k [N/m]':>11}{'stderr':>10}"]
+    num = lambda x, f: "-" if not math.isfinite(x) else f.format(x)
+    for r in rows[:SHOWN]:
+        lines.append(f"  {r.group:<{w}}{1e3 * r.d:>8.4g}{r.rho:>8.5g}{r.rho_g * r.phi:>11.5g}"
+                     f"{num(1e3 * r.d1, '{:.5g}'):>11}{num(1e3 * r.d1_stderr, '{:.2g}'):>10}"
+                     f"{num(r.k, '{:.5g}'):>11}{num(r.k_stderr, '{:.2g}'):>10}")
+    if len(rows) > SHOWN:
+        lines.append(f"  ... and {len(rows) - SHOWN} more (FitResult.force_law() lists them all)")
+    lines.append("  (rho, rho_g phi in kg/m^3; d1 = (pi/6) (rho / (rho_g phi)) d / Kv, k = Kz0 rho_g phi g d^2)")
+    return lines

@@ -7,6 +7,7 @@ Everything here is in the dimensionless variables of the paper (z~ = z / L,
 t~ = t / T) unless a docstring says SI; `jaxpen.penetration` is the SI front end.
 """
 
+from ._data.bed import ConfinementWarning
 from ._data.drops import UnitWarning
 from ._data.example import example_path
 from ._fit.bootstrap import Bootstrap
@@ -31,7 +32,7 @@ __all__ = [
     "exact_depth_tilde", "lambertw0",
     "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_steps_tilde", "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Estimates", "Statistics", "Convergence", "PerDrop", "ChiPoints",
-    "Bootstrap", "UnitWarning", "example_path",
+    "Bootstrap", "UnitWarning", "ConfinementWarning", "example_path",
     "map_replicas", "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",
     "ess_tail",
 ]

@@ -539,3 +539,32 @@ def test_a_failed_write_names_its_file(tmp_path):
         raise OSError(errno.ENOSPC, "No space left on device")  # as a full disk's write does
     assert e.value.filename == str(target) and e.value.errno == errno.ENOSPC
     assert list(tmp_path.iterdir()) == []  # no partial file, no .part left
+
+
+# ---- the bed's own limits: its floor and its side walls -------------------------------
+
+def test_a_depth_at_the_beds_floor_is_refused_naming_its_line(tmp_path):
+    rows = [ROW + ",0.2,0.14", "0.02,14920,2500,0.6,0.3,0,0.09,0.09,0.14", ROW + ",0.2,0.14"]
+    msg = error(good(tmp_path, rows, HEADER + ",bed_depth,container_d"))
+    assert "line 3, column 'delta': delta = 0.09 m reaches the bed's floor (bed_depth = 0.09 m)" in msg
+    assert "1 of the 3 rows" in msg
+    msg = error(good(tmp_path, [ROW + ",0.2,0.02"], HEADER + ",bed_depth,container_d"))
+    assert "line 2, column 'container_d': container_d = 0.02 m is not wider than the sphere (d = 0.02 m)" in msg
+    msg = error(good(tmp_path, [ROW + ",-0.2"], HEADER + ",bed_depth"))
+    assert "line 2, column 'bed_depth': -0.2 is not > 0" in msg
+
+
+def test_a_container_under_five_sphere_diameters_warns_and_the_warning_stays_with_the_data(tmp_path):
+    from jaxpen._data.bed import ConfinementWarning
+
+    # D/d = 7 (free), 4.67 (the paper's 30 mm sphere in its 140 mm container), 4.67
+    rows = [ROW + ",0.14", "0.03,7710,2500,0.6,0.1,0,0.05,0.14", "0.03,7710,2500,0.6,0.2,0,0.06,0.14"]
+    with pytest.warns(ConfinementWarning, match=r"line 3, column 'container_d': container_d / d = 4.67 < 5 in 2 of"):
+        ds = load_csv(good(tmp_path, rows, HEADER + ",container_d"))
+    assert len(ds.warnings) == 1 and "Seguin, Bertho and Gondret 2008" in ds.warnings[0]
+    assert ds.subset([0, 2]).warnings == ds.warnings
+    np.testing.assert_array_equal(ds.columns["container_d"], [0.14] * 3)
+    assert ds.columns["bed_depth"] is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # D/d >= 5 everywhere: no warning
+        assert load_csv(good(tmp_path, [ROW + ",0.1"], HEADER + ",container_d")).warnings == ()

@@ -600,6 +600,21 @@ def test_a_notebook_shows_a_comparison_as_a_table_of_its_rows(noisy):
     assert repr(comp) == f"<Comparison of 1 models (3-fold CV): lowest AIC linear ({res.aic:.1f}), 1 warnings>"
 
 
+def test_a_prediction_past_the_beds_floor_warns_naming_the_first_such_drop(noisy):
+    _, res = noisy
+    c = {k: np.asarray(v) for k, v in res.data.columns.items() if v is not None and k not in ("delta", "sigma")}
+    depth = np.asarray(res.predict().depth)
+    floor = np.median(depth)  # half the drops reach it
+    ds = jaxpen.Dataset.from_columns({**c, "group": res.data.group, "bed_depth": np.full(len(depth), floor)},
+                                     measured=False)
+    with pytest.warns(UserWarning, match="reaches the bed's floor") as seen:
+        pred = res.predict(ds)
+    first = int(np.argmax(depth >= floor))
+    note = [str(w.message) for w in seen if "floor" in str(w.message)][0]
+    assert note.startswith(f"index {first}: the model's depth {depth[first]:.4g} m") and note in pred.warnings
+    assert f"as {int((depth >= floor).sum())} of {len(depth)} drops do" in note
+
+
 def test_a_fit_and_its_prediction_as_dataframes(noisy, monkeypatch):
     """to_dataframe holds the fit's own numbers; without pandas, an ImportError names the extra."""
     pd = pytest.importorskip("pandas")

@@ -186,6 +186,23 @@ def test_validity_is_a_hard_constraint():
     assert np.all(np.abs(0.08 * p.drops["nu"]) <= 0.5) and np.all(np.abs(p.drops["chi"]) <= 0.5)
 
 
+def test_the_beds_floor_is_a_hard_constraint(d_plan):
+    """With a floor between the candidates' depths (the Lambert-W oracle), below the
+    deepest drops of the unbounded plan, every planned drop and every candidate kept
+    stops above it, and the candidates kept are those whose depth lies above it."""
+    depths = np.sort(np.exp(log_depth_oracle(LIMITS.candidates("plan"), **TRUTH)))
+    k = np.searchsorted(depths, np.median(d_plan.drops["delta_pred"]))
+    floor = float(0.5 * (depths[k - 1] + depths[k]))
+    limits = jaxpen.Limits(**LIMITS._asdict() | dict(bed_depth=floor))
+    p = jaxpen.plan(TRUTH, 30, limits, noise=NOISE, criterion=jaxpen.DOptimal())
+    above = np.exp(log_depth_oracle(limits.candidates("plan"), **TRUTH)) < floor
+    assert 0 < p.n_valid == int(above.sum()) < p.n_candidates
+    assert np.all(p.drops["delta_pred"] < floor)
+    assert np.all(np.exp(log_depth_oracle(p.candidates, **TRUTH)) < floor)
+    with pytest.raises(ValueError, match=r"every candidate's model depth reaches the floor \(bed_depth = 0.001 m\)"):
+        jaxpen.plan(TRUTH, 5, jaxpen.Limits(**LIMITS._asdict() | dict(bed_depth=0.001)), noise=NOISE)
+
+
 @pytest.mark.parametrize("change, message", [
     ({"h": (0.4, 0.01)}, r"h = \(0.4, 0.01\) is an empty range"),
     ({"h": (0.0, 0.1)}, r"h = \(0, 0.1\) must be > 0"),
@@ -196,6 +213,7 @@ def test_validity_is_a_hard_constraint():
     ({"chi_margin": 1.0}, r"chi_margin = 1.0 must be in \(0, 1\)"),
     ({"grid": (8, 0)}, "must be two counts >= 1"),
     ({"g": -9.81}, "must be a positive acceleration"),
+    ({"bed_depth": 0.0}, r"bed_depth = 0.0 must be a positive depth \[m\]"),
 ])
 def test_bad_limits_are_refused_by_name(change, message):
     with pytest.raises(ValueError, match=message):

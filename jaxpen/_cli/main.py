@@ -211,7 +211,8 @@ def _plan(a):
                            h=_pairs("--h-range", a.h_range, ("min", "max")),
                            omega=_pairs("--omega-range", a.omega_range, ("min", "max")),
                            bed=_pairs("--bed", a.bed, ("rho_g", "phi")) if a.bed else None,
-                           chi_margin=a.chi_margin, grid=_pairs("--grid", a.grid, ("heights", "spins")), g=a.g)
+                           chi_margin=a.chi_margin, grid=_pairs("--grid", a.grid, ("heights", "spins")), g=a.g,
+                           bed_depth=a.bed_depth)
     p = jaxpen.plan(knowledge, a.n, limits, criterion=_criterion(a), noise=a.noise, group=a.group,
                     spin_law=a.spin_law, extrapolate=a.extrapolate)
     written = p.save(a.out, figure=not a.no_figures)
@@ -362,6 +363,7 @@ def _add_plan_parser(sub):
     pl.add_argument("--group", help="the fit's group (bed) to plan for")
     pl.add_argument("--spin-law", default="linear", help="spin law of --values (default linear)")
     pl.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+    pl.add_argument("--bed-depth", type=float, help="the bed's depth, m: no planned drop reaches its floor")
     pl.add_argument("--out", default="plan", help="output folder (default: plan)")
     pl.add_argument("--no-figures", action="store_true", help="skip plan.png")
     pl.add_argument("--extrapolate", action="store_true",

@@ -85,6 +85,8 @@ QUANTITIES = {
     "chi_max": Quantity("saturation of the spin law", Interval(0.0, 1.0, hi_closed=True), 0.7),
     "delta": Quantity("measured final depth, m", POSITIVE, None),
     "sigma": Quantity("depth uncertainty, m", POSITIVE, None),
+    "bed_depth": Quantity("depth of the bed, its floor below the free surface, m", POSITIVE, None),
+    "container_d": Quantity("inner diameter of the container, m", POSITIVE, None),
     # a trajectory's frames: the time on the camera's clock (any sign) and the depth
     # below the free surface, positive downward; `load_trajectories` refuses z < 0
     # with its own message

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._files.io import header_help
+from .bed import ConfinementWarning, bed_notes
 from .plausible import SI_UNITS, plausibility
 from .values import DataError, _show, _where, checked_columns, read_values
 
@@ -19,7 +20,7 @@ if TYPE_CHECKING:  # the annotation only: numpy.typing is not loaded at import
     from numpy.typing import ArrayLike
 
 REQUIRED = ("d", "rho", "rho_g", "phi", "h", "omega", "delta")
-OPTIONAL_NUMERIC = ("sigma", "g")
+OPTIONAL_NUMERIC = ("sigma", "g", "bed_depth", "container_d")
 DEFAULT_G = 9.81  # m/s^2
 DEFAULT_GROUP = "all"
 
@@ -277,7 +278,8 @@ def _check_header(source, row, header, required, delimiter=None, units=None):
 
 
 _KNOWN = set(REQUIRED) | set(OPTIONAL_NUMERIC) | {"group"}
-_UNITS = {**SI_UNITS, "g": "m/s^2", "group": "1"}  # every known column's SI unit ("1": none), for `header_help`
+# every known column's SI unit ("1": none), for `header_help`
+_UNITS = {**SI_UNITS, "g": "m/s^2", "bed_depth": "m", "container_d": "m", "group": "1"}
 
 
 def _numeric_arrays(mapping, keys, header, numeric=REQUIRED + OPTIONAL_NUMERIC):
@@ -318,12 +320,15 @@ def _dataset(source, header, cols, labels, row_kind, text, numbers=None):
     n = len(lines)
     columns = {c: np.asarray(values[c], dtype=np.float64) for c in numeric}
     columns.setdefault("g", np.full(n, DEFAULT_G))
-    columns.setdefault("sigma", None)
-    columns.setdefault("delta", None)
+    for c in ("sigma", "delta", "bed_depth", "container_d"):
+        columns.setdefault(c, None)
     notes = []
     for c, i, what in plausibility(columns, n):
         notes.append(f"{_where(source, f'{row_kind} {lines[i]}', c)}: {_show(cols[c][i])} {what}")
         warnings.warn(notes[-1], UnitWarning, stacklevel=3)  # stacklevel: the caller of load_csv or from_columns
+    for note in bed_notes(source, columns, lines, row_kind):
+        notes.append(note)
+        warnings.warn(note, ConfinementWarning, stacklevel=3)
 
     return Dataset(
         path=source,

@@ -15,6 +15,7 @@ class _LimitFields(NamedTuple):
     chi_margin: float
     grid: tuple[int, int]
     g: float
+    bed_depth: float | None
 
 
 class Limits(_LimitFields):
@@ -35,6 +36,9 @@ class Limits(_LimitFields):
         grid: (heights, spins) [1], the number of each in the candidate grid per
             sphere, each >= 1.
         g: gravitational acceleration [m/s^2], > 0.
+        bed_depth: the depth of the bed [m], its floor below the free surface,
+            > 0: a drop whose model depth reaches it is not valid (the model is
+            that of an unbounded bed); None: no floor.
 
     Raises:
         ValueError: for a limit out of its range (an empty or negative range, no
@@ -45,7 +49,7 @@ class Limits(_LimitFields):
 
     def __new__(cls, spheres: Sequence[tuple[float, float]], h: tuple[float, float], omega: tuple[float, float],
                 bed: tuple[float, float] | None = None, chi_margin: float = 0.9, grid: tuple[int, int] = (16, 11),
-                g: float = 9.81):
+                g: float = 9.81, bed_depth: float | None = None):
         if not 0 < chi_margin < 1:
             raise ValueError(f"Limits: chi_margin = {chi_margin!r} must be in (0, 1)")
         counts = tuple(int(k) for k in grid)
@@ -53,9 +57,11 @@ class Limits(_LimitFields):
             raise ValueError(f"Limits: grid = {counts!r} must be two counts >= 1 (heights, spins)")
         if not (math.isfinite(g) and g > 0):
             raise ValueError(f"Limits: g = {g!r} must be a positive acceleration [m/s^2]")
+        if bed_depth is not None and not (math.isfinite(bed_depth) and bed_depth > 0):
+            raise ValueError(f"Limits: bed_depth = {bed_depth!r} must be a positive depth [m] (or None: no floor)")
         return super().__new__(cls, _spheres(spheres), _range("h", h, positive=True),
                                _range("omega", omega, positive=False), None if bed is None else _bed(bed),
-                               float(chi_margin), counts, float(g))
+                               float(chi_margin), counts, float(g), None if bed_depth is None else float(bed_depth))
 
     def candidates(self, group: str) -> dict[str, np.ndarray]:
         """Columns of the candidate grid for `group` (the bed must be set).

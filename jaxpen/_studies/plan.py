@@ -150,6 +150,12 @@ def plan(knowledge: "FitResult | Mapping[str, float]", n: int, limits: Limits, *
     if not valid.any():
         raise ValueError("plan: no valid drop within the limits: the ODE found no stop for any candidate")
     n_old = len(depth) - len(valid)
+    if limits.bed_depth is not None:
+        valid = valid & (depth[n_old:] < limits.bed_depth)
+        if not valid.any():
+            raise ValueError(f"plan: no valid drop within the limits: every candidate's model depth reaches the "
+                             f"floor (bed_depth = {limits.bed_depth:g} m); lower h, or plan with lighter or smaller "
+                             "spheres")
     keep_rows = np.concatenate([np.ones(n_old, bool), valid])
     cols = {k: v[keep_rows] for k, v in cols.items()}
     depth, U = depth[keep_rows], U[valid]

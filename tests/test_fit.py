@@ -492,8 +492,15 @@ def test_compare_ranks_the_generating_law_and_writes_its_table(noisy, tmp_path, 
     assert comp.best is comp.fits[min(rows, key=lambda r: r["aic"])["model"]]
     text = str(comp)
     assert "CV-RMS(2-fold)" in text and "Lowest AIC" in text
+    # the published closed forms, fitted to the same depths, beside the ODE's laws: on
+    # data of the ODE they fall behind, and are never the best
+    assert [r["model"] for r in comp.baselines] == ["power law (paper)", "Uehara et al. 2003"]
+    best = min(x["aic"] for x in rows)
+    assert all(r["delta_aic"] == pytest.approx(r["aic"] - best) and r["delta_aic"] > 0 for r in comp.baselines)
+    assert "Published laws" in text and comp.best in comp.fits.values()
     comp.to_json(tmp_path / "compare.json")
-    assert len(json.loads((tmp_path / "compare.json").read_text())) == 6
+    written = json.loads((tmp_path / "compare.json").read_text())
+    assert len(written) == 8 and [r.get("baseline", False) for r in written] == [False] * 6 + [True] * 2
 
 
 def test_the_profiles_progress_bar_counts_them_and_progress_false_shows_none(noisy, progress_bars, capsys):

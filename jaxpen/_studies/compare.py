@@ -3,7 +3,7 @@
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,6 +18,17 @@ from .._physics.spin import SPIN_LAWS
 from .._runtime.batching import SMALL
 from .._runtime.progress import bar
 from .._si.api import penetration
+from .baselines import baseline_rows
+
+
+def _folds(problem, folds, seed):
+    """(N,) the fold of each drop, -1 for those in every training set: the omega = 0
+    references of the ratio drops (a held-out ratio needs its reference, and a group
+    whose only omega = 0 drop were held out would leave its Kv, Kz0 undetermined)."""
+    is_ref = problem.is_ref
+    fold = np.full(problem.ds.n, -1)
+    fold[~is_ref] = np.random.default_rng(seed).permutation(int((~is_ref).sum())) % folds
+    return fold
 
 
 def _cv_error(result, folds, seed):
@@ -26,12 +37,7 @@ def _cv_error(result, folds, seed):
     Levenberg-Marquardt only)."""
     problem = result.problem
     n = problem.ds.n
-    # The omega = 0 references of the ratio drops stay in every training set: a
-    # held-out ratio needs its reference, and a group whose only omega = 0 drop were
-    # held out would leave its Kv, Kz0 undetermined.
-    is_ref = problem.is_ref
-    fold = np.full(n, -1)
-    fold[~is_ref] = np.random.default_rng(seed).permutation(int((~is_ref).sum())) % folds
+    fold = _folds(problem, folds, seed)
     start = {p.name: p.value for p in result.params.values() if p.vary}
     held = np.empty(n)
     for f in range(folds):
@@ -55,6 +61,10 @@ class Comparison:
         fixed: the parameters held fixed ({name: value}).
         warnings: what the reader must know of the ranking: the models tied at the
             lowest AIC (`tied`), named together, when there are several.
+        baselines: the published closed-form laws (`jaxpen._studies.baselines`:
+            the paper's power law, Uehara et al.'s), a row each as in `rows`, their
+            dAIC to the lowest of the ODE's; not ranked among the models, whose
+            `best` they never are. Empty under the "ratios" objective.
     """
 
     rows: list
@@ -62,6 +72,7 @@ class Comparison:
     folds: int
     fixed: dict
     warnings: tuple = ()
+    baselines: list = field(default_factory=list)
 
     @property
     def best(self):
@@ -72,8 +83,10 @@ class Comparison:
     def __str__(self):
         ds = next(iter(self.fits.values())).data
         fixed = f"; fixed: {', '.join(f'{k} = {v:g}' for k, v in self.fixed.items())}" if self.fixed else ""
+        laws = ["", "Published laws (closed forms in h, fitted to the same depths; dAIC to the lowest above):",
+                table(self.baselines, self.folds)] if self.baselines else []
         return "\n".join([f"Model comparison on {ds.path} ({ds.n} drops){fixed}", "", table(self.rows, self.folds),
-                          "", _verdict(self.rows)])
+                          *laws, "", _verdict(self.rows, self.baselines)])
 
     def __repr__(self):
         best = min(self.rows, key=lambda r: r["aic"])
@@ -86,21 +99,23 @@ class Comparison:
         report folded."""
         from .._files.html import block, number
 
-        rows = [[r["model"], str(r["k"]), number(r["aic"], "{:.1f}"), number(r["delta_aic"], "{:.1f}"),
-                 number(r["bic"], "{:.1f}"), number(r["reduced_chi2"], "{:.3g}"), number(r["cv_rmse"], "{:.4g}"),
-                 str(r["converged"])] for r in self.rows]
+        rows = [[r["model"] + (" (published law)" if r in self.baselines else ""), str(r["k"]),
+                 number(r["aic"], "{:.1f}"), number(r["delta_aic"], "{:.1f}"), number(r["bic"], "{:.1f}"),
+                 number(r["reduced_chi2"], "{:.3g}"), number(r["cv_rmse"], "{:.4g}"), str(r["converged"])]
+                for r in self.rows + self.baselines]
         header = ["model", "k", "AIC", "dAIC", "BIC", "reduced chi^2", f"{self.folds}-fold CV RMS", "converged"]
-        return block("Model comparison", header, rows, notes=[_verdict(self.rows)], warnings=self.warnings,
-                     text=str(self))
+        return block("Model comparison", header, rows, notes=[_verdict(self.rows, self.baselines)],
+                     warnings=self.warnings, text=str(self))
 
     def to_json(self, path):
-        """Write `rows` to `path` as JSON (atomically).
+        """Write `rows`, then `baselines` (each with "baseline": true), to `path` as
+        JSON (atomically).
 
         Args:
             path (str | os.PathLike): the file to write.
         """
         with atomic_open(path) as f:
-            json.dump(self.rows, f, indent=2)
+            json.dump(self.rows + [r | {"baseline": True} for r in self.baselines], f, indent=2)
 
     def figure(self, titles=False):
         """delta/delta0 against nu: the data and every model.
@@ -174,7 +189,9 @@ def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: 
     for r in rows:
         r["delta_aic"] = r["aic"] - best
     tie = tied(rows)
-    return Comparison(rows, fits, folds, fix, warnings=(_tie_text(tie),) if len(tie) > 1 else ())
+    problem = next(iter(fits.values())).problem
+    laws = baseline_rows(problem, folds, _folds(problem, folds, seed), best) if objective == "depths" else []
+    return Comparison(rows, fits, folds, fix, warnings=(_tie_text(tie),) if len(tie) > 1 else (), baselines=laws)
 
 
 # Models within 2 AIC units of the lowest are tied: their relative likelihood
@@ -213,16 +230,16 @@ def _tie_text(tie):
 
 
 def table(rows, folds):
-    head = (f"{'model':<22}{'k':>3}{'loss':>10}{'chi2_red':>10}{'AIC':>10}{'dAIC':>8}{'BIC':>10}"
+    head = (f"{'model':<22}{'k':>3}{'loss':>11}{'chi2_red':>10}{'AIC':>11}{'dAIC':>10}{'BIC':>11}"
             f"{f'CV-RMS({folds}-fold)':>16}  converged")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['model']:<22}{r['k']:>3}{r['loss']:>10.2f}{r['reduced_chi2']:>10.3f}{r['aic']:>10.2f}"
-                     f"{r['delta_aic']:>8.2f}{r['bic']:>10.2f}{r['cv_rmse']:>16.3f}  {r['converged']}")
+        lines.append(f"{r['model']:<22}{r['k']:>3}{r['loss']:>11.2f}{r['reduced_chi2']:>10.3f}{r['aic']:>11.2f}"
+                     f"{r['delta_aic']:>10.2f}{r['bic']:>11.2f}{r['cv_rmse']:>16.3f}  {r['converged']}")
     return "\n".join(lines)
 
 
-def _verdict(rows):
+def _verdict(rows, baselines=()):
     lin = next(r for r in rows if r["model"] == "linear")
     tie = tied(rows)
     best = tie[0]
@@ -235,6 +252,9 @@ def _verdict(rows):
     for w in lin["warnings"]:
         if "edge of its allowed range" in w:
             text.append(f"linear: {w}")
+    if baselines:
+        behind = ", ".join(f"{r['model']} {r['delta_aic']:+.1f}" for r in baselines)
+        text.append(f"The published laws, fitted to the same depths, lie behind it by AIC: {behind}.")
     return "\n".join(text)
 
 

@@ -20,12 +20,19 @@ import numpy as np
 
 
 class ForceLaw(NamedTuple):
-    """One sphere in one bed, in Katsuragi and Durian's terms.
+    """One sphere in one bed, in Katsuragi and Durian's terms (`FitResult.force_law`).
 
-    group: the bed; d [m], rho [kg/m^3]: the sphere; rho_g [kg/m^3], phi: the
-    bed's grain density and packing fraction; g [m/s^2]; d1 [m], the drag length,
-    and k [N/m], the friction stiffness without spin, each with its standard
-    error (NaN where Kv or Kz0 was fixed or is undetermined).
+    Attributes:
+        group: the bed (the data's group).
+        d: the sphere's diameter [m].
+        rho: the sphere's density [kg/m^3].
+        rho_g: the grains' density [kg/m^3].
+        phi: the bed's packing fraction [1].
+        g: gravity [m/s^2].
+        d1: the drag length (pi/6) (rho / (rho_g phi)) d / Kv [m].
+        d1_stderr: its standard error [m] (NaN where Kv was fixed or is undetermined).
+        k: the friction stiffness without spin, Kz0 rho_g phi g d^2 [N/m].
+        k_stderr: its standard error [N/m] (NaN where Kz0 was fixed or is undetermined).
     """
 
     group: str

@@ -19,7 +19,14 @@ from ._inference.objective import OBJECTIVES
 from ._inference.params import Layout
 from ._physics.exact import exact_depth_tilde, lambertw0
 from ._physics.scaling import Scaled, impact_speed, length_scale, scale, spin_ratio
-from ._physics.solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_steps_tilde, ode_trajectory_tilde
+from ._physics.solve import (
+    Tolerances,
+    ode_decay_depth_tilde,
+    ode_depth_tilde,
+    ode_janssen_depth_tilde,
+    ode_steps_tilde,
+    ode_trajectory_tilde,
+)
 from ._physics.spin import get_spin_law, kz_of_nu
 from ._runtime.batching import map_replicas
 from ._si.api import MESSAGES
@@ -30,7 +37,8 @@ __all__ = [
     "MESSAGES", "DESIGN_MESSAGES", "TRAJECTORY_MESSAGES", "OBJECTIVES",
     "Scaled", "scale", "length_scale", "impact_speed", "spin_ratio",
     "exact_depth_tilde", "lambertw0",
-    "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_steps_tilde", "ode_trajectory_tilde",
+    "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_janssen_depth_tilde", "ode_steps_tilde",
+    "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Estimates", "Statistics", "Convergence", "PerDrop", "ChiPoints",
     "Bootstrap", "UnitWarning", "ConfinementWarning", "example_path",
     "map_replicas", "sample_fits", "log_posterior", "LogPosterior", "PosteriorPrediction", "rhat", "ess",

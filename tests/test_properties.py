@@ -64,7 +64,7 @@ G = 9.81
 SHIPPED = ("linear", "saturating", "rational")
 PARAMS = {law: jaxpen.SPIN_LAWS[law].params for law in SHIPPED}
 H_SPIN = 1e-6  # smallest height [m] given a spin: d depth/dh ~ nu / h at fixed omega
-MSG = {m.split(" ")[0]: m for m in jaxpen.model.MESSAGES[:-2]}  # argument -> its message
+MSG = {m.split(" ")[0]: m for m in jaxpen.model.MESSAGES if " must be " in m}  # argument -> its message
 NO_STOP = next(m for m in jaxpen.model.MESSAGES if "never stops" in m)
 CODE = {m: i + 1 for i, m in enumerate(jaxpen.model.MESSAGES)}  # message -> status value
 
@@ -72,7 +72,7 @@ CODE = {m: i + 1 for i, m in enumerate(jaxpen.model.MESSAGES)}  # message -> sta
 def test_shipped_laws_are_registered():
     assert set(SHIPPED) <= set(jaxpen.SPIN_LAWS)
     assert PARAMS == {"linear": ("C",), "saturating": ("C", "chi_max"), "rational": ("C", "chi_max")}
-    assert set(MSG) == {"d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau", "C", "chi_max"}
+    assert set(MSG) == {"d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau", "C", "chi_max", "lam"}
 
 
 # ---------------------------------------------------------------------------------

@@ -79,6 +79,7 @@ QUANTITIES = {
     "Kv": Quantity("", POSITIVE, 0.4),
     "Kz0": Quantity("", POSITIVE, 7.0),
     "tau": Quantity("dimensionless torque stress of the spin decay", NONNEGATIVE, 0.0),
+    "lam": Quantity("saturation length of a Janssen-like friction, m", POSITIVE, 1.0),
     "C": Quantity("spin law slope", NONNEGATIVE, 0.08),
     # chi_max = 1 is a valid law: chi < 1 at every finite nu, so Kz(nu) > 0 (and a fit's
     # logistic parameter reaches 1.0 in float64 well inside its range)

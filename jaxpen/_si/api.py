@@ -14,7 +14,7 @@ from .._data.checks import BENIGN, at_index, finish, how_many, invalid, requirem
 from .._physics.exact import exact_depth_tilde
 from .._physics.precision import check_x64
 from .._physics.scaling import length_scale, scale
-from .._physics.solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
+from .._physics.solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_janssen_depth_tilde
 from .._physics.spin import SpinLaw, kz_of_nu, law_taking
 from .._runtime import cache as _cache
 from .._runtime.batching import across_devices, guard, is_traced, map_chunked, run_blocks, traced_batch
@@ -27,17 +27,21 @@ from .._runtime.xla import elemental
 _CHECKED = ("d", "rho", "rho_g", "phi", "h", "omega", "g", "Kv", "Kz0", "tau", "C", "chi_max")
 NO_STOP = "the spin law needs |chi(nu)| < 1 (linear law: C |nu| < 1), else Kz(nu) <= 0 and the sphere never stops"
 NO_EVENT = "no stop (v = 0) found within the solver's step budget max_steps; raise max_steps or loosen rtol/atol"
+LAM_INVALID = requirement("lam")
+NO_HOLD = ("a saturating friction stops the sphere only where it can exceed its weight: Kz(nu) lam / L > 1 "
+           "(with L the length scale), else the sphere sinks for ever")
 MESSAGES: tuple[str, ...] = tuple(
     requirement(k, note=", and 0 when h = 0 (nu = omega d / v_i is undefined)" if k == "omega" else "")
-    for k in _CHECKED) + (NO_STOP, NO_EVENT)
+    for k in _CHECKED) + (NO_STOP, NO_EVENT, LAM_INVALID, NO_HOLD)
 """The reasons a drop of `jaxpen.penetration` is invalid, by status code:
 `Penetration.status` s > 0 means ``MESSAGES[s - 1]``.
 
 First one requirement per checked input, in the order d, rho, rho_g, phi, h,
 omega, g, Kv, Kz0, tau, C, chi_max (e.g. "d (sphere diameter, m) must be finite
 and > 0"; omega must also be 0 where h = 0), then a spin law without stopping
-point (|chi(nu)| >= 1, so Kz(nu) <= 0) and no stop found within the solver's
-step budget max_steps. Each begins the text of the ValueError that
+point (|chi(nu)| >= 1, so Kz(nu) <= 0), no stop found within the solver's
+step budget max_steps, and, for a friction that saturates with depth, an invalid
+lam and a saturated friction too weak to stop the sphere. Each begins the text of the ValueError that
 ``check=True`` raises for concrete inputs."""
 _CODE = {m: i + 1 for i, m in enumerate(MESSAGES)}  # status value of each message
 
@@ -112,13 +116,25 @@ def one_drop(x, law, method, tol):
     ok_in = status == 0
     Kz_s, nu_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, jnp.abs(s.nu), 0.0)
     u0 = 2.0 * s.h_tilde
+    if "lam" in x:  # a friction that saturates with depth: its length, valid, and strong enough to stop
+        bad = invalid("lam", x["lam"], jnp.isfinite)
+        lam_s = jnp.where(bad, BENIGN["lam"], x["lam"]) / s.L
+        status = jnp.where((status == 0) & bad, _CODE[LAM_INVALID], status)
+        status = jnp.where((status == 0) & ~(Kz * lam_s > 1.0), _CODE[NO_HOLD], status)
+        ok_in = status == 0
+        Kz_s, lam_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, lam_s, 2.0)
     if method == "exact":
-        if "tau" in x:
-            raise ValueError("method='exact' has no closed form with spin decay (tau); use method='ode'")
+        if "tau" in x or "lam" in x:
+            raise ValueError("method='exact' has no closed form with spin decay (tau) or a saturating friction "
+                             "(lam); use method='ode'")
         dt = exact_depth_tilde(u0, xs["Kv"], Kz_s)
         ts = dt * jnp.nan  # the closed form gives no stop time: NaN, and NaN derivatives
     elif method == "ode":
-        if "tau" in x:
+        if "lam" in x:
+            if "tau" in x:
+                raise ValueError("a saturating friction (lam) with spin decay (tau) is not implemented")
+            dt, ts, ok = ode_janssen_depth_tilde(u0, xs["Kv"], Kz_s, lam_s, tol=tol)
+        elif "tau" in x:
             Kz0_s = jnp.where(ok_in, xs["Kz0"], 1.0)
             dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, decay_rate(s.h_tilde, xs["tau"]), law, p,
                                                tol=tol)
@@ -209,8 +225,8 @@ def named_inputs(caller, drop, spin_law, spin_params, tau, tolerances):
 def penetration(
     d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
-    tau: ArrayLike | None = None, method: str = "ode", rtol: float = 1e-12, atol: float = 1e-12,
-    max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
+    tau: ArrayLike | None = None, lam: ArrayLike | None = None, method: str = "ode", rtol: float = 1e-12,
+    atol: float = 1e-12, max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
 ) -> Penetration:
     """Final depth and related quantities of spheres dropped into a granular bed.
 
@@ -233,6 +249,10 @@ def penetration(
             torque stress >= 0 of spin decay: the spin falls at the constant rate
             d omega/dt = -tau g / d until it stops, and Kz follows
             nu(t) = omega(t) d / v_i (only with method="ode").
+        lam: None (default) for the paper's friction, linear in depth; else the
+            saturation length [m] > 0 of a Janssen-like friction: Kz z becomes
+            Kz lam (1 - exp(-z / lam)), which stops the sphere only where
+            Kz(nu) lam / L > 1 (only with method="ode", without tau).
         method: "ode" (diffrax solve with a stopping event) or "exact" (Lambert-W
             closed form, valid because Kz(nu) is constant along a trajectory).
         rtol: relative tolerance of the ODE's step controller (dimensionless).
@@ -253,14 +273,16 @@ def penetration(
         ValueError: with check=True and concrete inputs, for the first bad drop (an
             invalid input, a spin law without stopping point, |chi(nu)| >= 1, or no
             stop within max_steps), naming its index and values; also for an empty
-            batch, a method other than "ode" or "exact", method="exact" with tau, or
-            an unknown spin_law name.
+            batch, a method other than "ode" or "exact", method="exact" with tau or
+            lam, lam with tau, or an unknown spin_law name.
         TypeError: when ``**spin_params`` misses a parameter of the spin law or
             names one it does not take.
     """
     law, named, tol = named_inputs("penetration", dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g,
                                                        Kv=Kv, Kz0=Kz0), spin_law, spin_params, tau,
                                    (rtol, atol, max_steps))
+    if lam is not None:
+        named["lam"] = lam
     traced = any(is_traced(v) for v in named.values())
     xp = jnp if traced else np  # concrete inputs: numpy, so that no shape compiles an eager op
     arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))

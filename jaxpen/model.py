@@ -17,13 +17,13 @@ from ._fit.records import ChiPoints, Convergence, Estimates, PerDrop, Statistics
 from ._inference.diagnostics import ess, ess_tail, rhat
 from ._inference.objective import OBJECTIVES
 from ._inference.params import Layout
+from ._physics.depth_laws import ode_immersed_depth_tilde, ode_janssen_depth_tilde
 from ._physics.exact import exact_depth_tilde, lambertw0
 from ._physics.scaling import Scaled, impact_speed, length_scale, scale, spin_ratio
 from ._physics.solve import (
     Tolerances,
     ode_decay_depth_tilde,
     ode_depth_tilde,
-    ode_janssen_depth_tilde,
     ode_steps_tilde,
     ode_trajectory_tilde,
 )
@@ -37,7 +37,8 @@ __all__ = [
     "MESSAGES", "DESIGN_MESSAGES", "TRAJECTORY_MESSAGES", "OBJECTIVES",
     "Scaled", "scale", "length_scale", "impact_speed", "spin_ratio",
     "exact_depth_tilde", "lambertw0",
-    "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_janssen_depth_tilde", "ode_steps_tilde",
+    "Tolerances", "ode_depth_tilde", "ode_decay_depth_tilde", "ode_janssen_depth_tilde", "ode_immersed_depth_tilde",
+    "ode_steps_tilde",
     "ode_trajectory_tilde",
     "get_spin_law", "kz_of_nu", "Layout", "Estimates", "Statistics", "Convergence", "PerDrop", "ChiPoints",
     "Bootstrap", "UnitWarning", "ConfinementWarning", "example_path",

@@ -48,14 +48,14 @@ class _Model(NamedTuple):
     """An ODE for the solver: rhs(t, y, p) of y = (z~, v~), from y0 = (0, v~_i); p is
     a 1-D parameter array. kz_start(p) is the initial Kz (for the integration window
     and the at-rest derivative), jump(p) the kink time of a non-smooth right-hand
-    side (or None); friction(z, p) the friction term at depth z where it is not
-    kz_start(p) z (for the at-rest derivative), and window(p, v0) the integration
-    window where `_t_end`'s, made for a friction linear in depth, is too short."""
+    side (or None); at_rest(z, p) d delta~ / d u0 at u0 = 0 for a drop that stops
+    at z, where it is not Eq. 3's (`_depth_jvp`), and window(p, v0) the integration
+    window where `_t_end`'s, made for Eq. 3's forces, is too short."""
 
     rhs: Callable
     kz_start: Callable
     jump: Callable | None = None
-    friction: Callable | None = None
+    at_rest: Callable | None = None
     window: Callable | None = None
 
 
@@ -68,33 +68,11 @@ def _rhs_constant(t, y, p):
 CONSTANT = _Model(_rhs_constant, lambda p: p[1])
 
 
-def janssen_friction(z, Kz, lam):
-    """The friction of a Janssen-like bed, Kz lam (1 - exp(-z / lam)) (dimensionless,
-    z and lam in units of L): Kz z near the surface, saturating at Kz lam deep down.
-    Above the surface (z < 0, where only a trial stage of a large step goes) it is
-    Kz z, continued with its slope: exp(-z / lam) would overflow there, and the
-    NaN stall the step controller."""
-    return jnp.where(z >= 0.0, -Kz * lam * jnp.expm1(-jnp.maximum(z, 0.0) / lam), Kz * z)
-
-
-def _rhs_janssen(t, y, p):
-    z, v = y
-    Kv, Kz, lam = p
-    return jnp.stack([v, 1.0 - Kv * v * v - janssen_friction(z, Kz, lam)])
-
-
-def _janssen_window(p, v0):
-    # Where the friction exceeds gravity by half its excess at saturation,
-    # F - 1 >= (Kz lam - 1) / 2, the sphere decelerates at least that much, from
-    # a speed below max(v0, the terminal speed 1 / sqrt(Kv)); above that depth the
-    # window of the linear law, whose friction is larger, with a margin.
-    Kv, Kz, lam = p[0], p[1], p[2]
-    excess = jnp.maximum(Kz * lam - 1.0, 1e-12)
-    return 2.0 * _t_end(Kv, Kz) + 4.0 * (v0 + 1.0 / jnp.sqrt(Kv) + lam) / excess
-
-
-JANSSEN = _Model(_rhs_janssen, lambda p: p[1], friction=lambda z, p: janssen_friction(z, p[1], p[2]),
-                 window=_janssen_window)
+def _at_rest(Kv, drag_integral, force):
+    """d delta~ / d u0 at u0 = 0: u = v~^2 obeys du/dz = 2 (1 - s(z) Kv u - F(z)), so
+    d u(delta) / d u0 = exp(-2 Kv S(delta)), S the integral of s (z without
+    immersion), divided by -du/dz = 2 (F(delta) - 1) at the stop."""
+    return jnp.exp(-2.0 * Kv * drag_integral) / (2.0 * (force - 1.0))
 
 
 @lru_cache  # one model per law: the jitted solve's static argument
@@ -353,9 +331,7 @@ def _depth_jvp(model, tol, primals, tangents):
     # delta), divided by -du/dz at the stop. The depth is smooth in u0, so below
     # U0_REST the limit is closer (error ~ u0) than the quotient, whose solver error
     # (~1e-12) is divided by 2 v0.
-    Kv = p[0]
-    friction = model.kz_start(p) * z if model.friction is None else model.friction(z, p)
-    at_rest = jnp.exp(-2.0 * Kv * z) / (2.0 * (friction - 1.0))
+    at_rest = _at_rest(p[0], z, model.kz_start(p) * z) if model.at_rest is None else model.at_rest(z, p)
     moving = u0 > U0_REST
     half_over_v0 = 0.5 / jnp.where(moving, v0, 1.0)
     j_u0 = jnp.where(moving, j_v0 * half_over_v0, at_rest)
@@ -388,30 +364,6 @@ def ode_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike, *, tol: Toleran
         PrecisionError: when JAX's float64 mode is off.
     """
     return _depth(u0, jnp.stack([Kv, Kz]), CONSTANT, tol)
-
-
-def ode_janssen_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz: ArrayLike, lam: ArrayLike, *,
-                            tol: Tolerances = DEFAULT_TOL) -> tuple:
-    """Solve Eq. 3 with a friction that saturates with depth (Janssen-like) for one
-    drop (scalars, dimensionless): z~'' = 1 - Kv v~^2 - Kz lam~ (1 - exp(-z~ / lam~)).
-
-    As lam~ grows the friction tends to Eq. 3's Kz z~. The sphere stops only where
-    the saturated friction exceeds gravity, Kz lam~ > 1.
-
-    Args:
-        u0: v~_i^2 = 2 h~ (>= 0).
-        Kv: inertial drag coefficient (> 0).
-        Kz: the spin-corrected frictional coefficient Kz(nu) (> 0).
-        lam: the saturation length lam / L (> 0), with Kz lam > 1.
-        tol: `Tolerances` (static).
-
-    Returns:
-        (delta~, t~_stop, ok), as `ode_depth_tilde` returns them.
-
-    Raises:
-        PrecisionError: when JAX's float64 mode is off.
-    """
-    return _depth(u0, jnp.stack([Kv, Kz, lam]), JANSSEN, tol)
 
 
 def ode_decay_depth_tilde(u0: ArrayLike, Kv: ArrayLike, Kz0: ArrayLike, nu0: ArrayLike, rate: ArrayLike,

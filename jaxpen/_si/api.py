@@ -11,10 +11,11 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from .._data.checks import BENIGN, at_index, finish, how_many, invalid, requirement, value_at
+from .._physics.depth_laws import ode_immersed_depth_tilde, ode_janssen_depth_tilde
 from .._physics.exact import exact_depth_tilde
 from .._physics.precision import check_x64
 from .._physics.scaling import length_scale, scale
-from .._physics.solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde, ode_janssen_depth_tilde
+from .._physics.solve import Tolerances, ode_decay_depth_tilde, ode_depth_tilde
 from .._physics.spin import SpinLaw, kz_of_nu, law_taking
 from .._runtime import cache as _cache
 from .._runtime.batching import across_devices, guard, is_traced, map_chunked, run_blocks, traced_batch
@@ -123,17 +124,20 @@ def one_drop(x, law, method, tol):
         status = jnp.where((status == 0) & ~(Kz * lam_s > 1.0), _CODE[NO_HOLD], status)
         ok_in = status == 0
         Kz_s, lam_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, lam_s, 2.0)
+    if sum(k in x for k in ("tau", "lam", "immersion")) > 1:
+        raise ValueError("spin decay (tau), a saturating friction (lam) and immersion: one at a time (their "
+                         "combinations are not implemented)")
     if method == "exact":
-        if "tau" in x or "lam" in x:
-            raise ValueError("method='exact' has no closed form with spin decay (tau) or a saturating friction "
-                             "(lam); use method='ode'")
+        if "tau" in x or "lam" in x or "immersion" in x:
+            raise ValueError("method='exact' has no closed form with spin decay (tau), a saturating friction "
+                             "(lam) or immersion; use method='ode'")
         dt = exact_depth_tilde(u0, xs["Kv"], Kz_s)
         ts = dt * jnp.nan  # the closed form gives no stop time: NaN, and NaN derivatives
     elif method == "ode":
         if "lam" in x:
-            if "tau" in x:
-                raise ValueError("a saturating friction (lam) with spin decay (tau) is not implemented")
             dt, ts, ok = ode_janssen_depth_tilde(u0, xs["Kv"], Kz_s, lam_s, tol=tol)
+        elif "immersion" in x:  # the sphere's radius over L: d / (2 L)
+            dt, ts, ok = ode_immersed_depth_tilde(u0, xs["Kv"], Kz_s, 0.5 * xs["d"] / s.L, tol=tol)
         elif "tau" in x:
             Kz0_s = jnp.where(ok_in, xs["Kz0"], 1.0)
             dt, ts, ok = ode_decay_depth_tilde(u0, xs["Kv"], Kz0_s, nu_s, decay_rate(s.h_tilde, xs["tau"]), law, p,
@@ -225,8 +229,8 @@ def named_inputs(caller, drop, spin_law, spin_params, tau, tolerances):
 def penetration(
     d: ArrayLike, rho: ArrayLike, rho_g: ArrayLike, phi: ArrayLike, h: ArrayLike, omega: ArrayLike, *,
     Kv: ArrayLike, Kz0: ArrayLike, g: ArrayLike = 9.81, spin_law: str | SpinLaw = "linear",
-    tau: ArrayLike | None = None, lam: ArrayLike | None = None, method: str = "ode", rtol: float = 1e-12,
-    atol: float = 1e-12, max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
+    tau: ArrayLike | None = None, lam: ArrayLike | None = None, immersion: bool = False, method: str = "ode",
+    rtol: float = 1e-12, atol: float = 1e-12, max_steps: int = 4096, check: bool = True, **spin_params: ArrayLike,
 ) -> Penetration:
     """Final depth and related quantities of spheres dropped into a granular bed.
 
@@ -253,6 +257,11 @@ def penetration(
             saturation length [m] > 0 of a Janssen-like friction: Kz z becomes
             Kz lam (1 - exp(-z / lam)), which stops the sphere only where
             Kz(nu) lam / L > 1 (only with method="ode", without tau).
+        immersion: False (default) for the paper's point projectile; True: while
+            the sphere's lowest point is less than its radius d/2 deep, its drag
+            and friction act on the immersed part of its cross-section only, a
+            fraction (z / R) (2 - z / R), R = d/2 (only with method="ode", without
+            tau or lam; the inputs list it as immersion=1).
         method: "ode" (diffrax solve with a stopping event) or "exact" (Lambert-W
             closed form, valid because Kz(nu) is constant along a trajectory).
         rtol: relative tolerance of the ODE's step controller (dimensionless).
@@ -273,8 +282,8 @@ def penetration(
         ValueError: with check=True and concrete inputs, for the first bad drop (an
             invalid input, a spin law without stopping point, |chi(nu)| >= 1, or no
             stop within max_steps), naming its index and values; also for an empty
-            batch, a method other than "ode" or "exact", method="exact" with tau or
-            lam, lam with tau, or an unknown spin_law name.
+            batch, a method other than "ode" or "exact", method="exact" with tau,
+            lam or immersion, two of those together, or an unknown spin_law name.
         TypeError: when ``**spin_params`` misses a parameter of the spin law or
             names one it does not take.
     """
@@ -283,6 +292,8 @@ def penetration(
                                    (rtol, atol, max_steps))
     if lam is not None:
         named["lam"] = lam
+    if immersion:
+        named["immersion"] = 1.0  # its presence picks the model
     traced = any(is_traced(v) for v in named.values())
     xp = jnp if traced else np  # concrete inputs: numpy, so that no shape compiles an eager op
     arrays = xp.broadcast_arrays(*(xp.asarray(v, dtype=float) for v in named.values()))

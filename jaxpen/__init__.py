@@ -17,6 +17,7 @@ from . import model, priors  # noqa: E402
 from ._data.csvfile import load_csv  # noqa: E402
 from ._data.drops import Dataset  # noqa: E402
 from ._data.example import EXAMPLE_FIXED, load_example  # noqa: E402
+from ._data.lammps import read_lammps_dump  # noqa: E402
 from ._data.trajectories import Trajectories, load_trajectories  # noqa: E402
 from ._data.values import DataError  # noqa: E402
 from ._fit.fitting import fit, fit_stepwise  # noqa: E402
@@ -48,7 +49,8 @@ __all__ = [
     "compare", "Comparison", "plan", "Plan", "Limits", "predicted_stderr",
     "DOptimal", "AOptimal", "COptimal", "TOptimal",
     "design_height", "design_spin", "Design",
-    "load_csv", "load_example", "load_trajectories", "Trajectories", "EXAMPLE_FIXED", "Dataset", "DataError",
+    "load_csv", "load_example", "load_trajectories", "Trajectories", "read_lammps_dump", "EXAMPLE_FIXED", "Dataset",
+    "DataError",
     "PrecisionError",
     "SPIN_LAWS", "SpinLaw",
 ]

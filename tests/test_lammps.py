@@ -1,0 +1,71 @@
+"""The reader of LAMMPS (and LIGGGHTS) dump files: a dump written here from a known
+motion reads back as that motion's depths, into trajectories; a malformed dump is
+refused with its file and line."""
+
+import numpy as np
+import pytest
+
+import jaxpen
+
+SURFACE = 0.09  # [m] the bed's free surface in the simulation's frame
+D = 0.015  # [m]
+DT = 1e-6  # [s] the simulation's timestep
+CONDITIONS = dict(d=D, rho=7865.0, rho_g=2600.0, phi=0.554, h=0.01, omega=0.0)
+
+
+def dump(path, steps, z_centre, columns="id type x y z vx vy vz", intruder=9, others=2, scaled=False):
+    """A dump custom file: per snapshot the grains 1..others and the intruder."""
+    zlo, zhi = -0.01, 0.2
+    out = []
+    for step, zc in zip(steps, z_centre):
+        out += ["ITEM: TIMESTEP", str(step), "ITEM: NUMBER OF ATOMS", str(others + 1),
+                "ITEM: BOX BOUNDS pp pp fm", "-0.07 0.07", "-0.07 0.07", f"{zlo} {zhi}", f"ITEM: ATOMS {columns}"]
+        rows = [(k, 0.01 * k) for k in range(1, others + 1)] + [(intruder, zc)]
+        for atom, z in rows:
+            z = (z - zlo) / (zhi - zlo) if scaled else z
+            out.append(f"{atom} 1 0.0 0.0 {float(z)!r} 0.0 0.0 -1.0")
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def test_a_dump_reads_back_as_the_depths_of_the_motion_it_holds(tmp_path):
+    steps = np.arange(0, 5000, 500)
+    # the centre falls from 2 mm above contact to 6 mm below it, then rests
+    depth = np.minimum(np.linspace(-0.002, 0.009, steps.size), 0.006)
+    centre = SURFACE - depth + D / 2
+    for scaled in (False, True):
+        path = dump(tmp_path / f"drop_{scaled}.dump", steps, centre, scaled=scaled,
+                    columns="id type x y zs vx vy vz" if scaled else "id type x y z vx vy vz")
+        cols = jaxpen.read_lammps_dump(path, intruder=9, timestep=DT, surface=SURFACE, **CONDITIONS)
+        keep = depth >= 0  # from the contact on
+        np.testing.assert_allclose(cols["t"], steps[keep] * DT, rtol=1e-15)
+        np.testing.assert_allclose(cols["z"], depth[keep], rtol=1e-12, atol=1e-15)
+        assert set(cols["drop"]) == {f"drop_{scaled}"} and np.all(cols["d"] == D)
+    traj = jaxpen.load_trajectories(cols)
+    assert traj.n_drops == 1 and traj.z[-1] == pytest.approx(0.006) and traj.conditions["h"][0] == 0.01
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda text: text.replace("ITEM: ATOMS id type x y z", "ITEM: ATOMS type x y z", 1),
+     r"line 9: the ATOMS columns \['type', 'x', 'y', 'z', 'vx', 'vy', 'vz'\] lack 'id'"),
+    (lambda text: text.replace("\n9 1 0.0 0.0", "\n7 1 0.0 0.0", 1),
+     "line 12: the snapshot of timestep 0 has no atom of id 9"),
+    (lambda text: text.replace("ITEM: TIMESTEP\n500", "ITEM: TIMESTEP\nfive", 1), "line 14: 'five' is not a timestep"),
+    (lambda text: text.rsplit("\n", 2)[0] + "\n", "the file ends inside a snapshot"),
+    (lambda text: "header\n" + text, r"line 1: 'header' where a snapshot should begin"),
+])
+def test_a_malformed_dump_is_refused_with_its_line(tmp_path, edit, message):
+    path = dump(tmp_path / "drop.dump", [0, 500, 1000], [SURFACE + D / 2, SURFACE, SURFACE - 0.001])
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(jaxpen.DataError, match=message) as e:
+        jaxpen.read_lammps_dump(path, intruder=9, timestep=DT, surface=SURFACE, **CONDITIONS)
+    assert str(path) in str(e.value)
+
+
+def test_a_sphere_that_never_enters_or_rebounds_out_is_refused(tmp_path):
+    above = dump(tmp_path / "above.dump", [0, 500], [SURFACE + 0.01, SURFACE + 0.009])
+    with pytest.raises(jaxpen.DataError, match=r"never reaches the surface at 0.09 m"):
+        jaxpen.read_lammps_dump(above, intruder=9, timestep=DT, surface=SURFACE, **CONDITIONS)
+    out = dump(tmp_path / "out.dump", [0, 500, 1000], [SURFACE, SURFACE - 0.001, SURFACE + 0.02])
+    with pytest.raises(jaxpen.DataError, match=r"line 36: .* above the surface at timestep 1000, after it entered"):
+        jaxpen.read_lammps_dump(out, intruder=9, timestep=DT, surface=SURFACE, **CONDITIONS)

@@ -618,7 +618,8 @@ def test_a_prediction_past_the_beds_floor_warns_naming_the_first_such_drop(noisy
         pred = res.predict(ds)
     first = int(np.argmax(depth >= floor))
     note = [str(w.message) for w in seen if "floor" in str(w.message)][0]
-    assert note.startswith(f"index {first}: the model's depth {depth[first]:.4g} m") and note in pred.warnings
+    assert note.startswith(f"<columns>, index {first}: the model's depth {depth[first]:.4g} m")
+    assert note in pred.warnings
     assert f"as {int((depth >= floor).sum())} of {len(depth)} drops do" in note
 
 

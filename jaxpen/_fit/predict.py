@@ -193,7 +193,7 @@ def predict(result, data=None):
     floor = None if ds is None else ds.columns.get("bed_depth")
     if floor is not None and (past := np.ravel(depth) >= floor).any():
         i = int(np.argmax(past))
-        notes += (f"{ds.row_label(i)}: the model's depth {np.ravel(depth)[i]:.4g} m reaches the bed's floor "
+        notes += (f"{ds.path}, {ds.row_label(i)}: the model's depth {np.ravel(depth)[i]:.4g} m reaches the bed's floor "
                   f"(bed_depth {floor[i]:g} m), as {int(past.sum())} of {past.size} drops do: the sphere would stop "
                   "on the bottom, which the model of an unbounded bed does not describe",)
         warnings.warn(notes[-1], UserWarning, stacklevel=3)

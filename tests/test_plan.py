@@ -186,6 +186,16 @@ def test_validity_is_a_hard_constraint():
     assert np.all(np.abs(0.08 * p.drops["nu"]) <= 0.5) and np.all(np.abs(p.drops["chi"]) <= 0.5)
 
 
+def test_a_plan_on_a_fit_of_data_with_a_bed_depth_keeps_above_its_floor(noisy_fit):
+    c = {k: np.asarray(v) for k, v in noisy_fit.data.columns.items() if v is not None}
+    floor = 1.5 * float(c["delta"].max())  # the deepest drop inside the bed
+    ds = jaxpen.Dataset.from_columns({**c, "group": noisy_fit.data.group, "bed_depth": np.full(len(c["d"]), floor)})
+    res = jaxpen.fit(ds, start={p.name: p.value for p in noisy_fit.params.values() if p.vary})
+    limits = jaxpen.Limits(spheres=[(0.025, 8160.0)], h=(0.005, 1.0), omega=(0.0, 10.0), grid=(6, 4))
+    p = jaxpen.plan(res, 4, limits, group="A")
+    assert limits.bed_depth is None and p.limits.bed_depth == floor and np.all(p.drops["delta_pred"] < floor)
+
+
 def test_the_beds_floor_is_a_hard_constraint(d_plan):
     """With a floor between the candidates' depths (the Lambert-W oracle), below the
     deepest drops of the unbounded plan, every planned drop and every candidate kept

@@ -87,8 +87,9 @@ def plan(knowledge: "FitResult | Mapping[str, float]", n: int, limits: Limits, *
             spin law's parameters, and "tau" [s] for spin decay}, with `noise`.
         n: the number of drops to plan (>= 1); a drop may be chosen more than once.
         limits: the `Limits`: spheres, drop heights [m], spins [rad/s], the bed
-            (default on a fit: the bed of `group`), the validity margin on chi and
-            the candidate grid.
+            (default on a fit: the bed of `group`), the validity margin on chi,
+            the candidate grid and the bed's depth (default on a fit of data with
+            a ``bed_depth`` column: the shallowest of `group`'s).
         criterion: `DOptimal()` (the default), `AOptimal()`,
             `COptimal(parameter, keep)` or `TOptimal(against)`.
         noise: relative noise s [1] of a measured depth (default on a fit: the
@@ -127,6 +128,9 @@ def plan(knowledge: "FitResult | Mapping[str, float]", n: int, limits: Limits, *
     criterion = criterion._resolve(planned, group, law)
     if limits.bed is None:
         limits = limits._replace(bed=bed_of(existing, group))
+    floor = None if existing is None else existing.columns.get("bed_depth")
+    if limits.bed_depth is None and floor is not None:  # the fitted data's bed: its shallowest floor
+        limits = limits._replace(bed_depth=float(floor[existing.group == group].min()))
 
     cand = limits.candidates(group)
     m = cand["h"].shape[0]

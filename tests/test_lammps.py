@@ -69,3 +69,40 @@ def test_a_sphere_that_never_enters_or_rebounds_out_is_refused(tmp_path):
     out = dump(tmp_path / "out.dump", [0, 500, 1000], [SURFACE, SURFACE - 0.001, SURFACE + 0.02])
     with pytest.raises(jaxpen.DataError, match=r"line 36: .* above the surface at timestep 1000, after it entered"):
         jaxpen.read_lammps_dump(out, intruder=9, timestep=DT, surface=SURFACE, **CONDITIONS)
+
+
+def test_final_depths_of_trajectories_are_their_last_frames_and_a_moving_drop_warns():
+    cols = {"drop": ["a"] * 3 + ["b"] * 3, "d": [0.0254] * 6, "rho": [7800.0] * 6, "rho_g": [2500.0] * 6,
+            "phi": [0.6] * 6, "h": [0.1] * 3 + [0.2] * 3, "omega": [0.0] * 3 + [30.0] * 3, "group": ["bed"] * 6,
+            "t": [0.0, 0.001, 0.002, 0.01, 0.011, 0.012], "z": [0.0, 0.01, 0.01, 0.0, 0.02, 0.025],
+            "sigma_z": [1e-4] * 6}
+    traj = jaxpen.load_trajectories(cols)
+    with pytest.warns(UserWarning, match=r"index 5: drop 'b' moves 0.005 m between its last two frames \(1 of 2"):
+        ds = traj.depths()
+    assert ds.n == 2 and ds.extra["drop"] == ["a", "b"] and list(ds.group) == ["bed", "bed"]
+    np.testing.assert_array_equal(ds.columns["delta"], [0.01, 0.025])
+    np.testing.assert_array_equal(ds.columns["sigma"], [1e-4, 1e-4])
+    np.testing.assert_array_equal(ds.columns["h"], [0.1, 0.2])
+    assert "may not have come to rest" in ds.warnings[-1]
+
+
+@pytest.mark.slow  # compiles a trajectory and a fit of its own size
+def test_dem_dumps_of_the_models_own_motion_fit_back_to_its_parameters(tmp_path):
+    """Dumps written from jaxpen.trajectory's motion (a stand-in for a DEM engine's,
+    with its grains left out) of drops at rest by their last snapshot: read, joined,
+    reduced to their final depths and fitted, they return the Kv, Kz0 and C that
+    made them."""
+    truth = dict(Kv=0.68, Kz0=26.84, C=0.03)
+    runs = [(h, w) for h in (0.005, 0.02, 0.08, 0.3) for w in (0.0, 100.0, 200.0)]
+    parts = []
+    for k, (h, w) in enumerate(runs):
+        cond = dict(CONDITIONS, h=h, omega=w)
+        stop = float(jaxpen.trajectory(**cond, t=0.0, **truth).t_stop)
+        t = np.linspace(0.0, 1.2 * stop, 60)
+        z = np.asarray(jaxpen.trajectory(**cond, t=t, **truth).z)
+        path = dump(tmp_path / f"run{k}.dump", np.round(t / DT).astype(int), SURFACE - z + D / 2, others=0)
+        parts.append(jaxpen.read_lammps_dump(path, intruder=9, timestep=DT, surface=SURFACE, **cond))
+    joined = {c: np.concatenate([p[c] for p in parts]) for c in parts[0]}
+    res = jaxpen.fit(jaxpen.load_trajectories(joined).depths(), start={"Kv[all]": 0.5, "Kz0[all]": 20.0, "C": 0.01})
+    for name, want in (("Kv[all]", truth["Kv"]), ("Kz0[all]", truth["Kz0"]), ("C", truth["C"])):
+        assert res.value(name) == pytest.approx(want, rel=1e-6), name

@@ -5,6 +5,7 @@ simulated) drop, read from a CSV file or from columns in memory into
 numpy and the standard library only: loading a file never imports a solver.
 """
 
+import dataclasses
 import numbers
 import warnings
 from collections.abc import Mapping
@@ -14,7 +15,7 @@ from os import PathLike
 import numpy as np
 
 from .csvfile import file_columns
-from .drops import DEFAULT_G, DEFAULT_GROUP, UnitWarning, _frozen, _numeric_arrays, mapping_columns
+from .drops import DEFAULT_G, DEFAULT_GROUP, Dataset, UnitWarning, _frozen, _numeric_arrays, mapping_columns
 from .plausible import SI_UNITS, plausibility
 from .values import DataError, _show, _where, read_values
 
@@ -88,6 +89,42 @@ class Trajectories:
             An int array of positions into the per-frame arrays (`t`, `z`, ...).
         """
         return np.flatnonzero(self.drop == i)
+
+    def depths(self) -> "Dataset":
+        """Each drop's final depth, its last frame's z, as a data set of depths that
+        `jaxpen.fit` takes.
+
+        A drop whose last two frames still differ by more than three times the
+        last's sigma_z (without sigma_z, by more than 0.1 % of its depth) may not
+        have come to rest: a `UserWarning` names the first such drop, and the
+        message stays with the data set (`Dataset.warnings`), as the trajectories'
+        own warnings do.
+
+        Returns:
+            A `Dataset`, one row per drop in the order of `drops`: the conditions,
+                ``g``, ``group`` (where a group column was read), ``delta`` the last
+                z [m] and ``sigma`` the last sigma_z [m] (where given); its rows
+                are labelled by index, its extra column ``drop`` holds the ids.
+        """
+        last = np.array([self.frames(i)[-1] for i in range(self.n_drops)])
+        prev = np.array([f[-2] if f.size > 1 else f[-1] for f in map(self.frames, range(self.n_drops))])
+        cols = {**{k: v for k, v in self.conditions.items()}, "group": self.group, "delta": self.z[last],
+                "drop": np.array(self.drops, dtype=object)}
+        if self.sigma_z is not None:
+            cols["sigma"] = self.sigma_z[last]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnitWarning)  # warned when the trajectories were read
+            ds = Dataset.from_columns(cols, name=f"{self.path} (final depths)")
+        step = np.abs(self.z[last] - self.z[prev])
+        moving = step > (3.0 * self.sigma_z[last] if self.sigma_z is not None else 1e-3 * self.z[last])
+        notes = list(self.warnings)
+        if moving.any():
+            k = int(np.argmax(moving))
+            notes.append(f"{self.path}, {self.row_kind} {self.lines[last[k]]}: drop {self.drops[k]!r} moves "
+                         f"{step[k]:.3g} m between its last two frames ({int(moving.sum())} of {self.n_drops} drops "
+                         "do): it may not have come to rest, and its last z may be short of its final depth")
+            warnings.warn(notes[-1], UserWarning, stacklevel=2)
+        return dataclasses.replace(ds, warnings=tuple(notes))
 
 
 def load_trajectories(source: "str | PathLike | Mapping", *, name: str = "<columns>") -> Trajectories:

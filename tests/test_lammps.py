@@ -2,6 +2,8 @@
 motion reads back as that motion's depths, into trajectories; a malformed dump is
 refused with its file and line."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -84,6 +86,15 @@ def test_final_depths_of_trajectories_are_their_last_frames_and_a_moving_drop_wa
     np.testing.assert_array_equal(ds.columns["sigma"], [1e-4, 1e-4])
     np.testing.assert_array_equal(ds.columns["h"], [0.1, 0.2])
     assert "may not have come to rest" in ds.warnings[-1]
+    # the same frames interleaved (a drop's rows need not be adjacent), and a drop of one frame
+    order = [0, 3, 1, 4, 2, 5]
+    mixed = jaxpen.load_trajectories({k: [v[i] for i in order] for k, v in cols.items()})
+    with pytest.warns(UserWarning, match="drop 'b' moves 0.005 m"):
+        np.testing.assert_array_equal(mixed.depths().columns["delta"], [0.01, 0.025])
+    one = jaxpen.load_trajectories({k: [v[2], v[5]] for k, v in cols.items()})  # each drop its last frame alone
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a single frame cannot be seen to move
+        np.testing.assert_array_equal(one.depths().columns["delta"], [0.01, 0.025])
 
 
 @pytest.mark.slow  # compiles a trajectory and a fit of its own size

@@ -106,9 +106,16 @@ class Trajectories:
                 z [m] and ``sigma`` the last sigma_z [m] (where given); its rows
                 are labelled by index, its extra column ``drop`` holds the ids.
         """
-        last = np.array([self.frames(i)[-1] for i in range(self.n_drops)])
-        prev = np.array([f[-2] if f.size > 1 else f[-1] for f in map(self.frames, range(self.n_drops))])
-        cols = {**{k: v for k, v in self.conditions.items()}, "group": self.group, "delta": self.z[last],
+        # each drop's last frame and the one before it (the last again for a drop of one
+        # frame): a drop's frames are in time order, but need not be adjacent
+        pos = np.arange(self.n_frames)
+        last = np.full(self.n_drops, -1)
+        np.maximum.at(last, self.drop, pos)
+        before = pos != last[self.drop]
+        prev = np.full(self.n_drops, -1)
+        np.maximum.at(prev, self.drop[before], pos[before])
+        prev = np.where(prev < 0, last, prev)
+        cols = {**self.conditions, "group": self.group, "delta": self.z[last],
                 "drop": np.array(self.drops, dtype=object)}
         if self.sigma_z is not None:
             cols["sigma"] = self.sigma_z[last]

@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._physics.scaling import length_scale
+
 
 class ForceLaw(NamedTuple):
     """One sphere in one bed, in Katsuragi and Durian's terms (`FitResult.force_law`).
@@ -51,15 +53,20 @@ def force_law(fit):
     """[`ForceLaw`] of each distinct sphere, bed and gravity of the fit's drops, in
     the order they first appear."""
     c = fit.data.columns
-    keys = zip(fit.data.group, *(np.asarray(c[k], float) for k in ("d", "rho", "rho_g", "phi", "g")))
+    labels, group = np.unique(fit.data.group, return_inverse=True)
+    table = np.column_stack([group.ravel(), *(c[k] for k in ("d", "rho", "rho_g", "phi", "g"))])
+    first = np.sort(np.unique(table, axis=0, return_index=True)[1])  # whole columns: 10^6 drops in a blink
+    params = fit.params
+    rel = lambda name, K: math.nan if (se := params[name].stderr) is None else se / K
     out = []
-    for group, d, rho, rho_g, phi, g in dict.fromkeys(keys):
-        Kv, Kz0 = fit.layout.group_values(fit.values, group)
-        se_Kv, se_Kz0 = (fit.params[f"{n}[{group}]"].stderr for n in ("Kv", "Kz0"))
-        d1 = math.pi / 6.0 * rho / (rho_g * phi) * d / Kv
+    for i in first:
+        g_label = str(labels[group.ravel()[i]])
+        d, rho, rho_g, phi, g = (float(c[k][i]) for k in ("d", "rho", "rho_g", "phi", "g"))
+        Kv, Kz0 = fit.layout.group_values(fit.values, g_label)
+        d1 = float(length_scale(d, rho, rho_g, phi)) / Kv
         k = Kz0 * rho_g * phi * g * d**2
-        rel = lambda se, K: math.nan if se is None else se / K
-        out.append(ForceLaw(str(group), d, rho, rho_g, phi, g, d1, d1 * rel(se_Kv, Kv), k, k * rel(se_Kz0, Kz0)))
+        out.append(ForceLaw(g_label, d, rho, rho_g, phi, g, d1, d1 * rel(f"Kv[{g_label}]", Kv), k,
+                            k * rel(f"Kz0[{g_label}]", Kz0)))
     return out
 
 

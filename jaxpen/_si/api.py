@@ -124,9 +124,6 @@ def one_drop(x, law, method, tol):
         status = jnp.where((status == 0) & ~(Kz * lam_s > 1.0), _CODE[NO_HOLD], status)
         ok_in = status == 0
         Kz_s, lam_s = jnp.where(ok_in, Kz, 1.0), jnp.where(ok_in, lam_s, 2.0)
-    if sum(k in x for k in ("tau", "lam", "immersion")) > 1:
-        raise ValueError("spin decay (tau), a saturating friction (lam) and immersion: one at a time (their "
-                         "combinations are not implemented)")
     if method == "exact":
         if "tau" in x or "lam" in x or "immersion" in x:
             raise ValueError("method='exact' has no closed form with spin decay (tau), a saturating friction "
@@ -290,6 +287,9 @@ def penetration(
     law, named, tol = named_inputs("penetration", dict(d=d, rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g,
                                                        Kv=Kv, Kz0=Kz0), spin_law, spin_params, tau,
                                    (rtol, atol, max_steps))
+    if sum((tau is not None, lam is not None, bool(immersion))) > 1:
+        raise ValueError("spin decay (tau), a saturating friction (lam) and immersion: one at a time (their "
+                         "combinations are not implemented)")
     if lam is not None:
         named["lam"] = lam
     if immersion:

@@ -30,6 +30,7 @@ import numpy as np
 
 from .._inference.levenberg_marquardt import levenberg_marquardt
 from .._inference.stats import information
+from .._physics.scaling import length_scale
 
 NEWTON = 40  # iterations: from the start below, the root to rounding in well under 20
 
@@ -48,7 +49,7 @@ def _log_depth(log_K, alpha, h):
 
 def _power_law(p, c):
     log_A, alpha, B = p
-    log_L = jnp.log(np.pi / 6.0 * c["rho"] * c["d"] / (c["rho_g"] * c["phi"]))
+    log_L = jnp.log(length_scale(c["d"], c["rho"], c["rho_g"], c["phi"]))
     return _log_depth(log_A + (1.0 - alpha) * log_L, alpha, c["h"]) + jnp.log1p(B * c["nu"])
 
 
@@ -113,13 +114,14 @@ def baseline_rows(problem, folds, fold, best_aic):
     n = problem.ds.n
     out = []
     for name, (_, _, _, natural) in LAWS.items():
+        every = _Evaluator(name, problem, np.ones(n))  # the residuals of every drop
         p, ok = fit_law(name, problem)
-        r = _Evaluator(name, problem, np.ones(n))(p).r
+        r = every(p).r
         loss, k = float(r @ r), len(p)
         held = np.empty(n)
         for f in range(folds):
             q, _ = fit_law(name, problem, (fold != f).astype(float))
-            held[fold == f] = _Evaluator(name, problem, np.ones(n))(q).r[fold == f]
+            held[fold == f] = every(q).r[fold == f]
         info = information(loss, n, k, problem.weighted)
         out.append({"model": name, "k": k, "loss": loss, "reduced_chi2": loss / (n - k), **info,
                     "delta_aic": info["aic"] - best_aic, "cv_rmse": math.sqrt(np.mean(held[fold >= 0] ** 2)),

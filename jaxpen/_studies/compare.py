@@ -1,5 +1,6 @@
 """Model comparison: every spin law, with and without spin decay, on one data set."""
 
+import itertools
 import json
 import math
 from collections.abc import Mapping
@@ -99,10 +100,10 @@ class Comparison:
         report folded."""
         from .._files.html import block, number
 
-        rows = [[r["model"] + (" (published law)" if r in self.baselines else ""), str(r["k"]),
-                 number(r["aic"], "{:.1f}"), number(r["delta_aic"], "{:.1f}"), number(r["bic"], "{:.1f}"),
-                 number(r["reduced_chi2"], "{:.3g}"), number(r["cv_rmse"], "{:.4g}"), str(r["converged"])]
-                for r in self.rows + self.baselines]
+        rows = [[r["model"] + tag, str(r["k"]), number(r["aic"], "{:.1f}"), number(r["delta_aic"], "{:.1f}"),
+                 number(r["bic"], "{:.1f}"), number(r["reduced_chi2"], "{:.3g}"), number(r["cv_rmse"], "{:.4g}"),
+                 str(r["converged"])]
+                for part, tag in ((self.rows, ""), (self.baselines, " (published law)")) for r in part]
         header = ["model", "k", "AIC", "dAIC", "BIC", "reduced chi^2", f"{self.folds}-fold CV RMS", "converged"]
         return block("Model comparison", header, rows, notes=[_verdict(self.rows, self.baselines)],
                      warnings=self.warnings, text=str(self))
@@ -164,7 +165,7 @@ def compare(data: "DataLike", *, fix: Mapping[str, float] | None = None, folds: 
     fix = dict(fix or {})
     rows, fits = [], {}
     with bar(2 * len(SPIN_LAWS) * (1 + folds), "jaxpen.compare", progress) as shown:
-        for law, decay in ((law, decay) for law in SPIN_LAWS for decay in (False, True)):
+        for law, decay in itertools.product(SPIN_LAWS, (False, True)):
             name = law + (" + decay" if decay else "")
             # Start from the nested model's optimum (linear inside the others, each
             # law inside its decay variant), with Levenberg-Marquardt alone: the same

@@ -920,6 +920,7 @@ def csv_like_text(draw):
 @example(text="d,h\n1,2\n\xa0,\x1c\n3,4")
 @example(text='d,h\n"1",2\n')
 @example(text="d,h\r1,2\r")
+@example(text="1,1\n1,1\x1c")
 @given(text=csv_like_text())
 def test_plain_splitting_reads_what_the_csv_module_reads(text):
     from jaxpen._data.csvfile import plain
@@ -931,8 +932,8 @@ def test_plain_splitting_reads_what_the_csv_module_reads(text):
         assert (view.head, [view.column(j) for j in range(len(head))]) == (head, columns), repr(text)
         assert view.columns() == columns, repr(text)
         numbers = view.numbers(list(range(len(head))))
-        if numbers is not None:
-            assert numbers.tolist() == [list(map(float, row)) for row in zip(*columns)], repr(text)
+        if numbers is not None:  # the numbers load_csv reads: float of each field, stripped (numpy strips the same)
+            assert numbers.tolist() == [[float(x.strip()) for x in row] for row in zip(*columns)], repr(text)
 
 
 # 300 examples: no JAX here, 1 to 2 ms each.

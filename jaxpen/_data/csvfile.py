@@ -75,9 +75,10 @@ class _Plain:
 
     def numbers(self, idx):
         """The fields of columns idx as a float64 array (n, len(idx)), read by numpy's C
-        reader where it reads every one of them (the numbers Python's float gives:
-        both round by the same correctly rounded conversion); None where it refuses
-        one (float may still read it: "1_0", digits of other scripts)."""
+        reader where it reads every one of them (the numbers Python's float gives for
+        each field stripped, as load_csv reads it: both strip the same whitespace and
+        round by the same correctly rounded conversion); None where it refuses one
+        (float may still read it: "1_0", digits of other scripts)."""
         try:
             return np.loadtxt(io.BytesIO(self._raw), delimiter=",", comments=None, usecols=idx,
                               dtype=np.float64, ndmin=2, encoding="utf-8")  # bytes: faster than a StringIO

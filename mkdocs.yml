@@ -88,6 +88,7 @@ nav:
       - Fitting: fitting.md
       - The posterior: posterior.md
       - Comparison, design and planning: studies.md
+      - "DEM drops (LAMMPS)": dem.md
   - Background:
       - The model: physics.md
   - Internals:

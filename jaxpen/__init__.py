@@ -13,7 +13,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import model, priors  # noqa: E402
+from . import dem, model, priors  # noqa: E402
 from ._data.csvfile import load_csv  # noqa: E402
 from ._data.drops import Dataset  # noqa: E402
 from ._data.example import EXAMPLE_FIXED, load_example  # noqa: E402
@@ -43,7 +43,7 @@ except _metadata.PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
 __all__ = [
-    "__version__", "model", "priors",
+    "__version__", "model", "priors", "dem",
     "penetration", "penetration_depth", "Penetration", "trajectory", "Trajectory",
     "fit", "fit_stepwise", "FitResult", "JointFit", "StepwiseFit", "Param", "ForceLaw", "Prediction", "Posterior",
     "compare", "Comparison", "plan", "Plan", "Limits", "predicted_stderr",

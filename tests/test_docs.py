@@ -87,7 +87,8 @@ REGENERATE = "python tests/test_docs.py --write-outputs"
 # posterior 42 s, fitting 34 s, getting-started 13 s; in one process, where they share
 # compiled programs: 57, 32, 12, 22 and 2 s. The others run in the fast tier too: index
 # 3.8 s (compiling the depth, which other tests compile as well), data 0.5 s.
-SLOW_PAGES = {"README.md", "docs/getting-started.md", "docs/fitting.md", "docs/posterior.md", "docs/studies.md"}
+SLOW_PAGES = {"README.md", "docs/getting-started.md", "docs/fitting.md", "docs/posterior.md", "docs/studies.md",
+              "docs/dem.md"}
 
 # a fence, possibly indented (in a list), up to the fence that closes it at the same indentation
 _FENCE = re.compile(r"^(?P<indent>[ \t]*)```(?P<info>[^\n`]*)\n(?P<body>.*?)^(?P=indent)```[ \t]*$", re.M | re.S)

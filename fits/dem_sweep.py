@@ -1,0 +1,155 @@
+"""A DEM sweep: drops of a spinning steel sphere into two LAMMPS beds, fitted by jaxpen.
+
+Close to the paper's DEM (a 15 mm sphere of density 7865 kg/m^3 into grains of
+density 2600 kg/m^3 at phi = 0.554): two beds of about 10^4 Hertz-Mindlin grains,
+each settled once, a loose one (rolling resistance 0.6, phi near 0.55) and a dense
+one (none, phi near 0.6), and 30 drops into each over 5 heights and 6 spin ratios
+nu = omega d / v_i from 0 to 10. The sphere spins freely about the vertical after
+the contact. Then:
+
+- the 60 drops' final depths are fitted by `jaxpen.compare` (every spin law, Kv
+  and Kz0 of each bed, the spin law's parameters shared), whose best fit is kept;
+- the report (``report.txt``), the fit (``fit.json``), the comparison
+  (``compare.json``), every drop's frames (``trajectories.csv``) and a figure
+  (``dem_sweep.png``: per bed, the depth against h per nu with the fitted model,
+  the residuals, and three drops' z(t) against `jaxpen.trajectory` under the fit)
+  are written to --out.
+
+Each drop runs in a LAMMPS process of its own (--workers at a time); a drop whose
+folder already holds its trajectory is not run again, so that an interrupted sweep
+goes on where it stopped. About 20 minutes on two cores.
+
+Run:  pip install -e '.[dem]' && python fits/dem_sweep.py [--out DIR] [--workers 2]
+"""
+
+import argparse
+import math
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+import jaxpen
+import jaxpen.dem as dem
+
+GRAINS = dict(d=3e-3, spread=0.1, rho=2600.0, friction=0.9, restitution=0.5)
+BEDS = {"loose": dem.Grains(**GRAINS, rolling=0.6), "dense": dem.Grains(**GRAINS)}
+BED = dict(container_d=0.08, depth=0.05, seed=1, settle_time=0.4)
+SPHERE = dict(d=0.015, rho=7865.0)
+HEIGHTS = (0.02, 0.05, 0.1, 0.2, 0.4)  # [m]
+NUS = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0)  # omega d / v_i
+
+
+def run_sweep(out, workers):
+    """({label: bed}, each drop's folder): the beds made once, each drop run where
+    its folder has no trajectory yet."""
+    beds = {}
+    for label, grains in BEDS.items():
+        folder = out / label / "bed"
+        beds[label] = dem.Bed.load(folder) if (folder / "bed.json").exists() else dem.make_bed(folder, grains=grains,
+                                                                                                **BED)
+        b = beds[label]
+        print(f"bed {label}: {b.n_grains} grains, surface {b.surface * 1e3:.1f} mm, phi = {b.phi:.3f}", flush=True)
+    jobs = [(label, f"{label}_h{h * 1e3:03.0f}mm_nu{nu:04.1f}", h, nu * math.sqrt(2 * 9.81 * h) / SPHERE["d"])
+            for label in BEDS for h in HEIGHTS for nu in NUS]
+
+    def one(job):
+        label, name, h, omega = job
+        folder = out / label / "drops" / name
+        if not (folder / "trajectory.csv").exists():
+            dem.drop(beds[label], folder, h=h, omega=omega, name=name, group=label, **SPHERE)
+            print(f"  {name}: done", flush=True)
+        return folder
+
+    with ThreadPoolExecutor(workers) as pool:
+        return beds, list(pool.map(one, jobs))
+
+
+def join(folders, path):
+    """The drops' trajectory files, one after the other, as one trajectory file."""
+    lines = []
+    for f in folders:
+        text = (f / "trajectory.csv").read_text().splitlines()
+        lines += text if not lines else text[1:]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def figure(res, ds, parts, path):
+    """Per bed (a row): depth against h per nu (data and the fitted model), the
+    weighted residuals, and three drops' z(t) against jaxpen.trajectory."""
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    c = ds.columns
+    nu = c["omega"] * c["d"] / np.sqrt(2 * c["g"] * c["h"])
+    p = res.params
+    law = {q: p[q].value for q in res.problem.layout.shared}
+    fig, axes = plt.subplots(len(BEDS), 3, figsize=(13.5, 4.0 * len(BEDS)), layout="constrained", squeeze=False)
+    hh = np.geomspace(min(HEIGHTS) * 0.8, max(HEIGHTS) * 1.2, 60)
+    for (a, b, t), label in zip(axes, BEDS):
+        in_bed = ds.group == label
+        phi = float(c["phi"][in_bed][0])
+        for i, n in enumerate(NUS):
+            rows = in_bed & np.isclose(nu, n)
+            a.plot(c["h"][rows] * 1e3, c["delta"][rows] * 1e3, "o", color=f"C{i}", mfc="none",
+                   label=f"DEM, $\\nu$ = {n:g}")
+            model = res.predict({"d": SPHERE["d"], "rho": SPHERE["rho"], "rho_g": BEDS[label].rho, "phi": phi,
+                                 "h": hh, "omega": n * np.sqrt(2 * 9.81 * hh) / SPHERE["d"], "group": label})
+            a.plot(hh * 1e3, np.asarray(model.depth) * 1e3, "-", color=f"C{i}", lw=1.2)
+            b.plot(c["h"][rows] * 1e3, res.residuals[rows], "o", color=f"C{i}", mfc="none")
+        a.set(xscale="log", xlabel="drop height $h$ (mm)", ylabel="final depth $\\delta$ (mm)",
+              title=f"bed {label}: $\\phi$ = {phi:.3f}")
+        a.legend(fontsize=7, title="lines: jaxpen fit", title_fontsize=7)
+        b.axhline(0, color="k", lw=0.8)
+        b.set(xscale="log", xlabel="drop height $h$ (mm)", ylabel="weighted residual $r/s$ (dimensionless)")
+        mine = [q for q in parts if q.group[0] == label]
+        for k, part in enumerate(mine[i] for i in (0, len(mine) // 2, len(mine) - 1)):
+            cond = {q: float(part.conditions[q][0]) for q in ("d", "rho", "rho_g", "phi", "h", "omega")}
+            ts = np.linspace(0, float(part.t.max()), 200)
+            model = jaxpen.trajectory(**cond, t=ts, Kv=p[f"Kv[{label}]"].value, Kz0=p[f"Kz0[{label}]"].value,
+                                      spin_law=res.spin_law, **law)
+            t.plot(part.t * 1e3, part.z * 1e3, ".", ms=2, color=f"C{k}", label=f"DEM {part.drops[0]}")
+            t.plot(ts * 1e3, np.asarray(model.z) * 1e3, "-", color=f"C{k}", lw=1)
+        t.invert_yaxis()
+        t.set(xlabel="time after contact $t$ (ms)", ylabel="depth $z$ (mm)")
+        t.legend(fontsize=7, title="lines: jaxpen.trajectory", title_fontsize=7)
+    fig.savefig(path, dpi=150)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="fits/out/dem_sweep", help="output folder (default: fits/out/dem_sweep)")
+    ap.add_argument("--workers", type=int, default=2, help="LAMMPS runs at a time (default: 2)")
+    a = ap.parse_args()
+    out = Path(a.out)
+    beds, folders = run_sweep(out, a.workers)
+    traj = jaxpen.load_trajectories(join(folders, out / "trajectories.csv"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ds = traj.depths()
+    assert not caught, [str(w.message) for w in caught]  # every drop stopped before its run ended
+    comp = jaxpen.compare(ds, folds=5)
+    res = comp.best
+    comp.to_json(out / "compare.json")
+    res.to_json(out / "fit.json")
+    grains = "; ".join(f"{label}: rolling resistance {g.rolling:g}, {beds[label].n_grains} grains, "
+                       f"{beds[label].surface * 1e3:.1f} mm deep, phi = {beds[label].phi:.3f}"
+                       for label, g in BEDS.items())
+    g0 = next(iter(BEDS.values()))
+    head = (f"DEM sweep: {traj.n_drops} drops of a {SPHERE['d'] * 1e3:g} mm sphere (rho = {SPHERE['rho']:g} "
+            f"kg/m^3) into two LAMMPS beds of grains (d = {g0.d * 1e3:g} mm +- {g0.spread:.0%}, rho_g = {g0.rho:g} "
+            f"kg/m^3, friction {g0.friction:g}, restitution {g0.restitution:g}, E = {g0.youngs:g} Pa) in a "
+            f"{BED['container_d'] * 1e3:g} mm cylinder ({grains})")
+    text = "\n\n".join([head, str(comp), res.report()])
+    (out / "report.txt").write_text(text + "\n")
+    figure(res, ds, [jaxpen.load_trajectories(f / "trajectory.csv") for f in folders], out / "dem_sweep.png")
+    print(text)
+    print(f"\nwrote {out / 'report.txt'}, {out / 'fit.json'}, {out / 'compare.json'}, {out / 'dem_sweep.png'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""DEM drops: granular beds and impacts simulated by a DEM engine (LAMMPS)."""

@@ -1,0 +1,84 @@
+"""jaxpen.dem against what a DEM run must give: the initial conditions asked for
+(units), a run that reproduces itself from its seed and from its own deck, a deeper
+stop for a faster impact, and a trajectory that jaxpen reads. The DEM itself has
+no closed form: the study in fits/dem_sweep.py compares it with the model."""
+
+import filecmp
+import math
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import jaxpen
+import jaxpen.dem as dem
+
+pytestmark = pytest.mark.slow  # LAMMPS runs of seconds each
+
+GRAINS = dem.Grains(d=2.5e-3)
+BED = dict(grains=GRAINS, container_d=0.03, depth=0.02, settle_time=0.3)
+SPHERE = dict(d=8e-3, rho=7800.0)
+
+
+@pytest.fixture(scope="module")
+def bed(tmp_path_factory):
+    return dem.make_bed(tmp_path_factory.mktemp("dem") / "bed", seed=3, **BED)
+
+
+def _frames(path):
+    """(step, z, vz, omegaz) rows of a drop.dump."""
+    blocks = path.read_text().split("ITEM: TIMESTEP\n")[1:]
+    return np.array([[float(b.split("\n")[0]), *map(float, b.split("\n")[8].split()[1:])] for b in blocks])
+
+
+def test_a_bed_is_its_seed_and_a_drop_starts_as_asked(bed, tmp_path):
+    # the same seed, the same bed (byte for byte); the saved bed loads back
+    again = dem.make_bed(tmp_path / "again", seed=3, **BED)
+    assert filecmp.cmp(bed.folder / "bed.data", again.folder / "bed.data", shallow=False)
+    assert dem.Bed.load(bed.folder) == bed
+    n_expected = round(0.6 * math.pi * 0.015 ** 2 * 0.02 / (math.pi / 6 * 2.5e-3 ** 3 * 1.01))
+    assert bed.n_grains == n_expected
+    # settled grains: a random close packing of frictional spheres lies between
+    # random loose packing (0.55) and random close packing (0.64)
+    assert 0.55 < bed.phi < 0.645, bed.phi
+    assert 0.5 * 0.02 < bed.surface < 1.5 * 0.02, bed.surface
+    # the first frame holds what was asked, in SI: the contact, sqrt(2 g h), omega
+    h, omega = 0.1, 40.0
+    cols = dem.drop(bed, tmp_path / "fast", h=h, omega=omega, **SPHERE)
+    step, z, vz, wz = _frames(tmp_path / "fast" / "drop.dump")[0]
+    assert step == 0 and z == pytest.approx(bed.surface + 0.5 * SPHERE["d"], rel=1e-11)
+    assert vz == pytest.approx(-math.sqrt(2 * 9.81 * h), rel=1e-11) and wz == omega
+    assert cols["t"][0] == 0.0 and cols["z"][0] == pytest.approx(0.0, abs=1e-12)
+    # the deck beside the output reruns by hand to the same frames
+    rerun = tmp_path / "rerun"
+    shutil.copytree(tmp_path / "fast", rerun)
+    (rerun / "drop.dump").unlink()
+    exe, env = dem.lmp_command()
+    shutil.copy(bed.folder / "bed.data", tmp_path / "bed.data")  # the deck reads the bed by its relative path
+    deck = (rerun / "drop.in").read_text()
+    rel = os.path.relpath(bed.folder / "bed.data", tmp_path / "fast")
+    (rerun / "drop.in").write_text(deck.replace(f"read_data {rel}", f"read_data {bed.folder / 'bed.data'}"))
+    subprocess.run([exe, "-in", "drop.in", "-screen", "none", "-log", "none"], cwd=rerun, env=env, check=True)
+    assert filecmp.cmp(rerun / "drop.dump", tmp_path / "fast" / "drop.dump", shallow=False)
+    # it stopped: its last 2 ms moved less than 0.1 % of d, within the run's limit
+    t, depth = cols["t"], cols["z"]
+    last = t > t[-1] - 2e-3
+    assert np.ptp(depth[last]) < 1e-3 * SPHERE["d"] and t[-1] < 0.3
+    # a slower impact stops shallower (the sphere's depth grows with h in every DEM and experiment)
+    slow = dem.drop(bed, tmp_path / "slow", h=0.01, omega=0.0, **SPHERE)
+    assert 0 < slow["z"][-1] < 0.8 * depth[-1], (slow["z"][-1], depth[-1])
+    # the trajectories load as a user's would, and give their depths to a fit
+    traj = jaxpen.load_trajectories(tmp_path / "fast" / "trajectory.csv")
+    assert traj.drops == ("fast",) and traj.conditions["phi"][0] == bed.phi
+    ds = traj.depths()
+    assert ds.columns["delta"][0] == depth[-1] and ds.columns["h"][0] == h
+
+
+def test_bad_sizes_are_refused_before_lammps_runs(tmp_path):
+    with pytest.raises(ValueError, match=r"container_d = 0.005 m is narrower than four grains"):
+        dem.make_bed(tmp_path, container_d=0.005)
+    with pytest.raises(ValueError, match=r"Grains.restitution must be in \(0, 1\], got 1.5"):
+        dem.Grains(restitution=1.5)
+    assert not any(tmp_path.iterdir())

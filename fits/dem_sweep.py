@@ -19,7 +19,7 @@ Each drop runs in a LAMMPS process of its own (--workers at a time); a drop whos
 folder already holds its trajectory is not run again, so that an interrupted sweep
 goes on where it stopped. About 20 minutes on two cores.
 
-Run:  pip install -e '.[dem]' && python fits/dem_sweep.py [--out DIR] [--workers 2]
+Run:  pip install -e '.[dem]' && python fits/dem_sweep.py [--out DIR] [--workers 2] [--ship data/dem_sweep]
 """
 
 import argparse
@@ -76,6 +76,49 @@ def join(folders, path):
     return path
 
 
+def refit(res, ds, steps=200, **depth_law):
+    """`res`'s model (its spin law, Kv and Kz0 per bed) with another depth law of
+    `jaxpen.penetration` (``immersion=True``), fitted to the same log depths by
+    optax's L-BFGS from `res`'s values: (values {name: value}, the sum of squared
+    log residuals). Without a depth law it must find `res`'s own minimum."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    c = {k: jnp.asarray(v) for k, v in ds.columns.items() if k in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    groups = res.groups
+    gi = jnp.asarray([groups.index(g) for g in ds.group])
+    shared = list(res.problem.layout.shared)
+    p = res.params
+    theta0 = jnp.asarray([np.log(p[f"{k}[{g}]"].value) for k in ("Kv", "Kz0") for g in groups]
+                         + [p[q].value for q in shared])
+    n = len(groups)
+    log_delta = jnp.log(jnp.asarray(ds.columns["delta"]))
+
+    def loss(theta):
+        Kv, Kz0 = jnp.exp(theta[:n])[gi], jnp.exp(theta[n:2 * n])[gi]
+        law = {q: theta[2 * n + i] for i, q in enumerate(shared)}
+        depth = jaxpen.penetration(**c, Kv=Kv, Kz0=Kz0, spin_law=res.spin_law, check=False, **law,
+                                   **depth_law).depth
+        return jnp.sum((jnp.log(depth) - log_delta) ** 2)
+
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(loss)
+
+    @jax.jit
+    def step(theta, state):
+        value, grad = value_and_grad(theta, state=state)
+        updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(theta, updates), state
+
+    theta, state = theta0, opt.init(theta0)
+    for _ in range(steps):
+        theta, state = step(theta, state)
+    names = [f"{k}[{g}]" for k in ("Kv", "Kz0") for g in groups] + shared
+    values = np.concatenate([np.exp(np.asarray(theta[:2 * n])), np.asarray(theta[2 * n:])])
+    return dict(zip(names, values.tolist())), float(loss(theta))
+
+
 def figure(res, ds, parts, path):
     """Per bed (a row): depth against h per nu (data and the fitted model), the
     weighted residuals, and three drops' z(t) against jaxpen.trajectory."""
@@ -124,6 +167,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="fits/out/dem_sweep", help="output folder (default: fits/out/dem_sweep)")
     ap.add_argument("--workers", type=int, default=2, help="LAMMPS runs at a time (default: 2)")
+    ap.add_argument("--ship", metavar="DIR", help="also copy the data that ship (every drop's frames, the beds' "
+                    "records and every deck) into DIR, e.g. data/dem_sweep")
     a = ap.parse_args()
     out = Path(a.out)
     beds, folders = run_sweep(out, a.workers)
@@ -144,11 +189,47 @@ def main():
             f"kg/m^3) into two LAMMPS beds of grains (d = {g0.d * 1e3:g} mm +- {g0.spread:.0%}, rho_g = {g0.rho:g} "
             f"kg/m^3, friction {g0.friction:g}, restitution {g0.restitution:g}, E = {g0.youngs:g} Pa) in a "
             f"{BED['container_d'] * 1e3:g} mm cylinder ({grains})")
-    text = "\n\n".join([head, str(comp), res.report()])
+    # the depth law: the paper's point projectile against the immersed cross-section of a sphere
+    # still shallower than its radius (every drop here stops within about one diameter)
+    # (immersion and spin decay do not go together: the best model without decay)
+    base = min((comp.fits[r["model"]] for r in comp.rows if not comp.fits[r["model"]].decay),
+               key=lambda f: f.aic)
+    point, rss_point = refit(base, ds)
+    immersed, rss_immersed = refit(base, ds, immersion=True)
+    rss_base = float(np.sum(np.log(base.predicted / ds.columns["delta"]) ** 2))
+    assert abs(rss_point - rss_base) <= 1e-6 * rss_base, (rss_point, rss_base)  # the refit finds the fit's minimum
+    daic = ds.n * np.log(rss_immersed / rss_point)
+    laws = [f"Depth laws, refitted with the {base.spin_law} spin law (optax L-BFGS on the same log depths; the "
+            "same parameters, so dAIC = n ln(RSS_immersed / RSS_point)):",
+            f"  point projectile (the paper's): RSS = {rss_point:.5g}",
+            f"  immersed cross-section:         RSS = {rss_immersed:.5g}, dAIC = {daic:+.1f}"
+            + "".join(f", {k} = {v:.4g}" for k, v in immersed.items())]
+    text = "\n\n".join([head, str(comp), "\n".join(laws), res.report()])
     (out / "report.txt").write_text(text + "\n")
     figure(res, ds, [jaxpen.load_trajectories(f / "trajectory.csv") for f in folders], out / "dem_sweep.png")
     print(text)
     print(f"\nwrote {out / 'report.txt'}, {out / 'fit.json'}, {out / 'compare.json'}, {out / 'dem_sweep.png'}")
+    if a.ship:
+        ship(out, folders, Path(a.ship))
+
+
+def ship(out, folders, dest):
+    """The sweep's data as they ship: trajectories.csv, each bed's bed.in and
+    bed.json, each drop's drop.in, in the folders of `out` (the dumps and the
+    beds' grains stay behind: LAMMPS remakes them from the decks)."""
+    import shutil
+
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copy(out / "trajectories.csv", dest / "trajectories.csv")
+    for label in BEDS:
+        (dest / label).mkdir(exist_ok=True)
+        for name in ("bed.in", "bed.json"):
+            shutil.copy(out / label / "bed" / name, dest / label / name)
+    for f in folders:
+        target = dest / f.relative_to(out)
+        target.mkdir(parents=True, exist_ok=True)
+        shutil.copy(f / "drop.in", target / "drop.in")
+    print(f"shipped into {dest}")
 
 
 if __name__ == "__main__":

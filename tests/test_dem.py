@@ -15,8 +15,6 @@ import pytest
 import jaxpen
 import jaxpen.dem as dem
 
-pytestmark = pytest.mark.slow  # LAMMPS runs of seconds each
-
 GRAINS = dem.Grains(d=2.5e-3)
 BED = dict(grains=GRAINS, container_d=0.03, depth=0.02, settle_time=0.3)
 SPHERE = dict(d=8e-3, rho=7800.0)
@@ -33,6 +31,7 @@ def _frames(path):
     return np.array([[float(b.split("\n")[0]), *map(float, b.split("\n")[8].split()[1:])] for b in blocks])
 
 
+@pytest.mark.slow  # LAMMPS runs of seconds each
 def test_a_bed_is_its_seed_and_a_drop_starts_as_asked(bed, tmp_path):
     # the same seed, the same bed (byte for byte); the saved bed loads back
     again = dem.make_bed(tmp_path / "again", seed=3, **BED)
@@ -82,3 +81,27 @@ def test_bad_sizes_are_refused_before_lammps_runs(tmp_path):
     with pytest.raises(ValueError, match=r"Grains.restitution must be in \(0, 1\], got 1.5"):
         dem.Grains(restitution=1.5)
     assert not any(tmp_path.iterdir())
+
+
+def test_the_surface_of_a_lattice_and_the_packing_of_a_uniform_cloud():
+    from jaxpen._dem.lammps import _surface_and_phi
+
+    # the top of a simple cubic lattice of spheres (diameter a = its spacing): the
+    # top layer's centres plus a/2
+    a, radius, layers = 1e-3, 30e-3, 60
+    g = np.arange(-40, 41) * a
+    x, y, z = (u.ravel() for u in np.meshgrid(g, g, (np.arange(layers) + 0.5) * a, indexing="ij"))
+    inside = np.hypot(x, y) < radius
+    surface, _ = _surface_and_phi(np.full(inside.sum(), a / 2), x[inside], y[inside], z[inside], radius, a)
+    assert surface == pytest.approx(layers * a, rel=1e-12)
+    # centres uniform in a cylinder: the count in the measured region is binomial,
+    # so the packing it gives is M v / V (the cloud's) within 4 of its standard deviations
+    rng = np.random.default_rng(0)
+    m, r, height = 200_000, 0.4e-3, 60e-3
+    rho, theta = radius * np.sqrt(rng.uniform(size=m)), rng.uniform(0, 2 * np.pi, m)
+    x, y, z = rho * np.cos(theta), rho * np.sin(theta), rng.uniform(0, height, m)
+    z[0] = height  # the top grain, so that the top layer lies at the cloud's top
+    surface, phi = _surface_and_phi(np.full(m, r), x, y, z, radius, 2 * r)
+    truth = m * 4 / 3 * math.pi * r ** 3 / (math.pi * radius ** 2 * height)
+    p_in = (radius - 4 * r) ** 2 / radius ** 2 * (surface - 8 * r) / height  # the region: 2 d = 4 r from each side
+    assert abs(phi - truth) <= 4 * truth * math.sqrt((1 - p_in) / (m * p_in)), (phi, truth)

@@ -7,10 +7,11 @@ one (none, phi near 0.6), and 30 drops into each over 5 heights and 6 spin ratio
 nu = omega d / v_i from 0 to 10. The sphere spins freely about the vertical after
 the contact. Then:
 
-- the 60 drops' final depths are fitted by `jaxpen.compare` (every spin law, Kv
-  and Kz0 of each bed, the spin law's parameters shared), whose best fit is kept;
-- the report (``report.txt``), the fit (``fit.json``), the comparison
-  (``compare.json``), every drop's frames (``trajectories.csv``) and a figure
+- each bed's 30 final depths are fitted by `jaxpen.compare` (every spin law, with
+  and without spin decay), whose best converged fit is kept, and refitted with the
+  immersed cross-section of `jaxpen.penetration` (the depth law);
+- the report (``report.txt``), each bed's fit and comparison (``<bed>/fit.json``,
+  ``<bed>/compare.json``), every drop's frames (``trajectories.csv``) and a figure
   (``dem_sweep.png``: per bed, the depth against h per nu with the fitted model,
   the residuals, and three drops' z(t) against `jaxpen.trajectory` under the fit)
   are written to --out.
@@ -119,25 +120,24 @@ def refit(res, ds, steps=200, **depth_law):
     return dict(zip(names, values.tolist())), float(loss(theta))
 
 
-def figure(res, ds, parts, path):
-    """Per bed (a row): depth against h per nu (data and the fitted model), the
-    weighted residuals, and three drops' z(t) against jaxpen.trajectory."""
+def figure(fits, dsets, parts, path):
+    """Per bed (a row, its own fit): depth against h per nu (data and the fitted
+    model), the weighted residuals, and three drops' z(t) against jaxpen.trajectory."""
     import matplotlib
 
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
-    c = ds.columns
-    nu = c["omega"] * c["d"] / np.sqrt(2 * c["g"] * c["h"])
-    p = res.params
-    law = {q: p[q].value for q in res.problem.layout.shared}
     fig, axes = plt.subplots(len(BEDS), 3, figsize=(13.5, 4.0 * len(BEDS)), layout="constrained", squeeze=False)
     hh = np.geomspace(min(HEIGHTS) * 0.8, max(HEIGHTS) * 1.2, 60)
     for (a, b, t), label in zip(axes, BEDS):
-        in_bed = ds.group == label
-        phi = float(c["phi"][in_bed][0])
+        res, c = fits[label], dsets[label].columns
+        nu = c["omega"] * c["d"] / np.sqrt(2 * c["g"] * c["h"])
+        p = res.params
+        law = {q: p[q].value for q in res.problem.layout.shared}
+        phi = float(c["phi"][0])
         for i, n in enumerate(NUS):
-            rows = in_bed & np.isclose(nu, n)
+            rows = np.isclose(nu, n)
             a.plot(c["h"][rows] * 1e3, c["delta"][rows] * 1e3, "o", color=f"C{i}", mfc="none",
                    label=f"DEM, $\\nu$ = {n:g}")
             model = res.predict({"d": SPHERE["d"], "rho": SPHERE["rho"], "rho_g": BEDS[label].rho, "phi": phi,
@@ -145,10 +145,14 @@ def figure(res, ds, parts, path):
             a.plot(hh * 1e3, np.asarray(model.depth) * 1e3, "-", color=f"C{i}", lw=1.2)
             b.plot(c["h"][rows] * 1e3, res.residuals[rows], "o", color=f"C{i}", mfc="none")
         a.set(xscale="log", xlabel="drop height $h$ (mm)", ylabel="final depth $\\delta$ (mm)",
-              title=f"bed {label}: $\\phi$ = {phi:.3f}")
-        a.legend(fontsize=7, title="lines: jaxpen fit", title_fontsize=7)
+              title=f"bed {label}: $\\phi$ = {phi:.3f}; lines: its {res.spin_law} fit")
+        a.legend(fontsize=7)
         b.axhline(0, color="k", lw=0.8)
-        b.set(xscale="log", xlabel="drop height $h$ (mm)", ylabel="weighted residual $r/s$ (dimensionless)")
+        b.set(xscale="log", xlabel="drop height $h$ (mm)", ylabel="weighted residual $r/s$ (dimensionless)",
+              title=f"residual scatter {res.residual_scatter:.1%} RMS")
+        for ax in (a, b):
+            ax.set_xticks([h * 1e3 for h in HEIGHTS], [f"{h * 1e3:g}" for h in HEIGHTS])
+            ax.minorticks_off()
         mine = [q for q in parts if q.group[0] == label]
         for k, part in enumerate(mine[i] for i in (0, len(mine) // 2, len(mine) - 1)):
             cond = {q: float(part.conditions[q][0]) for q in ("d", "rho", "rho_g", "phi", "h", "omega")}
@@ -158,9 +162,36 @@ def figure(res, ds, parts, path):
             t.plot(part.t * 1e3, part.z * 1e3, ".", ms=2, color=f"C{k}", label=f"DEM {part.drops[0]}")
             t.plot(ts * 1e3, np.asarray(model.z) * 1e3, "-", color=f"C{k}", lw=1)
         t.invert_yaxis()
-        t.set(xlabel="time after contact $t$ (ms)", ylabel="depth $z$ (mm)")
-        t.legend(fontsize=7, title="lines: jaxpen.trajectory", title_fontsize=7)
+        t.set(xlabel="time after contact $t$ (ms)", ylabel="depth $z$ (mm)", title="lines: jaxpen.trajectory")
+        t.legend(fontsize=7)
     fig.savefig(path, dpi=150)
+
+
+def describe(label, bed):
+    """A line of the bed and its drops."""
+    g = bed.grains
+    return (f"{bed.n_grains} grains (d = {g.d * 1e3:g} mm +- {g.spread:.0%}, rho_g = {g.rho:g} kg/m^3, friction "
+            f"{g.friction:g}, rolling resistance {g.rolling:g}, restitution {g.restitution:g}, E = {g.youngs:g} Pa) "
+            f"in a {bed.container_d * 1e3:g} mm cylinder, {bed.surface * 1e3:.1f} mm deep, phi = {bed.phi:.3f}; "
+            f"{len(HEIGHTS) * len(NUS)} drops of a {SPHERE['d'] * 1e3:g} mm sphere (rho = {SPHERE['rho']:g} kg/m^3)")
+
+
+def depth_laws(converged, ds):
+    """The paper's point projectile against the immersed cross-section of a sphere
+    still shallower than its radius (every drop here stops within about two
+    diameters), refitted with the best converged spin law without decay (immersion
+    and spin decay do not go together)."""
+    base = min((f for f in converged if not f.decay), key=lambda f: f.aic)
+    point, rss_point = refit(base, ds)
+    immersed, rss_immersed = refit(base, ds, immersion=True)
+    rss_base = float(np.sum(np.log(base.predicted / ds.columns["delta"]) ** 2))
+    assert abs(rss_point - rss_base) <= 1e-6 * rss_base, (rss_point, rss_base)  # the refit finds the fit's minimum
+    return "\n".join([f"Depth laws, refitted with the {base.spin_law} spin law (optax L-BFGS on the same log depths; "
+                      "the same parameters, so dAIC = n ln(RSS_immersed / RSS_point)):",
+                      f"  point projectile (the paper's): RSS = {rss_point:.5g}",
+                      f"  immersed cross-section:         RSS = {rss_immersed:.5g}, "
+                      f"dAIC = {ds.n * np.log(rss_immersed / rss_point):+.1f}"
+                      + "".join(f", {k} = {v:.4g}" for k, v in immersed.items())])
 
 
 def main():
@@ -172,59 +203,45 @@ def main():
     a = ap.parse_args()
     out = Path(a.out)
     beds, folders = run_sweep(out, a.workers)
-    traj = jaxpen.load_trajectories(join(folders, out / "trajectories.csv"))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        ds = traj.depths()
-    assert not caught, [str(w.message) for w in caught]  # every drop stopped before its run ended
-    comp = jaxpen.compare(ds, folds=5)
-    res = comp.best
-    comp.to_json(out / "compare.json")
-    res.to_json(out / "fit.json")
-    grains = "; ".join(f"{label}: rolling resistance {g.rolling:g}, {beds[label].n_grains} grains, "
-                       f"{beds[label].surface * 1e3:.1f} mm deep, phi = {beds[label].phi:.3f}"
-                       for label, g in BEDS.items())
-    g0 = next(iter(BEDS.values()))
-    head = (f"DEM sweep: {traj.n_drops} drops of a {SPHERE['d'] * 1e3:g} mm sphere (rho = {SPHERE['rho']:g} "
-            f"kg/m^3) into two LAMMPS beds of grains (d = {g0.d * 1e3:g} mm +- {g0.spread:.0%}, rho_g = {g0.rho:g} "
-            f"kg/m^3, friction {g0.friction:g}, restitution {g0.restitution:g}, E = {g0.youngs:g} Pa) in a "
-            f"{BED['container_d'] * 1e3:g} mm cylinder ({grains})")
-    # the depth law: the paper's point projectile against the immersed cross-section of a sphere
-    # still shallower than its radius (every drop here stops within about one diameter)
-    # (immersion and spin decay do not go together: the best model without decay)
-    base = min((comp.fits[r["model"]] for r in comp.rows if not comp.fits[r["model"]].decay),
-               key=lambda f: f.aic)
-    point, rss_point = refit(base, ds)
-    immersed, rss_immersed = refit(base, ds, immersion=True)
-    rss_base = float(np.sum(np.log(base.predicted / ds.columns["delta"]) ** 2))
-    assert abs(rss_point - rss_base) <= 1e-6 * rss_base, (rss_point, rss_base)  # the refit finds the fit's minimum
-    daic = ds.n * np.log(rss_immersed / rss_point)
-    laws = [f"Depth laws, refitted with the {base.spin_law} spin law (optax L-BFGS on the same log depths; the "
-            "same parameters, so dAIC = n ln(RSS_immersed / RSS_point)):",
-            f"  point projectile (the paper's): RSS = {rss_point:.5g}",
-            f"  immersed cross-section:         RSS = {rss_immersed:.5g}, dAIC = {daic:+.1f}"
-            + "".join(f", {k} = {v:.4g}" for k, v in immersed.items())]
-    text = "\n\n".join([head, str(comp), "\n".join(laws), res.report()])
+    join(folders, out / "trajectories.csv")
+    fits, dsets, sections = {}, {}, []
+    for label in BEDS:  # each bed its own fit: the spin's effect differs between them (the DEM page)
+        traj = jaxpen.load_trajectories(join([f for f in folders if f.parent.parent.name == label],
+                                             out / label / "trajectories.csv"))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ds = traj.depths()
+        assert not caught, [str(w.message) for w in caught]  # every drop stopped before its run ended
+        comp = jaxpen.compare(ds, folds=5)
+        comp.to_json(out / label / "compare.json")
+        converged = [comp.fits[r["model"]] for r in comp.rows if r["converged"]]
+        res = min(converged, key=lambda f: f.aic)  # an unconverged fit's AIC is not its minimum
+        res.to_json(out / label / "fit.json")
+        fits[label], dsets[label] = res, ds
+        sections += [f"==== bed {label}: {describe(label, beds[label])}", str(comp), depth_laws(converged, ds),
+                     res.report()]
+    text = "\n\n".join(sections)
     (out / "report.txt").write_text(text + "\n")
-    figure(res, ds, [jaxpen.load_trajectories(f / "trajectory.csv") for f in folders], out / "dem_sweep.png")
+    figure(fits, dsets, [jaxpen.load_trajectories(f / "trajectory.csv") for f in folders], out / "dem_sweep.png")
     print(text)
-    print(f"\nwrote {out / 'report.txt'}, {out / 'fit.json'}, {out / 'compare.json'}, {out / 'dem_sweep.png'}")
+    print(f"\nwrote {out / 'report.txt'}, {out / 'dem_sweep.png'}, and each bed's fit.json and compare.json")
     if a.ship:
         ship(out, folders, Path(a.ship))
 
 
 def ship(out, folders, dest):
     """The sweep's data as they ship: trajectories.csv, each bed's bed.in and
-    bed.json, each drop's drop.in, in the folders of `out` (the dumps and the
-    beds' grains stay behind: LAMMPS remakes them from the decks)."""
+    bed.json, each drop's drop.in, in the folders they have in `out`, so that the
+    drops' decks find their beds (the dumps and the beds' grains stay behind:
+    LAMMPS remakes them from the decks)."""
     import shutil
 
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy(out / "trajectories.csv", dest / "trajectories.csv")
     for label in BEDS:
-        (dest / label).mkdir(exist_ok=True)
+        (dest / label / "bed").mkdir(parents=True, exist_ok=True)
         for name in ("bed.in", "bed.json"):
-            shutil.copy(out / label / "bed" / name, dest / label / name)
+            shutil.copy(out / label / "bed" / name, dest / label / "bed" / name)
     for f in folders:
         target = dest / f.relative_to(out)
         target.mkdir(parents=True, exist_ok=True)

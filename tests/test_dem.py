@@ -8,6 +8,7 @@ import math
 import os
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,3 +106,21 @@ def test_the_surface_of_a_lattice_and_the_packing_of_a_uniform_cloud():
     truth = m * 4 / 3 * math.pi * r ** 3 / (math.pi * radius ** 2 * height)
     p_in = (radius - 4 * r) ** 2 / radius ** 2 * (surface - 8 * r) / height  # the region: 2 d = 4 r from each side
     assert abs(phi - truth) <= 4 * truth * math.sqrt((1 - p_in) / (m * p_in)), (phi, truth)
+
+
+def test_the_shipped_sweep_is_its_decks():
+    """data/dem_sweep: each drop's frames start at the contact at the speed and spin
+    its deck gives, and every deck reads its bed's grains where they are remade."""
+    root = Path(__file__).resolve().parent.parent / "data" / "dem_sweep"
+    traj = jaxpen.load_trajectories(root / "trajectories.csv")
+    assert traj.n_drops == 60 and sorted(set(traj.group)) == ["dense", "loose"]
+    for i, name in enumerate(traj.drops):
+        bed = traj.group[i]
+        deck = (root / bed / "drops" / name / "drop.in").read_text()
+        v = math.sqrt(2 * traj.conditions["g"][i] * traj.conditions["h"][i])
+        assert f"velocity sphere set 0 0 {-v:.17g} units box" in deck, name
+        assert f"set group sphere omega 0 0 {traj.conditions['omega'][i]:.17g}" in deck, name
+        assert "read_data ../../bed/bed.data" in deck and (root / bed / "bed" / "bed.in").exists()
+        assert traj.t[traj.frames(i)[0]] == 0.0 and traj.z[traj.frames(i)[0]] == pytest.approx(0.0, abs=1e-12)
+    beds = {b: dem.Bed.load(root / b / "bed") for b in ("loose", "dense")}
+    assert all(traj.conditions["phi"][i] == beds[traj.group[i]].phi for i in range(traj.n_drops))

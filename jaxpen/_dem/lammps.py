@@ -278,7 +278,7 @@ def drop(bed: Bed, folder: str | os.PathLike, *, d: float, rho: float, h: float,
     on its axis, moving down at sqrt(2 g h) and spinning at `omega` about the
     vertical. Its position is written every `every` seconds of simulated time;
     the run stops once the sphere has moved less than 0.1 % of its diameter in
-    the last 2 ms (or at `max_time`).
+    the last 2 ms and moves slower than that pace (or at `max_time`).
 
     Args:
         bed: the `Bed` (`make_bed`, or `Bed.load`).
@@ -335,7 +335,8 @@ label chunk
 variable k loop {max(1, int(math.ceil(max_time / (chunk * dt))))}
 run {chunk}
 variable moved equal abs(v_zc-${{zlast}})
-if "${{moved}} < {1e-3 * d:.17g}" then "jump SELF stopped"
+variable speed equal abs(vz[{intruder}])
+if "${{moved}} < {1e-3 * d:.17g} && ${{speed}} < {1e-3 * d / 2e-3:.17g}" then "jump SELF stopped"
 variable zlast delete
 variable zlast equal ${{zc}}
 next k

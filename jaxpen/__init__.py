@@ -20,6 +20,7 @@ from ._data.example import EXAMPLE_FIXED, load_example  # noqa: E402
 from ._data.lammps import read_lammps_dump  # noqa: E402
 from ._data.trajectories import Trajectories, load_trajectories  # noqa: E402
 from ._data.values import DataError  # noqa: E402
+from ._data.yade import read_yade_txt  # noqa: E402
 from ._fit.fitting import fit, fit_stepwise  # noqa: E402
 from ._fit.force_law import ForceLaw  # noqa: E402
 from ._fit.posterior import Posterior  # noqa: E402
@@ -49,7 +50,8 @@ __all__ = [
     "compare", "Comparison", "plan", "Plan", "Limits", "predicted_stderr",
     "DOptimal", "AOptimal", "COptimal", "TOptimal",
     "design_height", "design_spin", "Design",
-    "load_csv", "load_example", "load_trajectories", "Trajectories", "read_lammps_dump", "EXAMPLE_FIXED", "Dataset",
+    "load_csv", "load_example", "load_trajectories", "Trajectories", "read_lammps_dump", "read_yade_txt",
+    "EXAMPLE_FIXED", "Dataset",
     "DataError",
     "PrecisionError",
     "SPIN_LAWS", "SpinLaw",

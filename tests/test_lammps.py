@@ -117,3 +117,54 @@ def test_dem_dumps_of_the_models_own_motion_fit_back_to_its_parameters(tmp_path)
     res = jaxpen.fit(jaxpen.load_trajectories(joined).depths(), start={"Kv[all]": 0.5, "Kz0[all]": 20.0, "C": 0.01})
     for name, want in (("Kv[all]", truth["Kv"]), ("Kz0[all]", truth["Kz0"]), ("C", truth["C"])):
         assert res.value(name) == pytest.approx(want, rel=1e-6), name
+
+
+# ---- Yade's text output (yade.plot.saveDataTxt) ------------------------------------
+
+def yade_txt(path, t, z_centre, names=("t", "z", "vz")):
+    """A saveDataTxt file: '# names' then tab-separated rows (gzip for .gz)."""
+    import gzip
+
+    rows = ["# " + "\t".join(names)] + ["\t".join([repr(float(a)), repr(float(b)), "-1.0"])
+                                        for a, b in zip(t, z_centre)]
+    text = "\n".join(rows) + "\n"
+    if str(path).endswith(".gz"):
+        with gzip.open(path, "wt") as f:
+            f.write(text)
+    else:
+        path.write_text(text)
+    return path
+
+
+def test_a_yade_text_file_reads_back_as_the_depths_of_the_motion_it_holds(tmp_path):
+    t = 0.3 + np.arange(12) * 1e-4  # O.time: the contact need not be at t = 0
+    depth = np.minimum(np.linspace(-0.002, 0.009, t.size), 0.006)
+    for name in ("run7.txt", "run7.txt.gz"):
+        cols = jaxpen.read_yade_txt(yade_txt(tmp_path / name, t, SURFACE - depth + D / 2), surface=SURFACE,
+                                    **CONDITIONS)
+        keep = depth >= 0
+        np.testing.assert_array_equal(cols["t"], t[keep])
+        np.testing.assert_allclose(cols["z"], depth[keep], rtol=1e-12, atol=1e-15)
+        assert set(cols["drop"]) == {"run7"} and np.all(cols["rho_g"] == 2600.0)
+    traj = jaxpen.load_trajectories(cols)
+    assert traj.n_drops == 1 and traj.z[-1] == pytest.approx(0.006)
+    # the user's own column names
+    named = yade_txt(tmp_path / "named.txt", t, SURFACE - depth + D / 2, names=("time", "zc", "vz"))
+    cols = jaxpen.read_yade_txt(named, surface=SURFACE, t="time", z="zc", group="bed", **CONDITIONS)
+    np.testing.assert_allclose(cols["z"], depth[depth >= 0], rtol=1e-12, atol=1e-15)
+    assert set(cols["group"]) == {"bed"}
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda text: text.replace("# t\tz\tvz", "t z vz", 1), r"line 1: 't z vz' does not name the columns"),
+    (lambda text: text.replace("# t\tz\tvz", "# time\tz\tvz", 1), r"line 1: no column 't' among \['time', 'z', 'vz'\]"),
+    (lambda text: text.replace("\t-1.0\n", "\n", 1), "line 2: 2 values for the 3 columns of line 1"),
+    (lambda text: text.replace("0.0915", "nan", 1), "line 3, column 'z': 'nan' is not a finite number"),
+    (lambda text: text.replace("0.0002\t", "0.0001\t", 1), r"line 4, column 't': t = 0.0001 s does not follow "
+                                                            r"0.0001 s on line 3"),
+])
+def test_a_malformed_yade_file_is_refused_with_its_line(tmp_path, edit, message):
+    path = yade_txt(tmp_path / "drop.txt", [0.0, 1e-4, 2e-4], [SURFACE + D / 2, 0.0915, SURFACE - 0.001])
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(jaxpen.DataError, match=message):
+        jaxpen.read_yade_txt(path, surface=SURFACE, **CONDITIONS)

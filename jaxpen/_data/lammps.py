@@ -88,25 +88,33 @@ def read_lammps_dump(path: "str | PathLike", *, intruder: int, timestep: float, 
             steps.append(step)
             heights.append(z)
             lines.append(line)
-    depth = surface - (np.asarray(heights) - 0.5 * d)
     if not steps:
         raise DataError(f"{_where(path)}: no snapshot (no 'ITEM: TIMESTEP' line): not a LAMMPS dump")
+    return from_contact(path, np.asarray(steps, float) * timestep, heights, [f"line {k}" for k in lines],
+                        [f"timestep {k}" for k in steps], surface=surface, d=d,
+                        conditions=dict(rho=rho, rho_g=rho_g, phi=phi, h=h, omega=omega, g=g),
+                        drop=drop, group=group, what=f"the intruder (id {intruder})")
+
+
+def from_contact(path, t, heights, where, when, *, surface, d, conditions, drop, group, what="the sphere"):
+    """The trajectory columns of a sphere whose centre is at `heights` [m] at times
+    `t` [s] (`where`, `when`: each frame's place in the file and its time, as
+    messages name them): its depth below `surface`, from the contact on, the drop's
+    conditions on every row."""
+    depth = surface - (np.asarray(heights, float) - 0.5 * d)
     inside = depth >= 0.0
     if not inside.any():
-        raise DataError(f"{_where(path)}: the intruder (id {intruder}) never reaches the surface at "
-                        f"{surface:g} m: its lowest point stays {-depth.max():.4g} m above it at the least; check "
-                        "surface, d and the intruder's id")
+        raise DataError(f"{_where(path)}: {what} never reaches the surface at {surface:g} m: its lowest point stays "
+                        f"{-depth.max():.4g} m above it at the least; check surface, d and which sphere it is")
     first = int(np.argmax(inside))  # from the contact on
     if not inside[first:].all():
         k = first + int(np.argmin(inside[first:]))
-        raise DataError(f"{_where(path, f'line {lines[k]}')}: the intruder's lowest point is {-depth[k]:.4g} m above "
-                        f"the surface at timestep {steps[k]}, after it entered the bed: it rebounds out of it, or "
-                        "surface is too low")
-    n = len(steps) - first
+        raise DataError(f"{_where(path, where[k])}: {what}'s lowest point is {-depth[k]:.4g} m above the surface at "
+                        f"{when[k]}, after it entered the bed: it rebounds out of it, or surface is too low")
+    n = len(depth) - first
     cols = {"drop": np.full(n, drop if drop is not None else Path(path).stem, dtype=object)}
-    cols.update({k: np.full(n, float(v)) for k, v in (("d", d), ("rho", rho), ("rho_g", rho_g), ("phi", phi),
-                                                        ("h", h), ("omega", omega), ("g", g))})
-    cols["t"] = np.asarray(steps[first:], float) * timestep
+    cols.update({k: np.full(n, float(v)) for k, v in (("d", d), *conditions.items())})
+    cols["t"] = np.asarray(t[first:], float)
     cols["z"] = depth[first:]
     if group is not None:
         cols["group"] = np.full(n, group, dtype=object)

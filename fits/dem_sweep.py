@@ -8,8 +8,9 @@ nu = omega d / v_i from 0 to 10. The sphere spins freely about the vertical afte
 the contact. Then:
 
 - each bed's 30 final depths are fitted by `jaxpen.compare` (every spin law, with
-  and without spin decay), whose best converged fit is kept, and refitted with the
-  immersed cross-section of `jaxpen.penetration` (the depth law);
+  and without spin decay), whose best converged fit is kept, and refitted with two
+  other depth laws of `jaxpen.penetration` (the immersed cross-section, and a
+  Janssen-like friction that saturates with depth);
 - the report (``report.txt``), each bed's fit and comparison (``<bed>/fit.json``,
   ``<bed>/compare.json``), every drop's frames (``trajectories.csv``) and a figure
   (``dem_sweep.png``: per bed, the depth against h per nu with the fitted model,
@@ -77,11 +78,15 @@ def join(folders, path):
     return path
 
 
-def refit(res, ds, steps=200, **depth_law):
-    """`res`'s model (its spin law, Kv and Kz0 per bed) with another depth law of
-    `jaxpen.penetration` (``immersion=True``), fitted to the same log depths by
-    optax's L-BFGS from `res`'s values: (values {name: value}, the sum of squared
-    log residuals). Without a depth law it must find `res`'s own minimum."""
+def refit(res, ds, steps=200, immersion=False, lam=None):
+    """`res`'s model with another depth law of `jaxpen.penetration`: the immersed
+    cross-section (``immersion=True``) or a Janssen-like friction that saturates
+    over a length lam [m] (``lam``: its starting value; fitted, one for all beds).
+    Kv and Kz0 of each bed (and lam) are fitted to the same log depths by optax's
+    L-BFGS from `res`'s values, the spin law held at `res`'s (a rational law's
+    chi_max may sit at its bound, 1, where an unconstrained search cannot start):
+    (values {name: value}, the sum of squared log residuals). Without a depth law it
+    must find `res`'s own minimum."""
     import jax
     import jax.numpy as jnp
     import optax
@@ -92,13 +97,14 @@ def refit(res, ds, steps=200, **depth_law):
     shared = list(res.problem.layout.shared)
     p = res.params
     theta0 = jnp.asarray([np.log(p[f"{k}[{g}]"].value) for k in ("Kv", "Kz0") for g in groups]
-                         + [p[q].value for q in shared])
+                         + ([np.log(lam)] if lam is not None else []))
+    law = {q: p[q].value for q in shared}
     n = len(groups)
     log_delta = jnp.log(jnp.asarray(ds.columns["delta"]))
 
     def loss(theta):
         Kv, Kz0 = jnp.exp(theta[:n])[gi], jnp.exp(theta[n:2 * n])[gi]
-        law = {q: theta[2 * n + i] for i, q in enumerate(shared)}
+        depth_law = {"lam": jnp.exp(theta[-1])} if lam is not None else {"immersion": immersion}
         depth = jaxpen.penetration(**c, Kv=Kv, Kz0=Kz0, spin_law=res.spin_law, check=False, **law,
                                    **depth_law).depth
         return jnp.sum((jnp.log(depth) - log_delta) ** 2)
@@ -115,9 +121,8 @@ def refit(res, ds, steps=200, **depth_law):
     theta, state = theta0, opt.init(theta0)
     for _ in range(steps):
         theta, state = step(theta, state)
-    names = [f"{k}[{g}]" for k in ("Kv", "Kz0") for g in groups] + shared
-    values = np.concatenate([np.exp(np.asarray(theta[:2 * n])), np.asarray(theta[2 * n:])])
-    return dict(zip(names, values.tolist())), float(loss(theta))
+    names = [f"{q}[{g}]" for q in ("Kv", "Kz0") for g in groups] + (["lam"] if lam is not None else [])
+    return dict(zip(names, np.exp(np.asarray(theta)).tolist())), float(loss(theta))
 
 
 def figure(fits, dsets, parts, path):
@@ -176,22 +181,26 @@ def describe(label, bed):
             f"{len(HEIGHTS) * len(NUS)} drops of a {SPHERE['d'] * 1e3:g} mm sphere (rho = {SPHERE['rho']:g} kg/m^3)")
 
 
-def depth_laws(converged, ds):
+def depth_laws(converged, ds, depth):
     """The paper's point projectile against the immersed cross-section of a sphere
     still shallower than its radius (every drop here stops within about two
-    diameters), refitted with the best converged spin law without decay (immersion
-    and spin decay do not go together)."""
+    diameters) and against a friction that saturates with depth (Janssen-like, its
+    length fitted from ten times the bed's `depth` [m]), each refitted with the best converged
+    spin law without decay (neither goes with spin decay), its spin parameters held."""
     base = min((f for f in converged if not f.decay), key=lambda f: f.aic)
-    point, rss_point = refit(base, ds)
-    immersed, rss_immersed = refit(base, ds, immersion=True)
+    _, rss_point = refit(base, ds)
     rss_base = float(np.sum(np.log(base.predicted / ds.columns["delta"]) ** 2))
     assert abs(rss_point - rss_base) <= 1e-6 * rss_base, (rss_point, rss_base)  # the refit finds the fit's minimum
-    return "\n".join([f"Depth laws, refitted with the {base.spin_law} spin law (optax L-BFGS on the same log depths; "
-                      "the same parameters, so dAIC = n ln(RSS_immersed / RSS_point)):",
-                      f"  point projectile (the paper's): RSS = {rss_point:.5g}",
-                      f"  immersed cross-section:         RSS = {rss_immersed:.5g}, "
-                      f"dAIC = {ds.n * np.log(rss_immersed / rss_point):+.1f}"
-                      + "".join(f", {k} = {v:.4g}" for k, v in immersed.items())])
+    lines = [f"Depth laws, Kv and Kz0 refitted under the {base.spin_law} spin law as fitted (optax L-BFGS on the "
+             "same log depths; dAIC = n ln(RSS / RSS_point) + 2 (its extra parameters)):",
+             f"  point projectile (the paper's): RSS = {rss_point:.5g}"]
+    for label, kw, extra in (("immersed cross-section:", {"immersion": True}, 0),
+                             ("Janssen, lam fitted:", {"lam": 10 * depth}, 1)):
+        values, rss = refit(base, ds, **kw)
+        assert extra == 0 or rss <= rss_point * (1 + 1e-6), (label, rss, rss_point)  # nested: lam -> inf, the point
+        lines.append(f"  {label:<31} RSS = {rss:.5g}, dAIC = {ds.n * np.log(rss / rss_point) + 2 * extra:+.1f}"
+                     + "".join(f", {k} = {v:.4g}" for k, v in values.items()))
+    return "\n".join(lines)
 
 
 def main():
@@ -218,7 +227,8 @@ def main():
         res = min(converged, key=lambda f: f.aic)  # an unconverged fit's AIC is not its minimum
         res.to_json(out / label / "fit.json")
         fits[label], dsets[label] = res, ds
-        sections += [f"==== bed {label}: {describe(label, beds[label])}", str(comp), depth_laws(converged, ds),
+        sections += [f"==== bed {label}: {describe(label, beds[label])}", str(comp),
+                     depth_laws(converged, ds, beds[label].surface),
                      res.report()]
     text = "\n\n".join(sections)
     (out / "report.txt").write_text(text + "\n")

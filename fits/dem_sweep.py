@@ -203,6 +203,25 @@ def depth_laws(converged, ds, depth):
     return "\n".join(lines)
 
 
+def settling(res, traj):
+    """Per drop: the time the DEM sphere takes to come within 1 % of its final depth
+    [s], and the model's stop time (`jaxpen.penetration`'s t_stop) under the fit."""
+    dem_t = []
+    p = res.params
+    law = {q: p[q].value for q in res.problem.layout.shared}
+    cond = {q: traj.conditions[q] for q in ("d", "rho", "rho_g", "phi", "h", "omega", "g")}
+    group = np.asarray(traj.group)
+    Kv = np.array([p[f"Kv[{g}]"].value for g in group])
+    Kz0 = np.array([p[f"Kz0[{g}]"].value for g in group])
+    model_t = np.asarray(jaxpen.penetration(**cond, Kv=Kv, Kz0=Kz0, spin_law=res.spin_law, tau=law.pop("tau", None),
+                                            **law).t_stop)
+    for i in range(traj.n_drops):
+        f = traj.frames(i)
+        z, t = traj.z[f], traj.t[f] - traj.t[f][0]
+        dem_t.append(float(t[np.argmax(z >= 0.99 * z[-1])]))
+    return np.asarray(dem_t), model_t
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="fits/out/dem_sweep", help="output folder (default: fits/out/dem_sweep)")
@@ -227,8 +246,14 @@ def main():
         res = min(converged, key=lambda f: f.aic)  # an unconverged fit's AIC is not its minimum
         res.to_json(out / label / "fit.json")
         fits[label], dsets[label] = res, ds
+        dem_t, model_t = settling(res, traj)
+        ratio = dem_t / model_t
+        timing = (f"Settling: the DEM's sphere comes within 1 % of its final depth {np.median(ratio):.2f} times as "
+                  f"late as the fitted model stops (median over the {traj.n_drops} drops; {ratio.min():.2f} to "
+                  f"{ratio.max():.2f}); the model's stop times run from {model_t.min() * 1e3:.1f} to "
+                  f"{model_t.max() * 1e3:.1f} ms, the DEM's from {dem_t.min() * 1e3:.1f} to {dem_t.max() * 1e3:.1f} ms")
         sections += [f"==== bed {label}: {describe(label, beds[label])}", str(comp),
-                     depth_laws(converged, ds, beds[label].surface),
+                     depth_laws(converged, ds, beds[label].surface), timing,
                      res.report()]
     text = "\n\n".join(sections)
     (out / "report.txt").write_text(text + "\n")

@@ -26,6 +26,7 @@ Run:  pip install -e '.[dem]' && python fits/dem_sweep.py [--out DIR] [--workers
 
 import argparse
 import math
+import shutil
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -172,7 +173,7 @@ def figure(fits, dsets, parts, path):
     fig.savefig(path, dpi=150)
 
 
-def describe(label, bed):
+def describe(bed):
     """A line of the bed and its drops."""
     g = bed.grains
     return (f"{bed.n_grains} grains (d = {g.d * 1e3:g} mm +- {g.spread:.0%}, rho_g = {g.rho:g} kg/m^3, friction "
@@ -252,7 +253,7 @@ def main():
                   f"late as the fitted model stops (median over the {traj.n_drops} drops; {ratio.min():.2f} to "
                   f"{ratio.max():.2f}); the model's stop times run from {model_t.min() * 1e3:.1f} to "
                   f"{model_t.max() * 1e3:.1f} ms, the DEM's from {dem_t.min() * 1e3:.1f} to {dem_t.max() * 1e3:.1f} ms")
-        sections += [f"==== bed {label}: {describe(label, beds[label])}", str(comp),
+        sections += [f"==== bed {label}: {describe(beds[label])}", str(comp),
                      depth_laws(converged, ds, beds[label].surface), timing,
                      res.report()]
     text = "\n\n".join(sections)
@@ -269,8 +270,6 @@ def ship(out, folders, dest):
     bed.json, each drop's drop.in, in the folders they have in `out`, so that the
     drops' decks find their beds (the dumps and the beds' grains stay behind:
     LAMMPS remakes them from the decks)."""
-    import shutil
-
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy(out / "trajectories.csv", dest / "trajectories.csv")
     for label in BEDS:

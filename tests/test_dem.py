@@ -19,6 +19,7 @@ import jaxpen.dem as dem
 GRAINS = dem.Grains(d=2.5e-3)
 BED = dict(grains=GRAINS, container_d=0.03, depth=0.02, settle_time=0.3)
 SPHERE = dict(d=8e-3, rho=7800.0)
+GRAINS_SWEEP_D = 3e-3  # the sweep's grain diameter [m] (fits/dem_sweep.py)
 
 
 @pytest.fixture(scope="module")
@@ -48,9 +49,15 @@ def test_a_bed_is_its_seed_and_a_drop_starts_as_asked(bed, tmp_path):
     h, omega = 0.1, 40.0
     cols = dem.drop(bed, tmp_path / "fast", h=h, omega=omega, **SPHERE)
     step, z, vz, wz = _frames(tmp_path / "fast" / "drop.dump")[0]
-    assert step == 0 and z == pytest.approx(bed.surface + 0.5 * SPHERE["d"], rel=1e-11)
-    assert vz == pytest.approx(-math.sqrt(2 * 9.81 * h), rel=1e-11) and wz == omega
-    assert cols["t"][0] == 0.0 and cols["z"][0] == pytest.approx(0.0, abs=1e-12)
+    # it starts at the surface, or touching (not overlapping) a grain that stands higher under it,
+    # at the speed of a fall from h above the surface
+    a = np.loadtxt(bed.folder / "grains.dump", skiprows=9)
+    gap = np.hypot(np.hypot(a[:, 2], a[:, 3]), a[:, 4] - z) - (a[:, 1] + 0.5 * SPHERE["d"])
+    above = z - (bed.surface + 0.5 * SPHERE["d"])
+    assert step == 0 and above >= 0 and gap.min() >= -1e-12 * SPHERE["d"]
+    assert above == 0 or gap.min() <= 1e-12 * SPHERE["d"], (above, gap.min())
+    assert vz == pytest.approx(-math.sqrt(2 * 9.81 * (h - above)), rel=1e-11) and wz == omega
+    assert cols["z"][0] >= 0 and cols["t"][0] <= above / abs(vz) + 2e-4  # the first frame at the surface
     # the deck beside the output reruns by hand to the same frames
     rerun = tmp_path / "rerun"
     shutil.copytree(tmp_path / "fast", rerun)
@@ -109,18 +116,24 @@ def test_the_surface_of_a_lattice_and_the_packing_of_a_uniform_cloud():
 
 
 def test_the_shipped_sweep_is_its_decks():
-    """data/dem_sweep: each drop's frames start at the contact at the speed and spin
-    its deck gives, and every deck reads its bed's grains where they are remade."""
+    """data/dem_sweep: each drop's deck starts the sphere at its bed's surface (or a
+    height s above it, touching a grain) at the speed of a fall from h above the
+    surface, with its spin; its frames begin there; every deck reads its bed's
+    grains where they are remade."""
+    import re
+
     root = Path(__file__).resolve().parent.parent / "data" / "dem_sweep"
     traj = jaxpen.load_trajectories(root / "trajectories.csv")
     assert traj.n_drops == 60 and sorted(set(traj.group)) == ["dense", "loose"]
-    for i, name in enumerate(traj.drops):
-        bed = traj.group[i]
-        deck = (root / bed / "drops" / name / "drop.in").read_text()
-        v = math.sqrt(2 * traj.conditions["g"][i] * traj.conditions["h"][i])
-        assert f"velocity sphere set 0 0 {-v:.17g} units box" in deck, name
-        assert f"set group sphere omega 0 0 {traj.conditions['omega'][i]:.17g}" in deck, name
-        assert "read_data ../../bed/bed.data" in deck and (root / bed / "bed" / "bed.in").exists()
-        assert traj.t[traj.frames(i)[0]] == 0.0 and traj.z[traj.frames(i)[0]] == pytest.approx(0.0, abs=1e-12)
     beds = {b: dem.Bed.load(root / b / "bed") for b in ("loose", "dense")}
-    assert all(traj.conditions["phi"][i] == beds[traj.group[i]].phi for i in range(traj.n_drops))
+    for i, name in enumerate(traj.drops):
+        bed, (d, h, omega, g) = traj.group[i], (traj.conditions[q][i] for q in ("d", "h", "omega", "g"))
+        deck = (root / bed / "drops" / name / "drop.in").read_text()
+        s = float(re.search(r"create_atoms 2 single 0 0 (\S+) units box", deck)[1]) - beds[bed].surface - d / 2
+        v = math.sqrt(2 * g * (h - s))
+        assert 0 <= s < GRAINS_SWEEP_D and f"velocity sphere set 0 0 {-v:.17g} units box" in deck, (name, s)
+        assert f"set group sphere omega 0 0 {omega:.17g}" in deck, name
+        assert "read_data ../../bed/bed.data" in deck and (root / bed / "bed" / "bed.in").exists()
+        first = traj.frames(i)[0]
+        assert 0 <= traj.z[first] and traj.t[first] <= s / v + 2e-4, name  # the first frame at the surface
+        assert traj.conditions["phi"][i] == beds[bed].phi

@@ -269,16 +269,29 @@ def _surface_and_phi(r, x, y, z, radius, d):
     return surface, phi
 
 
+def _first_touch(bed, d):
+    """The height [m] of a sphere's centre on the container's axis with its lowest
+    point at the bed's surface, or higher, touching the highest grain under it."""
+    r, x, y, z = _read_grains(bed.folder / "grains.dump")
+    reach2, off2 = (r + 0.5 * d) ** 2, x ** 2 + y ** 2
+    under = off2 < reach2
+    touch = z[under] + np.sqrt(reach2[under] - off2[under])
+    return max(bed.surface + 0.5 * d, float(touch.max()) if under.any() else -math.inf)
+
+
 def drop(bed: Bed, folder: str | os.PathLike, *, d: float, rho: float, h: float, omega: float = 0.0,
          max_time: float = 0.3, every: float = 2e-4, name: str | None = None, group: str = "dem",
          g: float = G) -> dict:
     """Drops a sphere into a settled bed, and records its descent until it stops.
 
-    The sphere starts at the contact, its lowest point at the bed's surface and
-    on its axis, moving down at sqrt(2 g h) and spinning at `omega` about the
-    vertical. Its position is written every `every` seconds of simulated time;
-    the run stops once the sphere has moved less than 0.1 % of its diameter in
-    the last 2 ms and moves slower than that pace (or at `max_time`).
+    The sphere starts on the container's axis, spinning at `omega` about the
+    vertical, at the contact: its lowest point at the bed's surface, moving down
+    at sqrt(2 g h). Where a grain under it stands higher than the (mean) surface,
+    it starts where it first touches that grain, a height s above, moving at
+    sqrt(2 g (h - s)) (at rest if h < s): as if dropped from h above the surface.
+    Its position is written every `every` seconds of simulated time; the run stops
+    once the sphere has moved less than 0.1 % of its diameter in the last 2 ms and
+    moves slower than that pace (or at `max_time`).
 
     Args:
         bed: the `Bed` (`make_bed`, or `Bed.load`).
@@ -297,9 +310,9 @@ def drop(bed: Bed, folder: str | os.PathLike, *, d: float, rho: float, h: float,
     Returns:
         The trajectory's columns (as `jaxpen.read_lammps_dump` gives them: the
         sphere's depth z [m] below the surface from the contact on, at times t [s]
-        after it), also written to ``trajectory.csv`` in the trajectory format of
-        `jaxpen.load_trajectories`, with the bed's `group` and its measured
-        packing fraction.
+        from its start, 0 where it starts at the surface), also written to
+        ``trajectory.csv`` in the trajectory format of `jaxpen.load_trajectories`,
+        with the bed's `group` and its measured packing fraction.
 
     Raises:
         ValueError: for a size, density or time that is not positive, or a
@@ -313,7 +326,8 @@ def drop(bed: Bed, folder: str | os.PathLike, *, d: float, rho: float, h: float,
         raise ValueError(f"drop: h must be >= 0 m and omega finite, got h = {h!r}, omega = {omega!r}")
     grains, radius = bed.grains, 0.5 * bed.container_d
     dt = grains.timestep()
-    centre = bed.surface + 0.5 * d
+    centre = _first_touch(bed, d)
+    speed = math.sqrt(2 * g * max(h - (centre - bed.surface - 0.5 * d), 0.0))
     top = centre + d
     out_every = max(1, int(round(every / dt)))
     chunk = max(1, int(round(2e-3 / dt)))
@@ -324,7 +338,7 @@ change_box all z final 0 {top:.17g} units box
 group sphere type 2
 set group sphere diameter {d:.17g}
 set group sphere density {rho:.17g}
-velocity sphere set 0 0 {-math.sqrt(2 * g * h):.17g} units box
+velocity sphere set 0 0 {-speed:.17g} units box
 set group sphere omega 0 0 {omega:.17g}
 dump frames sphere custom {out_every} drop.dump id z vz omegaz
 dump_modify frames format float %.17g

@@ -126,7 +126,7 @@ def refit(res, ds, steps=200, immersion=False, lam=None):
     return dict(zip(names, np.exp(np.asarray(theta)).tolist())), float(loss(theta))
 
 
-def figure(fits, dsets, parts, path):
+def figure(fits, dsets, trajs, path):
     """Per bed (a row, its own fit): depth against h per nu (data and the fitted
     model), the weighted residuals, and three drops' z(t) against jaxpen.trajectory."""
     import matplotlib
@@ -159,13 +159,14 @@ def figure(fits, dsets, parts, path):
         for ax in (a, b):
             ax.set_xticks([h * 1e3 for h in HEIGHTS], [f"{h * 1e3:g}" for h in HEIGHTS])
             ax.minorticks_off()
-        mine = [q for q in parts if q.group[0] == label]
-        for k, part in enumerate(mine[i] for i in (0, len(mine) // 2, len(mine) - 1)):
-            cond = {q: float(part.conditions[q][0]) for q in ("d", "rho", "rho_g", "phi", "h", "omega")}
-            ts = np.linspace(0, float(part.t.max()), 200)
+        traj = trajs[label]
+        for k, i in enumerate((0, traj.n_drops // 2, traj.n_drops - 1)):
+            cond = {q: float(traj.conditions[q][i]) for q in ("d", "rho", "rho_g", "phi", "h", "omega")}
+            f = traj.frames(i)
+            ts = np.linspace(0, float(traj.t[f].max()), 200)
             model = jaxpen.trajectory(**cond, t=ts, Kv=p[f"Kv[{label}]"].value, Kz0=p[f"Kz0[{label}]"].value,
                                       spin_law=res.spin_law, **law)
-            t.plot(part.t * 1e3, part.z * 1e3, ".", ms=2, color=f"C{k}", label=f"DEM {part.drops[0]}")
+            t.plot(traj.t[f] * 1e3, traj.z[f] * 1e3, ".", ms=2, color=f"C{k}", label=f"DEM {traj.drops[i]}")
             t.plot(ts * 1e3, np.asarray(model.z) * 1e3, "-", color=f"C{k}", lw=1)
         t.invert_yaxis()
         t.set(xlabel="time after contact $t$ (ms)", ylabel="depth $z$ (mm)", title="lines: jaxpen.trajectory")
@@ -233,7 +234,7 @@ def main():
     out = Path(a.out)
     beds, folders = run_sweep(out, a.workers)
     join(folders, out / "trajectories.csv")
-    fits, dsets, sections = {}, {}, []
+    fits, dsets, trajs, sections = {}, {}, {}, []
     for label in BEDS:  # each bed its own fit: the spin's effect differs between them (the DEM page)
         traj = jaxpen.load_trajectories(join([f for f in folders if f.parent.parent.name == label],
                                              out / label / "trajectories.csv"))
@@ -246,7 +247,7 @@ def main():
         converged = [comp.fits[r["model"]] for r in comp.rows if r["converged"]]
         res = min(converged, key=lambda f: f.aic)  # an unconverged fit's AIC is not its minimum
         res.to_json(out / label / "fit.json")
-        fits[label], dsets[label] = res, ds
+        fits[label], dsets[label], trajs[label] = res, ds, traj
         dem_t, model_t = settling(res, traj)
         ratio = dem_t / model_t
         timing = (f"Settling: the DEM's sphere comes within 1 % of its final depth {np.median(ratio):.2f} times as "
@@ -258,7 +259,7 @@ def main():
                      res.report()]
     text = "\n\n".join(sections)
     (out / "report.txt").write_text(text + "\n")
-    figure(fits, dsets, [jaxpen.load_trajectories(f / "trajectory.csv") for f in folders], out / "dem_sweep.png")
+    figure(fits, dsets, trajs, out / "dem_sweep.png")
     print(text)
     print(f"\nwrote {out / 'report.txt'}, {out / 'dem_sweep.png'}, and each bed's fit.json and compare.json")
     if a.ship:

@@ -245,8 +245,8 @@ write_dump all custom grains.dump id radius x y z modify format float %.17g
                            f"{folder / 'bed.log'}")
     surface, phi = _surface_and_phi(r, x, y, z, radius, grains.d)
     bed = Bed(folder, grains, float(container_d), int(n), surface, phi, int(seed))
-    write_text(folder / "bed.json", json.dumps({**{k: v for k, v in asdict(bed).items() if k != "folder"},
-                                                "grains": asdict(grains)}, indent=1) + "\n")
+    write_text(folder / "bed.json", json.dumps({k: v for k, v in asdict(bed).items() if k != "folder"},
+                                               indent=1) + "\n")  # asdict: the grains too, as a dict
     return bed
 
 
